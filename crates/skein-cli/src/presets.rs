@@ -1,0 +1,33 @@
+//! # Built-in presets
+//!
+//! Scenario files kept in `crates/skein-cli/presets/` and embedded in the
+//! binary. `skein presets` lists them; `skein preset NAME` prints one.
+
+/// A built-in scenario: name, one-line description, TOML text.
+pub struct Preset {
+    /// Name, as given to `--preset`.
+    pub name: &'static str,
+    /// One line for `skein presets`.
+    pub description: &'static str,
+    /// The scenario file.
+    pub toml: &'static str,
+}
+
+/// Every preset, the default (`paper-fig4`) first.
+pub const PRESETS: &[Preset] = &[
+    Preset {
+        name: "paper-fig4",
+        description: "the paper's Fig. 4-6: leader + 4 followers, fixed topology, 50 s (default)",
+        toml: include_str!("../presets/paper-fig4.toml"),
+    },
+    Preset {
+        name: "proximity-2x6",
+        description: "two alliances of six, proximity topology with dwell-time switching, 30 s",
+        toml: include_str!("../presets/proximity-2x6.toml"),
+    },
+];
+
+/// The preset called `name`.
+pub fn find(name: &str) -> Option<&'static Preset> {
+    PRESETS.iter().find(|p| p.name == name)
+}

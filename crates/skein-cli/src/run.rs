@@ -1,0 +1,354 @@
+//! # `skein run`
+//!
+//! Builds a scenario, runs it and writes into the output folder:
+//!
+//! - `trajectory.csv`: `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`),
+//!   one row per agent per output time, id 0 the virtual leader;
+//! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
+//!   (plus `min_obstacle_clearance` when there are obstacles);
+//! - `summary.json`: the run's figures and `status` (`ok` | `failed`).
+//!
+//! Rows are streamed as the run goes. Everything is written into a
+//! temporary folder beside the target and moved into place when the run
+//! ends, so an existing result is never half-overwritten; replacing one
+//! needs `force`.
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use skein_core::Model;
+use skein_core::analysis::lambda_min;
+use skein_core::metrics::RunMetrics;
+use skein_core::simulate::{Observer, Outcome, Sample, simulate};
+
+use crate::scenario::Scenario;
+
+/// Where and how to write a run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// A collision as written to `summary.json` (ids 1-based).
+#[derive(Debug, Clone, Serialize)]
+pub struct CollisionRecord {
+    /// Time.
+    pub t: f64,
+    /// First agent id.
+    pub i: usize,
+    /// Second agent id.
+    pub j: usize,
+    /// Distance.
+    pub distance: f64,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// `ok` or `failed`.
+    pub status: &'static str,
+    /// Why a run failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Scenario name.
+    pub name: String,
+    /// skein's version.
+    pub skein_version: &'static str,
+    /// Scenario seed.
+    pub seed: u64,
+    /// Dimension.
+    pub dim: usize,
+    /// Number of agents.
+    pub agents: usize,
+    /// Integrator name.
+    pub integrator: &'static str,
+    /// End time asked for.
+    pub t_end: f64,
+    /// Time reached.
+    pub t_reached: f64,
+    /// `max_i |v_i − v_l|` at the last sample.
+    pub final_max_velocity_error: f64,
+    /// `max_a |x_AA − (x_l + c_a)|` at the last sample.
+    pub final_aa_position_error: f64,
+    /// Smallest pair distance over all samples.
+    pub min_pair_distance: f64,
+    /// Smallest obstacle clearance over all samples (null without obstacles).
+    pub min_obstacle_clearance: Option<f64>,
+    /// `J` at t = 0.
+    pub energy_initial: f64,
+    /// `J` at the last sample.
+    pub energy_final: f64,
+    /// Largest `J(t_{n+1}) − J(t_n)` over the output grid, 0 if none.
+    pub energy_max_increase: f64,
+    /// `λ_min(L + B)` at t = 0 (null above 2000 agents).
+    #[serde(rename = "lambda_min_La")]
+    pub lambda_min_la: Option<f64>,
+    /// Number of collisions.
+    pub collision_count: usize,
+    /// Collisions (ids 1-based).
+    pub collisions: Vec<CollisionRecord>,
+    /// Graph switches.
+    pub graph_switches: u64,
+    /// Accepted steps.
+    pub steps_accepted: u64,
+    /// Rejected steps.
+    pub steps_rejected: u64,
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: u64,
+    /// Wall time of the run (s).
+    pub wall_time_s: f64,
+    /// Final velocity error below 1e-2 and no collision.
+    pub converged: bool,
+}
+
+/// Largest N for which the dense `λ_min(La)` is computed.
+const DENSE_SPECTRUM_MAX: usize = 2000;
+
+/// Tolerance on the final velocity error for `converged`.
+const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
+
+/// Streams trajectory and metrics rows, folds the run metrics.
+struct Writer {
+    trajectory: BufWriter<File>,
+    metrics: BufWriter<File>,
+    run: RunMetrics,
+    obstacles: bool,
+    error: Option<std::io::Error>,
+}
+
+impl Writer {
+    fn write_sample<const D: usize>(&mut self, s: &Sample<'_, D>) -> std::io::Result<()> {
+        let m = s.model;
+        let n = m.n();
+        let l = m.leader.state(s.t);
+        let w = &mut self.trajectory;
+        write!(w, "{},0,leader", s.t)?;
+        for k in 0..D {
+            write!(w, ",{}", l.x[k])?;
+        }
+        for k in 0..D {
+            write!(w, ",{}", l.v[k])?;
+        }
+        writeln!(w)?;
+        for i in 0..n {
+            write!(w, "{},{},{}", s.t, i + 1, m.structure.role(i).as_str())?;
+            for k in 0..D {
+                write!(w, ",{}", s.y[i * D + k])?;
+            }
+            for k in 0..D {
+                write!(w, ",{}", s.y[(n + i) * D + k])?;
+            }
+            writeln!(w)?;
+        }
+        let sm = m.sample_metrics(s.t, s.y);
+        self.run.add(&sm);
+        let e = sm.energy;
+        write!(
+            self.metrics,
+            "{},{},{},{},{},{},{},{}",
+            s.t, e.j, e.v_a, e.v_l, e.h, sm.max_velocity_error, sm.aa_position_error, sm.min_pair_distance
+        )?;
+        if self.obstacles {
+            write!(self.metrics, ",{}", sm.min_obstacle_clearance)?;
+        }
+        writeln!(self.metrics)
+    }
+}
+
+impl<const D: usize> Observer<D> for Writer {
+    fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
+        match self.write_sample(s) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                self.error = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    }
+}
+
+fn trajectory_header(dim: usize) -> &'static str {
+    if dim == 2 { "t,id,role,x,y,vx,vy" } else { "t,id,role,x,y,z,vx,vy,vz" }
+}
+
+/// Runs `scenario` and writes its output folder; returns the summary.
+pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
+    match scenario.dim {
+        2 => run_dim::<2>(scenario, opts),
+        3 => run_dim::<3>(scenario, opts),
+        d => bail!("dim: expected 2 or 3, found {d}"),
+    }
+}
+
+fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
+    let built = scenario.build::<D>()?;
+    if opts.out.exists() && !opts.force {
+        bail!("{} exists: pass --force to replace it (nothing was written)", opts.out.display());
+    }
+    let staging = staging_dir(&opts.out)?;
+    let result = run_into::<D>(scenario, built, &staging);
+    match result {
+        Ok(summary) => {
+            publish(&staging, &opts.out)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = fs::remove_dir_all(&staging);
+            Err(e)
+        }
+    }
+}
+
+fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D>, dir: &Path) -> Result<Summary> {
+    let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
+    let create = |name: &str| -> Result<BufWriter<File>> {
+        let path = dir.join(name);
+        Ok(BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?))
+    };
+    let mut writer = Writer {
+        trajectory: create("trajectory.csv")?,
+        metrics: create("metrics.csv")?,
+        run: RunMetrics::default(),
+        obstacles: !model.obstacles.list.is_empty(),
+        error: None,
+    };
+    writeln!(writer.trajectory, "{}", trajectory_header(D))?;
+    write!(writer.metrics, "t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance")?;
+    if writer.obstacles {
+        write!(writer.metrics, ",min_obstacle_clearance")?;
+    }
+    writeln!(writer.metrics)?;
+
+    let lambda = initial_lambda_min(&mut model, &y0);
+    let start = Instant::now();
+    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut writer);
+    let wall_time_s = start.elapsed().as_secs_f64();
+    if let Some(e) = writer.error.take() {
+        return Err(e).context("writing the trajectory");
+    }
+    writer.trajectory.flush()?;
+    writer.metrics.flush()?;
+
+    let run = writer.run;
+    let last = run.last.expect("the initial sample is always written");
+    let (status, reason) = match &report.outcome {
+        Outcome::Completed => ("ok", None),
+        Outcome::Stopped => ("interrupted", Some("stopped by an observer".to_string())),
+        Outcome::Failed(e) => ("failed", Some(e.to_string())),
+    };
+    let collisions: Vec<CollisionRecord> = report
+        .collisions
+        .iter()
+        .map(|c| CollisionRecord { t: c.t, i: c.i + 1, j: c.j + 1, distance: c.distance })
+        .collect();
+    let summary = Summary {
+        status,
+        reason,
+        name: scenario.name.clone(),
+        skein_version: env!("CARGO_PKG_VERSION"),
+        seed: scenario.seed,
+        dim: D,
+        agents: model.n(),
+        integrator: integrator.name(),
+        t_end: settings.t_end,
+        t_reached: report.t,
+        final_max_velocity_error: last.max_velocity_error,
+        final_aa_position_error: last.aa_position_error,
+        min_pair_distance: run.min_pair_distance,
+        min_obstacle_clearance: (!model.obstacles.list.is_empty()).then_some(run.min_obstacle_clearance),
+        energy_initial: run.energy_initial,
+        energy_final: run.energy_final,
+        energy_max_increase: run.energy_max_increase,
+        lambda_min_la: lambda,
+        collision_count: collisions.len(),
+        converged: status == "ok" && last.max_velocity_error < CONVERGED_VELOCITY_ERROR && collisions.is_empty(),
+        collisions,
+        graph_switches: report.graph_switches,
+        steps_accepted: report.stats.steps_accepted,
+        steps_rejected: report.stats.steps_rejected,
+        rhs_evaluations: report.stats.rhs_evaluations,
+        wall_time_s,
+    };
+    let json = serde_json::to_string_pretty(&summary)?;
+    fs::write(dir.join("summary.json"), json + "\n").context("writing summary.json")?;
+    Ok(summary)
+}
+
+/// `λ_min(La)` at t = 0 on the graph the run starts with.
+fn initial_lambda_min<const D: usize>(model: &mut Model<D>, y0: &[f64]) -> Option<f64> {
+    let n = model.n();
+    if n > DENSE_SPECTRUM_MAX {
+        return None;
+    }
+    let mut probe = model.clone();
+    probe.resample_topology(y0);
+    Some(lambda_min(&probe.la_matrix(), n))
+}
+
+/// A fresh temporary folder beside `target`.
+fn staging_dir(target: &Path) -> Result<PathBuf> {
+    let parent = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent).with_context(|| format!("creating {}", parent.display()))?;
+    let base = target.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let dir = parent.join(format!(".{base}.partial-{}", std::process::id()));
+    if dir.exists() {
+        fs::remove_dir_all(&dir)?;
+    }
+    fs::create_dir(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// Moves a finished staging folder onto `target`, replacing what was there.
+fn publish(staging: &Path, target: &Path) -> Result<()> {
+    if target.exists() {
+        let old = staging.with_extension("old");
+        fs::rename(target, &old).with_context(|| format!("moving aside {}", target.display()))?;
+        fs::rename(staging, target).with_context(|| format!("moving the result to {}", target.display()))?;
+        fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
+    } else {
+        fs::rename(staging, target).with_context(|| format!("moving the result to {}", target.display()))?;
+    }
+    Ok(())
+}
+
+/// The short human summary printed after a run.
+pub fn describe(s: &Summary, out: &Path) -> String {
+    let verdict = if s.status != "ok" {
+        format!("{} at t = {}: {}", s.status.to_uppercase(), s.t_reached, s.reason.as_deref().unwrap_or(""))
+    } else if s.converged {
+        "converged".to_string()
+    } else {
+        "not converged".to_string()
+    };
+    let roles = if s.agents == 1 { "agent" } else { "agents" };
+    format!(
+        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e})\n  output: {out}",
+        name = s.name,
+        n = s.agents,
+        t = s.t_reached,
+        integ = s.integrator,
+        acc = s.steps_accepted,
+        rej = s.steps_rejected,
+        rhs = s.rhs_evaluations,
+        wall = s.wall_time_s,
+        ve = s.final_max_velocity_error,
+        ae = s.final_aa_position_error,
+        md = s.min_pair_distance,
+        c = s.collision_count,
+        j0 = s.energy_initial,
+        j1 = s.energy_final,
+        ji = s.energy_max_increase,
+        out = out.display(),
+    )
+}

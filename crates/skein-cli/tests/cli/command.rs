@@ -1,0 +1,182 @@
+//! The `skein` binary end to end: output files, refusal to overwrite,
+//! presets, clear errors with exit status 2.
+
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn skein(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skein")).args(args).current_dir(dir).output().expect("skein runs")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn default_run_writes_the_three_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["run"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let out = tmp.path().join("out/paper-fig4");
+    let traj = fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = traj.lines();
+    assert_eq!(lines.next(), Some("t,id,role,x,y,vx,vy"));
+    // 5001 output times × (leader + 4 agents).
+    assert_eq!(traj.lines().count(), 1 + 5001 * 5);
+    let first: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&first[..3], &["0", "0", "leader"]);
+    assert!(traj.lines().any(|l| l.starts_with("50,1,aa,")));
+    assert!(traj.lines().any(|l| l.starts_with("50,4,follower,")));
+    let metrics = fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().next(), Some("t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance"));
+    assert_eq!(metrics.lines().count(), 1 + 5001);
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "t_end",
+        "final_max_velocity_error",
+        "final_aa_position_error",
+        "min_pair_distance",
+        "energy_initial",
+        "energy_final",
+        "energy_max_increase",
+        "lambda_min_La",
+        "collisions",
+        "steps_accepted",
+        "steps_rejected",
+        "rhs_evaluations",
+        "wall_time_s",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["status"], "ok");
+    assert_eq!(summary["t_end"], 50.0);
+    assert!(summary["lambda_min_La"].as_f64().unwrap() > 0.0);
+    // The metrics file agrees with the summary.
+    let last: Vec<f64> = metrics.lines().last().unwrap().split(',').map(|x| x.parse().unwrap()).collect();
+    assert_eq!(last[5], summary["final_max_velocity_error"].as_f64().unwrap());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("converged") && stdout.contains("min pair distance"), "{stdout}");
+}
+
+#[test]
+fn an_existing_result_is_kept_without_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    let args = ["run", "--preset", "proximity-2x6", "--out", "r"];
+    assert!(skein(&args, tmp.path()).status.success());
+    let before = fs::read(out.join("trajectory.csv")).unwrap();
+    let o = skein(&["run", "--out", "r"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--force"), "{}", text(&o));
+    assert_eq!(fs::read(out.join("trajectory.csv")).unwrap(), before);
+    // With --force the paper-fig4 result replaces it, and nothing is left beside it.
+    let o = skein(&["run", "--out", "r", "--force"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    assert_ne!(fs::read(out.join("trajectory.csv")).unwrap(), before);
+    let names: Vec<_> = fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("r")]);
+}
+
+#[test]
+fn same_seed_gives_identical_trajectories() {
+    let tmp = tempfile::tempdir().unwrap();
+    for dir in ["a", "b"] {
+        assert!(skein(&["run", "--preset", "proximity-2x6", "--out", dir], tmp.path()).status.success());
+    }
+    let a = fs::read(tmp.path().join("a/trajectory.csv")).unwrap();
+    let b = fs::read(tmp.path().join("b/trajectory.csv")).unwrap();
+    assert!(a == b, "trajectories differ");
+    assert!(skein(&["run", "--preset", "proximity-2x6", "--seed", "4", "--out", "c"], tmp.path()).status.success());
+    assert_ne!(fs::read(tmp.path().join("c/trajectory.csv")).unwrap(), a);
+}
+
+#[test]
+fn presets_are_listed_and_printed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["presets"], tmp.path());
+    assert!(o.status.success());
+    let list = String::from_utf8_lossy(&o.stdout);
+    assert!(list.contains("paper-fig4") && list.contains("proximity-2x6"), "{list}");
+    let o = skein(&["preset", "paper-fig4"], tmp.path());
+    assert!(o.status.success());
+    fs::write(tmp.path().join("mine.toml"), &o.stdout).unwrap();
+    let o = skein(&["run", "mine.toml", "--out", "mine"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let o = skein(&["preset", "nope"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("skein presets"));
+}
+
+const THREE_D: &str = r#"
+name = "three-d"
+dim = 3
+seed = 2
+
+[sim]
+t_end = 5.0
+output_dt = 0.5
+integrator = "rk4"
+dt = 0.01
+
+[leader]
+position = [0.0, 0.0, 5.0]
+velocity = [1.0, 0.0, 0.0]
+
+[topology]
+mode = "fixed"
+edges = [[1, 2], [2, 3]]
+
+[[alliances]]
+aa = 1
+members = [1, 2, 3]
+
+[swarm]
+count = 3
+position_box = [[-3.0, -3.0, 3.0], [3.0, 3.0, 7.0]]
+"#;
+
+#[test]
+fn a_3d_run_writes_three_coordinates() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("s.toml"), THREE_D).unwrap();
+    let o = skein(&["run", "s.toml", "--out", "o"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let traj = fs::read_to_string(tmp.path().join("o/trajectory.csv")).unwrap();
+    assert_eq!(traj.lines().next(), Some("t,id,role,x,y,z,vx,vy,vz"));
+    assert_eq!(traj.lines().count(), 1 + 11 * 4);
+    assert!(traj.lines().nth(1).unwrap().split(',').count() == 9);
+}
+
+/// Each bad input is refused with exit status 2, a message naming the key,
+/// and no output folder.
+#[test]
+fn bad_scenarios_are_refused_clearly() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("dim = 3", "dim = 4", "dim"),
+        ("t_end = 5.0", "t_end = -1.0", "sim.t_end"),
+        ("dt = 0.01", "dt = 0.01\nsubsteps = 2", "substeps"),
+        ("position = [0.0, 0.0, 5.0]", "position = [0.0, 5.0]", "leader.position"),
+        ("edges = [[1, 2], [2, 3]]", "edges = [[1, 2], [2, 9]]", "topology.edges[1]"),
+        ("edges = [[1, 2], [2, 3]]", "edges = [[1, 1]]", "self-loop"),
+        ("members = [1, 2, 3]", "members = [1, 2]", "agent 3 is in no alliance"),
+        ("t_end = 5.0", "t_end = \"long\"", "t_end"),
+        ("aa = 1", "aa = 7", "alliances[0].aa"),
+        ("[leader]", "[potential]\nh = 1.5\n\n[leader]", "potential.h"),
+        ("[leader]", "[potential]\nd_a = 20.0\n\n[leader]", "d_a"),
+        ("[leader]", "[potential]\nk = nan\n\n[leader]", "potential.k"),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    for (k, (from, to, needle)) in cases.iter().enumerate() {
+        assert!(THREE_D.contains(from), "case {k}");
+        let bad = THREE_D.replacen(from, to, 1);
+        let file = format!("bad{k}.toml");
+        fs::write(tmp.path().join(&file), bad).unwrap();
+        let o = skein(&["run", &file, "--out", "o"], tmp.path());
+        assert_eq!(o.status.code(), Some(2), "case {k}: {}", text(&o));
+        let msg = text(&o);
+        assert!(msg.contains(needle), "case {k}: {msg:?} lacks {needle:?}");
+        assert!(!o.status.success() && !tmp.path().join("o").exists(), "case {k} wrote output");
+    }
+}

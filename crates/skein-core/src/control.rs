@@ -1,0 +1,194 @@
+//! # Control law
+//!
+//! MODEL.md §6, the paper's eq. 7 in its no-collision form eq. 13:
+//!
+//! ```text
+//! u_i =   Σ_{j ∈ P_i}  φ_a'(d_ij) n_ij          pairwise potential (sensing)
+//!       + g_i φ_l'(d_il) n_il                   AA only: leader potential
+//!       − Σ_{j ∈ C_i}  a_ij (v_i − v_j)         velocity consensus (messages)
+//!       − b_i (v_i − v_l)                       AA only: leader velocity
+//!       + u_l                                   leader feed-forward
+//! ```
+//!
+//! with `d_ij = ‖x_j − x_i‖_σ`, `n_ij = σ_ε(x_j − x_i)`, `d_il`, `n_il` on the
+//! anchor error `x_l + c_a − x_i`. `P_i` is every other agent within the
+//! interaction range (physical sensing, independent of the graph); between
+//! agents of different alliances only the repulsive part acts by default (a
+//! **\[choice\]**, [`BetweenAlliances`]). Obstacles add their force (MODEL.md §8).
+//!
+//! [`ControlLaw::control`] is the controller of one agent as a pure function
+//! of what that agent knows: its own state, the states it senses, the
+//! velocities its neighbours sent, and the leader's message if it is an AA.
+//! The simulation's right-hand side calls exactly this function for every
+//! agent, and so can a process running on one vehicle.
+
+use crate::math::Vector;
+use crate::obstacle::Obstacles;
+use crate::potential::{LeaderPotential, PairPotential};
+use crate::sigma::{sigma_grad, sigma_norm_of_squared};
+
+/// Which part of φ_a acts between agents of different alliances (a **\[choice\]**).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BetweenAlliances {
+    /// Only the repulsive part, `min(φ_a', 0)` (default): alliances avoid
+    /// each other without merging into one cluster.
+    #[default]
+    Repulsive,
+    /// The full φ_a, as the paper writes it.
+    Full,
+}
+
+/// Position and velocity of one agent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentState<const D: usize> {
+    /// Position `x_i`.
+    pub x: Vector<D>,
+    /// Velocity `v_i`.
+    pub v: Vector<D>,
+}
+
+/// What the virtual leader tells an AA: its anchor `x_l + c_a` and `v_l`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeaderMessage<const D: usize> {
+    /// The AA's anchor `x_l + c_a`.
+    pub anchor: Vector<D>,
+    /// The leader's velocity `v_l`.
+    pub v: Vector<D>,
+}
+
+/// Another agent as sensed: its position and whether it shares our alliance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensed<const D: usize> {
+    /// Position `x_j`.
+    pub x: Vector<D>,
+    /// Whether `j` is in the same alliance as the sensing agent.
+    pub same_alliance: bool,
+}
+
+/// The gains and potentials of eq. 13, shared by every agent.
+#[derive(Debug, Clone)]
+pub struct ControlLaw {
+    /// The pairwise potential φ_a.
+    pub pair: PairPotential,
+    /// The leader potential φ_l.
+    pub leader: LeaderPotential,
+    /// Velocity-consensus weight `a* = a_ij` (symmetric).
+    pub a: f64,
+    /// Leader-velocity gain `b* = b_i` of an AA.
+    pub b: f64,
+    /// What acts between alliances.
+    pub between_alliances: BetweenAlliances,
+}
+
+impl ControlLaw {
+    /// The pair term `φ_a'(d_ij) n_ij` of agent `i` at `x_i` from agent `j` at
+    /// `x_j` (zero beyond the range; repulsive only across alliances by default).
+    #[inline(always)]
+    pub fn pair_force<const D: usize>(&self, x_i: &Vector<D>, x_j: &Vector<D>, same_alliance: bool) -> Vector<D> {
+        let z = x_j - x_i;
+        let z2 = z.norm_squared();
+        let p = &self.pair;
+        if z2 >= p.range * p.range {
+            return Vector::<D>::zeros();
+        }
+        let d = sigma_norm_of_squared(z2, p.sigma);
+        let phi = if same_alliance || self.between_alliances == BetweenAlliances::Full {
+            p.action(d)
+        } else {
+            p.action_repulsive(d)
+        };
+        sigma_grad(&z, p.sigma) * phi
+    }
+
+    /// The control input `u_i` of eq. 13 for one agent.
+    ///
+    /// `sensed`: every other agent it senses (positions; those beyond range
+    /// contribute nothing). `neighbor_velocities`: `v_j` for `j ∈ C_i`.
+    /// `leader`: the leader's message, for an AA only. `u_l`: the leader's
+    /// acceleration, fed forward by every agent.
+    #[inline]
+    pub fn control<const D: usize>(
+        &self,
+        own: &AgentState<D>,
+        sensed: impl IntoIterator<Item = Sensed<D>>,
+        neighbor_velocities: impl IntoIterator<Item = Vector<D>>,
+        leader: Option<&LeaderMessage<D>>,
+        u_l: &Vector<D>,
+        obstacles: &Obstacles<D>,
+    ) -> Vector<D> {
+        let mut u = *u_l;
+        for s in sensed {
+            u += self.pair_force(&own.x, &s.x, s.same_alliance);
+        }
+        for v_j in neighbor_velocities {
+            u -= (own.v - v_j) * self.a;
+        }
+        if let Some(m) = leader {
+            u += self.leader.force(&(m.anchor - own.x));
+            u -= (own.v - m.v) * self.b;
+        }
+        if !obstacles.list.is_empty() {
+            u += obstacles.force(&own.x);
+        }
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::potential::{DEFAULT_CAP_EPSILON, LeaderPotentialKind};
+    use approx::assert_relative_eq;
+
+    fn law(between: BetweenAlliances) -> ControlLaw {
+        ControlLaw {
+            pair: PairPotential::new(10.0, 1.0, 0.2, 0.0, 1.0, 10.0, DEFAULT_CAP_EPSILON).unwrap(),
+            leader: LeaderPotential::new(LeaderPotentialKind::Sigma, 10.0, 1.0).unwrap(),
+            a: 10.0,
+            b: 10.0,
+            between_alliances: between,
+        }
+    }
+
+    #[test]
+    fn hand_computed_control_of_one_aa() {
+        // One AA at the origin with v = (1, 0); one neighbour at (2, 0) with v = (0, 1);
+        // the anchor at (0, 1), v_l = (1, 1), u_l = (0.5, 0).
+        let l = law(BetweenAlliances::Repulsive);
+        let own = AgentState { x: Vector::<2>::zeros(), v: Vector::<2>::new(1.0, 0.0) };
+        let sensed = [Sensed { x: Vector::<2>::new(2.0, 0.0), same_alliance: true }];
+        let msg = LeaderMessage { anchor: Vector::<2>::new(0.0, 1.0), v: Vector::<2>::new(1.0, 1.0) };
+        let u = l.control(
+            &own,
+            sensed,
+            [Vector::<2>::new(0.0, 1.0)],
+            Some(&msg),
+            &Vector::<2>::new(0.5, 0.0),
+            &Obstacles::none(1.0),
+        );
+        // Pair: d = √5 − 1 < h r2 so ρ = 1; φ' = 10 (1/(√2−1)² − 1/d²); n = (2,0)/√5.
+        let r1 = 2f64.sqrt() - 1.0;
+        let d = 5f64.sqrt() - 1.0;
+        let pair_x = 10.0 * (1.0 / (r1 * r1) - 1.0 / (d * d)) * 2.0 / 5f64.sqrt();
+        // Leader: e = (0,1), ‖e‖_σ = √2 − 1, σ_ε(e) = (0,1)/√2, φ_l' = 10 ‖e‖_σ.
+        let lead_y = 10.0 * r1 / 2f64.sqrt();
+        // Consensus: −10 ((1,0) − (0,1)) = (−10, 10); leader velocity: −10 ((1,0) − (1,1)) = (0, 10).
+        assert_relative_eq!(u[0], 0.5 + pair_x - 10.0, max_relative = 1e-14);
+        assert_relative_eq!(u[1], lead_y + 10.0 + 10.0, max_relative = 1e-14);
+    }
+
+    #[test]
+    fn cross_alliance_pairs_only_repel() {
+        let x_i = Vector::<2>::zeros();
+        let far = Vector::<2>::new(3.0, 0.0); // beyond d_a = 1: attraction inside an alliance
+        let near = Vector::<2>::new(0.5, 0.0);
+        let rep = law(BetweenAlliances::Repulsive);
+        assert!(rep.pair_force(&x_i, &far, true)[0] > 0.0);
+        assert_eq!(rep.pair_force(&x_i, &far, false), Vector::<2>::zeros());
+        assert!(rep.pair_force(&x_i, &near, false)[0] < 0.0);
+        assert_eq!(rep.pair_force(&x_i, &near, false), rep.pair_force(&x_i, &near, true));
+        assert!(law(BetweenAlliances::Full).pair_force(&x_i, &far, false)[0] > 0.0);
+        // Exactly zero at and beyond the range.
+        assert_eq!(rep.pair_force(&x_i, &Vector::<2>::new(10.0, 0.0), true), Vector::<2>::zeros());
+    }
+}

@@ -1,0 +1,96 @@
+//! # Energy
+//!
+//! MODEL.md §7 (the paper's eq. 14–25):
+//!
+//! ```text
+//! V_a = ½ Σ_i Σ_{j≠i} ψ_ij(d_ij)      V_l = Σ_{i ∈ W} φ_l(d_il)
+//! H   = ½ Σ_i |v_i − v_l|²            J   = V_a + V_l + H
+//! ```
+//!
+//! `ψ_ij = φ_a` inside an alliance (or with `between_alliances = "full"`), and
+//! the potential of the clipped force between alliances. With symmetric
+//! weights and no obstacles, `dJ/dt = −ṽᵀ (La ⊗ I) ṽ ≤ 0` along any solution,
+//! for any `u_l` and any dwell-time switching: J never increases.
+//!
+//! Theorem 2 needs a non-negative energy; [`theorem2_dwell_bound`] evaluates
+//! its bound with `J⁺ = J − V_min`, `V_min = Σ_pairs min ψ_ij`.
+
+use crate::control::BetweenAlliances;
+use crate::math::vector_at;
+use crate::model::Model;
+use crate::sigma::sigma_norm_of_squared;
+
+/// The energy and its parts at one time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Energy {
+    /// Pair potential `V_a`.
+    pub v_a: f64,
+    /// Leader potential `V_l`.
+    pub v_l: f64,
+    /// Kinetic energy relative to the leader `H`.
+    pub h: f64,
+    /// `J = V_a + V_l + H`.
+    pub j: f64,
+}
+
+impl<const D: usize> Model<D> {
+    /// `ψ_ij` for a pair at squared Euclidean distance `z2`.
+    #[inline]
+    pub fn pair_energy(&self, z2: f64, same_alliance: bool) -> f64 {
+        let p = &self.law.pair;
+        if z2 >= p.range * p.range {
+            return 0.0;
+        }
+        let d = sigma_norm_of_squared(z2, p.sigma);
+        if same_alliance || self.law.between_alliances == BetweenAlliances::Full {
+            p.potential(d)
+        } else {
+            p.potential_repulsive(d)
+        }
+    }
+
+    /// `J(t)` and its parts at state `y`.
+    pub fn energy(&self, t: f64, y: &[f64]) -> Energy {
+        let n = self.n();
+        let (x, v) = y.split_at(n * D);
+        let l = self.leader.state(t);
+        let s = &self.structure;
+        let mut v_a = 0.0;
+        for i in 0..n {
+            let xi = vector_at::<D>(x, i);
+            for j in i + 1..n {
+                let z2 = (vector_at::<D>(x, j) - xi).norm_squared();
+                v_a += self.pair_energy(z2, s.alliance_of(i) == s.alliance_of(j));
+            }
+        }
+        let mut v_l = 0.0;
+        let mut h = 0.0;
+        for i in 0..n {
+            if let Some(m) = self.leader_message(i, &l) {
+                v_l += self.law.leader.potential(&(m.anchor - vector_at::<D>(x, i)));
+            }
+            h += 0.5 * (vector_at::<D>(v, i) - l.v).norm_squared();
+        }
+        Energy { v_a, v_l, h, j: v_a + v_l + h }
+    }
+
+    /// `V_min = Σ_pairs min_z ψ_ij(z)`: `φ_a(r_1)` per pair in one alliance
+    /// (every pair with `between_alliances = "full"`), 0 per pair across.
+    pub fn energy_floor(&self) -> f64 {
+        let s = &self.structure;
+        let full = self.law.between_alliances == BetweenAlliances::Full;
+        let pairs: usize = if full {
+            s.len() * s.len().saturating_sub(1) / 2
+        } else {
+            s.alliances().iter().map(|a| a.members.len() * a.members.len().saturating_sub(1) / 2).sum()
+        };
+        pairs as f64 * self.law.pair.potential_min()
+    }
+}
+
+/// Theorem 2's dwell bound `τ_d* = min(r_s − r_nb, r_nb − r_a) √σ / (2 √(2 J⁺))`
+/// with `J⁺ = J(t_0) − V_min ≥ 0`; infinity when `J⁺ = 0`.
+pub fn theorem2_dwell_bound(r_s: f64, r_nb: f64, r_a: f64, sigma: f64, j_plus: f64) -> f64 {
+    let gap = (r_s - r_nb).min(r_nb - r_a);
+    if j_plus <= 0.0 { f64::INFINITY } else { gap * sigma.sqrt() / (2.0 * (2.0 * j_plus).sqrt()) }
+}

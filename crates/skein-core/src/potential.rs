@@ -1,0 +1,448 @@
+//! # Potentials
+//!
+//! MODEL.md §5, the paper's eq. 8–10. With `r_0 < r_1 < r_2` in σ-norm units
+//! (`r_0 = ‖d_safe‖_σ`, `r_1 = ‖d_a‖_σ`, `r_2 = ‖range‖_σ`), the pairwise action
+//! function is
+//!
+//! ```text
+//! φ_a'(z) = k ( 1/(r_1 − r_0)² − 1/(z − r_0)² ) · ρ_h(z / r_2)    r_0 < z < r_2
+//!         = 0                                                  z ≥ r_2
+//! ```
+//!
+//! repulsive on `(r_0, r_1)`, zero at `r_1`, attractive on `(r_1, r_2)`. Its
+//! potential is `φ_a(z) = −∫_z^{r_2} φ_a'(s) ds` (zero beyond range). Where
+//! `ρ_h = 1` it has the closed form `F(z) − F(h r_2) − Q` with
+//! `F(s) = k (s/(r_1 − r_0)² + 1/(s − r_0))` and `Q = ∫_{h r_2}^{r_2} φ_a'`;
+//! on the bump interval it is integrated by 32-point Gauss–Legendre. Keeping
+//! both constants makes φ_a continuous at `h r_2`, so the energy never jumps.
+//!
+//! **Collision guard** (MODEL.md §6, a **\[choice\]**): for
+//! `z ≤ z_c = r_0 + ε (r_1 − r_0)` the action is held at `φ_a'(z_c)` (a capped
+//! barrier) and the potential continues linearly with that slope, so the
+//! system stays a gradient system and never produces NaN. Default `ε = 0.01`.
+//!
+//! **Between alliances** (a **\[choice\]**) only the repulsive part acts:
+//! `min(φ_a', 0)`, whose potential is `ψ(z) = φ_a(z) − φ_a(r_1)` for `z < r_1`
+//! and 0 beyond.
+//!
+//! **Leader potential** (a **\[choice\]**): `"sigma"` (the paper's),
+//! `φ_l(z) = ½ k_l z²` on `z = ‖e‖_σ`, quartic at its minimum; or
+//! `"quadratic"`, `φ_l = ½ k_l |e|²` on the Euclidean error. The paper's `+10`
+//! changes no force and is left out.
+//!
+//! ## References
+//! - R. Olfati-Saber, "Flocking for multi-agent dynamic systems: algorithms and
+//!   theory", IEEE TAC 51(3) (2006), doi:10.1109/TAC.2005.864190.
+//! - G. H. Golub, J. H. Welsch, "Calculation of Gauss quadrature rules",
+//!   Math. Comp. 23 (1969) 221–230, doi:10.1090/S0025-5718-69-99647-1.
+
+use crate::error::ModelError;
+use crate::math::Vector;
+use crate::sigma::{bump, sigma_grad, sigma_norm, sigma_norm_of_length};
+
+/// Number of Gauss–Legendre points used on the bump interval.
+pub const QUADRATURE_POINTS: usize = 32;
+
+/// Default collision-cap fraction `ε` of `z_c = r_0 + ε (r_1 − r_0)`.
+pub const DEFAULT_CAP_EPSILON: f64 = 0.01;
+
+/// Default bump parameter `h = 0.2` (Olfati-Saber 2006).
+pub const DEFAULT_H: f64 = 0.2;
+
+/// The pairwise potential `φ_a` and its action function `φ_a'` (eq. 8–10).
+#[derive(Debug, Clone)]
+pub struct PairPotential {
+    /// Gain `k`.
+    pub k: f64,
+    /// σ of the σ-norm.
+    pub sigma: f64,
+    /// Bump parameter `h ∈ (0, 1)`.
+    pub h: f64,
+    /// Safety distance in σ-norm, `r_0 = ‖d_safe‖_σ`.
+    pub r0: f64,
+    /// Desired spacing in σ-norm, `r_1 = ‖d_a‖_σ`.
+    pub r1: f64,
+    /// Interaction range in σ-norm, `r_2 = ‖range‖_σ`.
+    pub r2: f64,
+    /// Euclidean interaction range (`range`), for cheap range tests.
+    pub range: f64,
+    /// Euclidean safety distance (`d_safe`): a pair at or below it has collided.
+    pub d_safe: f64,
+    /// Collision-cap fraction `ε`.
+    pub cap_epsilon: f64,
+    z_cap: f64,
+    action_cap: f64,
+    potential_cap: f64,
+    potential_r1: f64,
+    f_hr2: f64,
+    q: f64,
+    nodes: [f64; QUADRATURE_POINTS],
+    weights: [f64; QUADRATURE_POINTS],
+}
+
+fn finite(name: &'static str, value: f64) -> Result<f64, ModelError> {
+    if value.is_finite() { Ok(value) } else { Err(ModelError::NotFinite { name, value }) }
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, ModelError> {
+    finite(name, value)?;
+    if value > 0.0 { Ok(value) } else { Err(ModelError::OutOfRange { name, value, expected: "> 0" }) }
+}
+
+impl PairPotential {
+    /// Builds the potential from Euclidean lengths, converting them to σ-norm
+    /// as the paper does (`r_1 = ‖d_a‖_σ`).
+    ///
+    /// Requires `k, σ > 0`, `0 < h < 1`, `0 ≤ d_safe < d_a < range`,
+    /// `0 < ε < 1` and `h r_2 > z_c` (the bump must start beyond the cap).
+    pub fn new(
+        k: f64,
+        sigma: f64,
+        h: f64,
+        d_safe: f64,
+        d_a: f64,
+        range: f64,
+        cap_epsilon: f64,
+    ) -> Result<Self, ModelError> {
+        positive("potential.k", k)?;
+        positive("potential.sigma", sigma)?;
+        finite("potential.h", h)?;
+        if !(h > 0.0 && h < 1.0) {
+            return Err(ModelError::OutOfRange { name: "potential.h", value: h, expected: "in (0, 1)" });
+        }
+        finite("potential.d_safe", d_safe)?;
+        finite("potential.d_a", d_a)?;
+        finite("potential.range", range)?;
+        if !(0.0 <= d_safe && d_safe < d_a && d_a < range) {
+            return Err(ModelError::Order {
+                expected: "0 <= potential.d_safe < potential.d_a < potential.range",
+                found: format!("d_safe = {d_safe}, d_a = {d_a}, range = {range}"),
+            });
+        }
+        finite("potential.collision_cap", cap_epsilon)?;
+        if !(cap_epsilon > 0.0 && cap_epsilon < 1.0) {
+            return Err(ModelError::OutOfRange {
+                name: "potential.collision_cap",
+                value: cap_epsilon,
+                expected: "in (0, 1)",
+            });
+        }
+        let r0 = sigma_norm_of_length(d_safe, sigma);
+        let r1 = sigma_norm_of_length(d_a, sigma);
+        let r2 = sigma_norm_of_length(range, sigma);
+        let z_cap = r0 + cap_epsilon * (r1 - r0);
+        if h * r2 <= z_cap {
+            return Err(ModelError::Order {
+                expected: "h·‖range‖_σ above the collision cap r_0 + ε(r_1 − r_0)",
+                found: format!("h·r_2 = {}, cap = {z_cap}", h * r2),
+            });
+        }
+        let (nodes, weights) = gauss_legendre();
+        let mut p = PairPotential {
+            k,
+            sigma,
+            h,
+            r0,
+            r1,
+            r2,
+            range,
+            d_safe,
+            cap_epsilon,
+            z_cap,
+            action_cap: 0.0,
+            potential_cap: 0.0,
+            potential_r1: 0.0,
+            f_hr2: 0.0,
+            q: 0.0,
+            nodes,
+            weights,
+        };
+        p.action_cap = p.raw_action(z_cap);
+        p.f_hr2 = p.antiderivative(h * r2);
+        p.q = p.quadrature(h * r2, r2);
+        p.potential_cap = p.raw_potential(z_cap);
+        p.potential_r1 = p.raw_potential(r1);
+        Ok(p)
+    }
+
+    /// The cap point `z_c = r_0 + ε (r_1 − r_0)` of the collision guard.
+    pub fn z_cap(&self) -> f64 {
+        self.z_cap
+    }
+
+    /// `φ_a(r_1)`, the minimum of the potential.
+    pub fn potential_min(&self) -> f64 {
+        self.potential_r1
+    }
+
+    /// `φ_a'(z)` without the collision guard, for `z > r_0`.
+    #[inline(always)]
+    fn raw_action(&self, z: f64) -> f64 {
+        if z >= self.r2 {
+            return 0.0;
+        }
+        let a = 1.0 / (self.r1 - self.r0);
+        let b = 1.0 / (z - self.r0);
+        self.k * (a * a - b * b) * bump(z / self.r2, self.h)
+    }
+
+    /// `F(s) = k (s/(r_1 − r_0)² + 1/(s − r_0))`, an antiderivative of φ_a' where ρ_h = 1.
+    fn antiderivative(&self, s: f64) -> f64 {
+        let a = 1.0 / (self.r1 - self.r0);
+        self.k * (s * a * a + 1.0 / (s - self.r0))
+    }
+
+    /// `∫_a^b φ_a'(s) ds` by Gauss–Legendre (`a, b ≥ h r_2` in use).
+    fn quadrature(&self, a: f64, b: f64) -> f64 {
+        let mid = 0.5 * (a + b);
+        let half = 0.5 * (b - a);
+        let mut sum = 0.0;
+        for (x, w) in self.nodes.iter().zip(&self.weights) {
+            sum += w * self.raw_action(mid + half * x);
+        }
+        sum * half
+    }
+
+    /// `φ_a(z) = −∫_z^{r_2} φ_a'` without the collision guard, for `z > r_0`.
+    fn raw_potential(&self, z: f64) -> f64 {
+        let hr2 = self.h * self.r2;
+        if z >= self.r2 {
+            0.0
+        } else if z < hr2 {
+            self.antiderivative(z) - self.f_hr2 - self.q
+        } else {
+            -self.quadrature(z, self.r2)
+        }
+    }
+
+    /// The action function `φ_a'(z)` with the collision guard: `φ_a'(z_c)` for `z ≤ z_c`.
+    #[inline(always)]
+    pub fn action(&self, z: f64) -> f64 {
+        if z <= self.z_cap { self.action_cap } else { self.raw_action(z) }
+    }
+
+    /// The repulsive part `min(φ_a'(z), 0)`, used between alliances.
+    #[inline(always)]
+    pub fn action_repulsive(&self, z: f64) -> f64 {
+        if z >= self.r1 { 0.0 } else { self.action(z) }
+    }
+
+    /// The potential `φ_a(z)`, continued linearly below `z_c` (collision guard).
+    pub fn potential(&self, z: f64) -> f64 {
+        if z <= self.z_cap { self.potential_cap + self.action_cap * (z - self.z_cap) } else { self.raw_potential(z) }
+    }
+
+    /// The potential of the repulsive part: `φ_a(z) − φ_a(r_1)` for `z < r_1`, else 0.
+    pub fn potential_repulsive(&self, z: f64) -> f64 {
+        if z >= self.r1 { 0.0 } else { self.potential(z) - self.potential_r1 }
+    }
+}
+
+/// Nodes and weights of Gauss–Legendre quadrature on [−1, 1], by Newton's
+/// method on the Legendre polynomial from Chebyshev starting guesses.
+fn gauss_legendre() -> ([f64; QUADRATURE_POINTS], [f64; QUADRATURE_POINTS]) {
+    let n = QUADRATURE_POINTS;
+    let mut nodes = [0.0; QUADRATURE_POINTS];
+    let mut weights = [0.0; QUADRATURE_POINTS];
+    for i in 0..n.div_ceil(2) {
+        let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        let mut dp = 0.0;
+        for _ in 0..100 {
+            // Three-term recurrence for P_n(x) and its derivative.
+            let (mut p0, mut p1) = (1.0, x);
+            for k in 2..=n {
+                let kf = k as f64;
+                let p2 = ((2.0 * kf - 1.0) * x * p1 - (kf - 1.0) * p0) / kf;
+                p0 = p1;
+                p1 = p2;
+            }
+            dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
+            let dx = p1 / dp;
+            x -= dx;
+            if dx.abs() < 1e-16 {
+                break;
+            }
+        }
+        let w = 2.0 / ((1.0 - x * x) * dp * dp);
+        nodes[i] = -x;
+        nodes[n - 1 - i] = x;
+        weights[i] = w;
+        weights[n - 1 - i] = w;
+    }
+    (nodes, weights)
+}
+
+/// Which leader potential an AA feels (MODEL.md §5, a **\[choice\]**).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LeaderPotentialKind {
+    /// The paper's `φ_l(z) = ½ k_l z²` on `z = ‖e‖_σ` (default): quartic at its
+    /// minimum, so the AA error decays only like `sqrt(b/(k_l t))`.
+    #[default]
+    Sigma,
+    /// `φ_l = ½ k_l |e|²` on the Euclidean error: exponential convergence.
+    Quadratic,
+}
+
+/// The leader potential `φ_l` of an AA with tracking error `e = x_l + c_a − x_i`.
+#[derive(Debug, Clone, Copy)]
+pub struct LeaderPotential {
+    /// Which form.
+    pub kind: LeaderPotentialKind,
+    /// Gain `k_l` (the paper's `φ_l = 5z² + 10` is `k_l = 10`).
+    pub k_l: f64,
+    /// σ of the σ-norm.
+    pub sigma: f64,
+}
+
+impl LeaderPotential {
+    /// Checks `k_l > 0` and `σ > 0`.
+    pub fn new(kind: LeaderPotentialKind, k_l: f64, sigma: f64) -> Result<Self, ModelError> {
+        positive("gains.k_l", k_l)?;
+        positive("potential.sigma", sigma)?;
+        Ok(Self { kind, k_l, sigma })
+    }
+
+    /// The force on the AA, `−∇_{x_i} φ_l`: `φ_l'(‖e‖_σ) σ_ε(e) = k_l ‖e‖_σ σ_ε(e)`
+    /// (sigma) or `k_l e` (quadratic).
+    #[inline(always)]
+    pub fn force<const D: usize>(&self, e: &Vector<D>) -> Vector<D> {
+        match self.kind {
+            LeaderPotentialKind::Sigma => sigma_grad(e, self.sigma) * (self.k_l * sigma_norm(e, self.sigma)),
+            LeaderPotentialKind::Quadratic => e * self.k_l,
+        }
+    }
+
+    /// `φ_l(e)`: `½ k_l ‖e‖_σ²` (sigma) or `½ k_l |e|²` (quadratic).
+    pub fn potential<const D: usize>(&self, e: &Vector<D>) -> f64 {
+        match self.kind {
+            LeaderPotentialKind::Sigma => 0.5 * self.k_l * sigma_norm(e, self.sigma).powi(2),
+            LeaderPotentialKind::Quadratic => 0.5 * self.k_l * e.norm_squared(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn paper() -> PairPotential {
+        PairPotential::new(10.0, 1.0, 0.2, 0.0, 1.0, 10.0, DEFAULT_CAP_EPSILON).unwrap()
+    }
+
+    #[test]
+    fn quadrature_rule_is_exact_for_polynomials_and_cosines() {
+        let (x, w) = gauss_legendre();
+        let int = |f: &dyn Fn(f64) -> f64| x.iter().zip(&w).map(|(x, w)| w * f(*x)).sum::<f64>();
+        assert_relative_eq!(int(&|_| 1.0), 2.0, max_relative = 1e-14);
+        assert_relative_eq!(int(&|x| x.powi(10)), 2.0 / 11.0, max_relative = 1e-13);
+        assert_relative_eq!(int(&|x| x.powi(62)), 2.0 / 63.0, max_relative = 1e-12);
+        assert_relative_eq!(int(&|x| (3.0 * x).cos()), 2.0 * 3f64.sin() / 3.0, max_relative = 1e-14);
+    }
+
+    #[test]
+    fn action_matches_hand_values() {
+        let p = paper();
+        let r1 = 2f64.sqrt() - 1.0;
+        let r2 = 101f64.sqrt() - 1.0;
+        assert_relative_eq!(p.r1, r1, max_relative = 1e-15);
+        assert_relative_eq!(p.r2, r2, max_relative = 1e-15);
+        // z = 1 (< h r2 = 1.81): ρ = 1, φ' = 10 (1/r1² − 1).
+        assert_relative_eq!(p.action(1.0), 10.0 * (1.0 / (r1 * r1) - 1.0), max_relative = 1e-14);
+        // Midpoint of the bump, z = 0.6 r2: ρ = ½.
+        let z = 0.6 * r2;
+        assert_relative_eq!(p.action(z), 5.0 * (1.0 / (r1 * r1) - 1.0 / (z * z)), max_relative = 1e-13);
+    }
+
+    #[test]
+    fn action_vanishes_at_desired_spacing_and_beyond_range() {
+        let p = paper();
+        assert!(p.action(p.r1).abs() < 1e-12, "{}", p.action(p.r1));
+        assert_eq!(p.action(p.r2), 0.0);
+        assert_eq!(p.action(p.r2 * 1.5), 0.0);
+        assert!(p.action(0.5 * p.r1) < 0.0);
+        assert!(p.action(2.0 * p.r1) > 0.0);
+        assert_eq!(p.action_repulsive(2.0 * p.r1), 0.0);
+        assert_eq!(p.action_repulsive(0.5 * p.r1), p.action(0.5 * p.r1));
+    }
+
+    #[test]
+    fn potential_is_the_antiderivative_everywhere() {
+        let p = PairPotential::new(3.0, 0.7, 0.3, 0.2, 1.5, 6.0, 0.02).unwrap();
+        let eps = 1e-6;
+        let mut z = p.z_cap() + 0.01;
+        while z < p.r2 * 1.1 {
+            let fd = (p.potential(z + eps) - p.potential(z - eps)) / (2.0 * eps);
+            assert!((fd - p.action(z)).abs() < 1e-6 * (1.0 + p.action(z).abs()), "z = {z}: fd {fd} vs {}", p.action(z));
+            z += 0.0137;
+        }
+        // The linear continuation below the cap has the cap's slope.
+        let zc = p.z_cap();
+        let fd = (p.potential(zc - 0.001) - p.potential(zc - 0.002)) / 0.001;
+        assert_relative_eq!(fd, p.action(zc), max_relative = 1e-9);
+    }
+
+    #[test]
+    fn potential_is_continuous_at_the_bump_start_and_range() {
+        let p = paper();
+        let hr2 = p.h * p.r2;
+        let below = p.potential(hr2 * (1.0 - 1e-13));
+        let above = p.potential(hr2 * (1.0 + 1e-13));
+        assert!((below - above).abs() < 1e-10, "{below} vs {above}");
+        assert!(p.potential(p.r2 * (1.0 - 1e-9)).abs() < 1e-12);
+        assert_eq!(p.potential(p.r2), 0.0);
+        // φ_a(r1) is the minimum and negative.
+        assert!(p.potential_min() < 0.0);
+        for &z in &[0.5 * p.r1, 0.9 * p.r1, 1.1 * p.r1, 2.0 * p.r1, 0.5 * p.r2] {
+            assert!(p.potential(z) > p.potential_min());
+        }
+        // Closed form, hand-checked: φ(z1) − φ(z2) = F(z1) − F(z2) for z1, z2 < h r2.
+        let f = |s: f64| 10.0 * (s / (p.r1 * p.r1) + 1.0 / s);
+        assert_relative_eq!(p.potential(0.3) - p.potential(1.2), f(0.3) - f(1.2), max_relative = 1e-12);
+        assert_eq!(p.potential_repulsive(p.r1), 0.0);
+        assert!(p.potential_repulsive(0.5 * p.r1) > 0.0);
+    }
+
+    #[test]
+    fn leader_forces_are_minus_gradients() {
+        let e = Vector::<3>::new(0.8, -0.4, 1.7);
+        for kind in [LeaderPotentialKind::Sigma, LeaderPotentialKind::Quadratic] {
+            let lp = LeaderPotential::new(kind, 10.0, 0.6).unwrap();
+            let f = lp.force(&e);
+            for k in 0..3 {
+                let mut ep = e;
+                let mut em = e;
+                ep[k] += 1e-6;
+                em[k] -= 1e-6;
+                // e = x_l + c − x_i, so −∂/∂x_i = +∂/∂e.
+                let fd = (lp.potential(&ep) - lp.potential(&em)) / 2e-6;
+                assert_relative_eq!(f[k], fd, max_relative = 1e-7);
+            }
+        }
+        let lp = LeaderPotential::new(LeaderPotentialKind::Sigma, 10.0, 1.0).unwrap();
+        // |e| = 1, σ = 1: ‖e‖_σ = √2 − 1, φ_l = 5 (√2 − 1)².
+        assert_relative_eq!(
+            lp.potential(&Vector::<2>::new(1.0, 0.0)),
+            5.0 * (2f64.sqrt() - 1.0).powi(2),
+            max_relative = 1e-14
+        );
+    }
+
+    #[test]
+    fn impossible_parameters_are_rejected() {
+        assert!(matches!(
+            PairPotential::new(10.0, 1.0, 1.2, 0.0, 1.0, 10.0, 0.01),
+            Err(ModelError::OutOfRange { name: "potential.h", .. })
+        ));
+        assert!(matches!(PairPotential::new(10.0, 1.0, 0.2, 1.0, 1.0, 10.0, 0.01), Err(ModelError::Order { .. })));
+        assert!(matches!(PairPotential::new(10.0, 1.0, 0.2, 0.0, 11.0, 10.0, 0.01), Err(ModelError::Order { .. })));
+        assert!(matches!(
+            PairPotential::new(f64::NAN, 1.0, 0.2, 0.0, 1.0, 10.0, 0.01),
+            Err(ModelError::NotFinite { name: "potential.k", .. })
+        ));
+        assert!(matches!(
+            PairPotential::new(10.0, -1.0, 0.2, 0.0, 1.0, 10.0, 0.01),
+            Err(ModelError::OutOfRange { name: "potential.sigma", .. })
+        ));
+    }
+}

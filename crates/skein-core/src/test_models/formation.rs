@@ -1,0 +1,140 @@
+//! # Reference formations
+//!
+//! Formation models with known behaviour, shared by tests and benches:
+//!
+//! - [`lone_aa`]: one AA and the leader, nothing else. With the quadratic
+//!   leader potential the error `e = x_l − x` obeys `ë + b ė + k_l e = 0`
+//!   (any constant `u_l` cancels), a damped oscillator with a closed form
+//!   ([`lone_aa_error`]).
+//! - [`random_formation`]: seeded random swarms of a few alliances, in
+//!   either topology mode, with initial pairs well apart; the energy J of
+//!   any of them never increases (MODEL.md §7).
+
+use crate::control::{BetweenAlliances, ControlLaw};
+use crate::initial::Uniform;
+use crate::leader::Leader;
+use crate::math::Vector;
+use crate::model::Model;
+use crate::obstacle::Obstacles;
+use crate::potential::{LeaderPotential, LeaderPotentialKind, PairPotential};
+use crate::structure::{Alliance, Structure};
+use crate::topology::{Proximity, Topology};
+
+/// The paper's gains: `k = 10, σ = 1, h = 0.2, d_safe = 0, d_a = 1, range = 10,
+/// a = b = k_l = 10` (MODEL.md §9), with the given leader potential.
+pub fn paper_law(leader: LeaderPotentialKind) -> ControlLaw {
+    ControlLaw {
+        pair: PairPotential::new(10.0, 1.0, 0.2, 0.0, 1.0, 10.0, 0.01).expect("paper parameters are valid"),
+        leader: LeaderPotential::new(leader, 10.0, 1.0).expect("paper parameters are valid"),
+        a: 10.0,
+        b: 10.0,
+        between_alliances: BetweenAlliances::Repulsive,
+    }
+}
+
+/// One AA at `x0` with velocity `v0`, and a leader at the origin moving with
+/// `v_l` and acceleration `u_l`; quadratic leader potential, paper gains.
+/// Returns the model and its initial state.
+pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l: Vector<D>) -> (Model<D>, Vec<f64>) {
+    let structure = Structure::new(1, vec![Alliance { aa: 0, members: vec![0], offset: Vector::<D>::zeros() }])
+        .expect("one agent in one alliance");
+    let model = Model {
+        law: paper_law(LeaderPotentialKind::Quadratic),
+        structure,
+        topology: Topology::fixed(1, &[]).expect("no edges"),
+        leader: Leader { x0: Vector::<D>::zeros(), v0: v_l, u: u_l },
+        obstacles: Obstacles::none(1.0),
+    };
+    let mut y0 = x0.as_slice().to_vec();
+    y0.extend_from_slice(v0.as_slice());
+    (model, y0)
+}
+
+/// The closed-form error `e(t) = x_l(t) − x(t)` of [`lone_aa`] (paper gains,
+/// `b = k_l = 10`): with roots `λ± = (−b ± sqrt(b² − 4 k_l))/2` of the
+/// overdamped characteristic polynomial, `e = c₊ e^{λ₊ t} + c₋ e^{λ₋ t}`.
+pub fn lone_aa_error<const D: usize>(t: f64, e0: Vector<D>, de0: Vector<D>) -> Vector<D> {
+    let (b, k_l) = (10.0f64, 10.0f64);
+    let disc = (b * b - 4.0 * k_l).sqrt();
+    let (lp, lm) = (0.5 * (-b + disc), 0.5 * (-b - disc));
+    // e(0) = c₊ + c₋, ė(0) = λ₊ c₊ + λ₋ c₋.
+    let cp = (de0 - e0 * lm) / (lp - lm);
+    let cm = e0 - cp;
+    cp * (lp * t).exp() + cm * (lm * t).exp()
+}
+
+/// A seeded random swarm: `n` agents in `alliances` alliances (members dealt
+/// round-robin, the first member the AA, anchors spread 3 apart), positions
+/// in a box of side `1.2·sqrt(n)` with every initial pair at least 0.4
+/// apart, velocities in `[−0.5, 0.5]^D`. Fixed mode: each alliance a random
+/// spanning tree plus a few random extra edges (some across alliances).
+/// Proximity mode: `r_s = 4, r_nb = 3, r_a = 1, τ_d = 0.05`, optionally only
+/// inside alliances. The paper's gains, range 5, the given leader potential.
+pub fn random_formation<const D: usize>(
+    seed: u64,
+    n: usize,
+    alliances: usize,
+    proximity: bool,
+    within_alliance: bool,
+    leader: LeaderPotentialKind,
+) -> (Model<D>, Vec<f64>) {
+    let mut rng = Uniform::new(seed);
+    let side = 1.2 * (n as f64).sqrt();
+    let lo = Vector::<D>::zeros();
+    let hi = Vector::<D>::repeat(side);
+    let mut x: Vec<Vector<D>> = Vec::with_capacity(n);
+    while x.len() < n {
+        let p = rng.in_box(&lo, &hi);
+        if x.iter().all(|q| (p - q).norm() >= 0.4) {
+            x.push(p);
+        }
+    }
+    let vmax = Vector::<D>::repeat(0.5);
+    let v: Vec<Vector<D>> = (0..n).map(|_| rng.in_box(&-vmax, &vmax)).collect();
+    let alliances = alliances.clamp(1, n);
+    let groups: Vec<Alliance<D>> = (0..alliances)
+        .map(|a| {
+            let members: Vec<usize> = (a..n).step_by(alliances).collect();
+            let mut offset = Vector::<D>::zeros();
+            offset[0] = 3.0 * a as f64;
+            Alliance { aa: members[0], members, offset }
+        })
+        .collect();
+    let topology = if proximity {
+        Topology::proximity(n, Proximity::new(4.0, 3.0, 1.0, 0.05, within_alliance).expect("valid radii"))
+    } else {
+        let mut edges = Vec::new();
+        for g in &groups {
+            for (k, &m) in g.members.iter().enumerate().skip(1) {
+                let parent = g.members[(rng.unit() * k as f64) as usize];
+                edges.push([parent, m]);
+            }
+        }
+        for _ in 0..n / 2 {
+            let i = (rng.unit() * n as f64) as usize;
+            let j = (rng.unit() * n as f64) as usize;
+            let key = [i.min(j), i.max(j)];
+            if i != j && !edges.iter().any(|e| [e[0].min(e[1]), e[0].max(e[1])] == key) {
+                edges.push(key);
+            }
+        }
+        Topology::fixed(n, &edges).expect("edges are valid by construction")
+    };
+    let mut law = paper_law(leader);
+    law.pair = PairPotential::new(10.0, 1.0, 0.2, 0.0, 1.0, 5.0, 0.01).expect("valid");
+    let model = Model {
+        law,
+        structure: Structure::new(n, groups).expect("round-robin alliances are valid"),
+        topology,
+        leader: Leader {
+            x0: Vector::<D>::repeat(0.5 * side),
+            v0: Vector::<D>::from_fn(|k, _| if k == 0 { 1.0 } else { 0.5 }),
+            u: Vector::<D>::from_fn(|k, _| if k == 1 { 0.1 } else { 0.0 }),
+        },
+        obstacles: Obstacles::none(1.0),
+    };
+    let mut y0 = Vec::with_capacity(2 * n * D);
+    x.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));
+    v.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));
+    (model, y0)
+}

@@ -1,0 +1,385 @@
+//! # Communication topology
+//!
+//! MODEL.md §2 (the paper's §3.1 and Definition 1, eq. 6). The communication
+//! neighbours `C_i(t)` of agent `i`, with weights `a_ij = a*` (symmetric, the
+//! paper's simulation; the energy guarantee needs `a_ij = a_ji`), come from one
+//! of two modes (a **\[choice\]**, both available):
+//!
+//! - **fixed**: an explicit undirected edge list, for all time;
+//! - **proximity**: with `0 < r_a < r_nb < r_s` (Euclidean), the neighbours
+//!   during `[t_k, t_{k+1})`, `t_k = t_0 + k τ_d`, are
+//!   `N_i(t_k) ∩ S_i(t)`, where `N_i(t_k) = { j : |x_i(t_k) − x_j(t_k)| < r_nb }`
+//!   is sampled at the dwell instant and `S_i(t) = { j : |x_i − x_j| < r_s }`;
+//!   optionally only inside the alliance.
+//!
+//! The graph is stored as undirected edges with an `active` flag each and a
+//! CSR adjacency over edge ids. In proximity mode an edge of `N_i(t_k)` is
+//! switched off (on) exactly when its pair crosses `r_s` outward (inward):
+//! the simulation driver locates those crossings and calls [`Topology::toggle`],
+//! so the right-hand side is smooth between switches.
+
+use crate::error::ModelError;
+use crate::math::vector_at;
+
+/// Parameters of the proximity mode (Euclidean lengths).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proximity {
+    /// Sensing range `r_s`: an edge stays active while `|x_i − x_j| < r_s`.
+    pub r_s: f64,
+    /// Neighbour radius `r_nb`: edges are sampled at dwell instants within it.
+    pub r_nb: f64,
+    /// Critical radius `r_a` (enters the Theorem 2 dwell bound only).
+    pub r_a: f64,
+    /// Dwell time `τ_d > 0` between re-samplings.
+    pub dwell: f64,
+    /// Sample neighbours only inside an agent's alliance.
+    pub within_alliance: bool,
+}
+
+impl Proximity {
+    /// Checks `0 < r_a < r_nb < r_s` and `dwell > 0`, all finite.
+    pub fn new(r_s: f64, r_nb: f64, r_a: f64, dwell: f64, within_alliance: bool) -> Result<Self, ModelError> {
+        for (name, value) in
+            [("topology.r_s", r_s), ("topology.r_nb", r_nb), ("topology.r_a", r_a), ("topology.dwell", dwell)]
+        {
+            if !value.is_finite() {
+                return Err(ModelError::NotFinite { name, value });
+            }
+        }
+        if !(0.0 < r_a && r_a < r_nb && r_nb < r_s) {
+            return Err(ModelError::Order {
+                expected: "0 < topology.r_a < topology.r_nb < topology.r_s",
+                found: format!("r_a = {r_a}, r_nb = {r_nb}, r_s = {r_s}"),
+            });
+        }
+        if dwell <= 0.0 {
+            return Err(ModelError::OutOfRange { name: "topology.dwell", value: dwell, expected: "> 0" });
+        }
+        Ok(Self { r_s, r_nb, r_a, dwell, within_alliance })
+    }
+}
+
+/// How communication neighbours are chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TopologyMode {
+    /// An explicit undirected edge list, for all time.
+    Fixed,
+    /// Proximity neighbours re-sampled at dwell instants.
+    Proximity(Proximity),
+}
+
+/// The communication graph: undirected edges with an active flag each.
+#[derive(Debug, Clone)]
+pub struct Topology {
+    /// The mode.
+    pub mode: TopologyMode,
+    n: usize,
+    edges: Vec<[u32; 2]>,
+    active: Vec<bool>,
+    offsets: Vec<u32>,
+    adjacency: Vec<(u32, u32)>,
+    switches: u64,
+    crossings: u64,
+    sampled: bool,
+}
+
+impl Topology {
+    /// A fixed graph on `n` agents from 0-based undirected edges. Rejects
+    /// self-loops, unknown agents and duplicates.
+    pub fn fixed(n: usize, edges: &[[usize; 2]]) -> Result<Self, ModelError> {
+        let mut seen = std::collections::HashSet::new();
+        let mut list = Vec::with_capacity(edges.len());
+        for (k, &[i, j]) in edges.iter().enumerate() {
+            for id in [i, j] {
+                if id >= n {
+                    return Err(ModelError::UnknownAgent { context: format!("topology.edges[{k}]"), id: id + 1, n });
+                }
+            }
+            if i == j {
+                return Err(ModelError::Structure(format!("topology.edges[{k}]: self-loop on agent {}", i + 1)));
+            }
+            let key = [i.min(j) as u32, i.max(j) as u32];
+            if !seen.insert(key) {
+                return Err(ModelError::Structure(format!(
+                    "topology.edges[{k}]: duplicate edge {}-{}",
+                    key[0] + 1,
+                    key[1] + 1
+                )));
+            }
+            list.push(key);
+        }
+        let mut t = Self {
+            mode: TopologyMode::Fixed,
+            n,
+            edges: list,
+            active: Vec::new(),
+            offsets: Vec::new(),
+            adjacency: Vec::new(),
+            switches: 0,
+            crossings: 0,
+            sampled: false,
+        };
+        t.rebuild_adjacency();
+        Ok(t)
+    }
+
+    /// An empty proximity graph on `n` agents; call [`Topology::resample`] at `t_0`.
+    pub fn proximity(n: usize, p: Proximity) -> Self {
+        let mut t = Self {
+            mode: TopologyMode::Proximity(p),
+            n,
+            edges: Vec::new(),
+            active: Vec::new(),
+            offsets: Vec::new(),
+            adjacency: Vec::new(),
+            switches: 0,
+            crossings: 0,
+            sampled: false,
+        };
+        t.rebuild_adjacency();
+        t
+    }
+
+    fn rebuild_adjacency(&mut self) {
+        self.active.clear();
+        self.active.resize(self.edges.len(), true);
+        let mut degree = vec![0u32; self.n + 1];
+        for &[i, j] in &self.edges {
+            degree[i as usize + 1] += 1;
+            degree[j as usize + 1] += 1;
+        }
+        for k in 0..self.n {
+            degree[k + 1] += degree[k];
+        }
+        self.offsets = degree;
+        let mut fill = self.offsets.clone();
+        self.adjacency.clear();
+        self.adjacency.resize(self.edges.len() * 2, (0, 0));
+        for (e, &[i, j]) in self.edges.iter().enumerate() {
+            for (a, b) in [(i, j), (j, i)] {
+                let slot = &mut fill[a as usize];
+                self.adjacency[*slot as usize] = (b, e as u32);
+                *slot += 1;
+            }
+        }
+        // A fixed neighbour order (ascending id) keeps every sum deterministic.
+        for i in 0..self.n {
+            self.adjacency[self.offsets[i] as usize..self.offsets[i + 1] as usize].sort_unstable();
+        }
+    }
+
+    /// Re-samples `N_i(t_k)` at a dwell instant from positions `x` (flat,
+    /// `n·D`); every sampled edge starts active (`r_nb < r_s`). `same_alliance`
+    /// tells whether two agents share an alliance. Counts a switch when the
+    /// active edge set changes (not at the first sampling). No-op in fixed mode.
+    pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool) {
+        let TopologyMode::Proximity(p) = self.mode else { return };
+        let before: Vec<[u32; 2]> = self.active_edges().collect();
+        self.edges.clear();
+        let r2 = p.r_nb * p.r_nb;
+        for i in 0..self.n {
+            let xi = vector_at::<D>(x, i);
+            for j in i + 1..self.n {
+                if p.within_alliance && !same_alliance(i, j) {
+                    continue;
+                }
+                if (vector_at::<D>(x, j) - xi).norm_squared() < r2 {
+                    self.edges.push([i as u32, j as u32]);
+                }
+            }
+        }
+        self.rebuild_adjacency();
+        if self.sampled && before != self.edges {
+            self.switches += 1;
+        }
+        self.sampled = true;
+    }
+
+    /// Switches edge `e` on or off (an `r_s` crossing) and counts the switch.
+    pub fn toggle(&mut self, e: usize) {
+        self.active[e] = !self.active[e];
+        self.switches += 1;
+        self.crossings += 1;
+    }
+
+    /// Number of `r_s` crossings so far (a subset of [`Topology::switches`]).
+    pub fn crossings(&self) -> u64 {
+        self.crossings
+    }
+
+    /// Number of agents.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the graph has no agents.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// All edges of the current interval, active or not.
+    pub fn edges(&self) -> &[[u32; 2]] {
+        &self.edges
+    }
+
+    /// Whether edge `e` is active.
+    #[inline(always)]
+    pub fn is_active(&self, e: usize) -> bool {
+        self.active[e]
+    }
+
+    /// The active edges.
+    pub fn active_edges(&self) -> impl Iterator<Item = [u32; 2]> + '_ {
+        self.edges.iter().zip(&self.active).filter(|(_, a)| **a).map(|(e, _)| *e)
+    }
+
+    /// The active communication neighbours `C_i` of agent `i`, ascending.
+    #[inline(always)]
+    pub fn neighbors(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        let range = self.offsets[i] as usize..self.offsets[i + 1] as usize;
+        self.adjacency[range].iter().filter(|(_, e)| self.active[*e as usize]).map(|(j, _)| *j as usize)
+    }
+
+    /// Number of graph switches so far (dwell re-samplings that changed the
+    /// edge set, plus `r_s` crossings).
+    pub fn switches(&self) -> u64 {
+        self.switches
+    }
+
+    /// The proximity switching function of edge `e`, oriented so that it is
+    /// negative while the flag agrees with the geometry:
+    /// `|x_i − x_j|² − r_s²` for an active edge, its negative for an inactive one.
+    #[inline]
+    pub fn switching_value<const D: usize>(&self, e: usize, x: &[f64]) -> f64 {
+        let TopologyMode::Proximity(p) = self.mode else { return -1.0 };
+        let [i, j] = self.edges[e];
+        let d2 = (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared();
+        let g = d2 - p.r_s * p.r_s;
+        if self.active[e] { g } else { -g }
+    }
+
+    /// The next dwell instant strictly after `t` (`t_k = k τ_d`), or infinity
+    /// in fixed mode.
+    pub fn next_dwell(&self, t: f64) -> f64 {
+        match self.mode {
+            TopologyMode::Fixed => f64::INFINITY,
+            TopologyMode::Proximity(p) => {
+                let mut k = (t / p.dwell).floor() + 1.0;
+                // Guard against t = k τ_d lying a rounding error below a grid point.
+                while k * p.dwell <= t {
+                    k += 1.0;
+                }
+                k * p.dwell
+            }
+        }
+    }
+
+    /// The dense Laplacian-plus-leader matrix `La = L + B` (row-major `n×n`)
+    /// of the active graph with weights `a`, and `b` on the AAs.
+    pub fn la_matrix(&self, a: f64, b: f64, is_aa: impl Fn(usize) -> bool) -> Vec<f64> {
+        let n = self.n;
+        let mut m = vec![0.0; n * n];
+        for [i, j] in self.active_edges() {
+            let (i, j) = (i as usize, j as usize);
+            m[i * n + j] -= a;
+            m[j * n + i] -= a;
+            m[i * n + i] += a;
+            m[j * n + j] += a;
+        }
+        for i in 0..n {
+            if is_aa(i) {
+                m[i * n + i] += b;
+            }
+        }
+        m
+    }
+
+    /// Agents with no path of active edges to any AA (the connectivity
+    /// assumption of the paper's §4.2 fails for them), ascending.
+    pub fn cut_off_from(&self, is_aa: impl Fn(usize) -> bool) -> Vec<usize> {
+        let mut reached = vec![false; self.n];
+        let mut stack: Vec<usize> = (0..self.n).filter(|&i| is_aa(i)).collect();
+        for &i in &stack {
+            reached[i] = true;
+        }
+        while let Some(i) = stack.pop() {
+            for j in self.neighbors(i) {
+                if !reached[j] {
+                    reached[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        (0..self.n).filter(|&i| !reached[i]).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_graph_neighbours_and_laplacian() {
+        // Paper §5: edges 1-2, 1-3, 1-4, 2-4, 3-4 (0-based here).
+        let t = Topology::fixed(4, &[[0, 1], [0, 2], [0, 3], [1, 3], [2, 3]]).unwrap();
+        assert_eq!(t.neighbors(0).collect::<Vec<_>>(), vec![1, 2, 3]);
+        assert_eq!(t.neighbors(1).collect::<Vec<_>>(), vec![0, 3]);
+        assert_eq!(t.neighbors(3).collect::<Vec<_>>(), vec![0, 1, 2]);
+        let la = t.la_matrix(1.0, 1.0, |i| i == 0);
+        #[rustfmt::skip]
+        let expected = vec![
+             4.0, -1.0, -1.0, -1.0,
+            -1.0,  2.0,  0.0, -1.0,
+            -1.0,  0.0,  2.0, -1.0,
+            -1.0, -1.0, -1.0,  3.0,
+        ];
+        assert_eq!(la, expected);
+        assert!(t.cut_off_from(|i| i == 0).is_empty());
+    }
+
+    #[test]
+    fn bad_edges_are_rejected() {
+        assert!(Topology::fixed(3, &[[0, 0]]).unwrap_err().to_string().contains("self-loop"));
+        assert!(Topology::fixed(3, &[[0, 1], [1, 0]]).unwrap_err().to_string().contains("duplicate"));
+        assert!(matches!(Topology::fixed(3, &[[0, 5]]), Err(ModelError::UnknownAgent { id: 6, .. })));
+    }
+
+    #[test]
+    fn proximity_resampling_and_switching() {
+        let p = Proximity::new(3.0, 2.0, 0.5, 0.1, false).unwrap();
+        let mut t = Topology::proximity(3, p);
+        // Agents on a line at 0, 1.5, 4: only the first pair is within r_nb = 2.
+        let x = [0.0, 0.0, 1.5, 0.0, 4.0, 0.0];
+        t.resample::<2>(&x, |_, _| true);
+        assert_eq!(t.edges(), &[[0, 1]]);
+        assert_eq!(t.switches(), 0);
+        t.resample::<2>(&[0.0, 0.0, 1.5, 0.0, 3.0, 0.0], |_, _| true);
+        assert_eq!(t.edges(), &[[0, 1], [1, 2]]);
+        assert_eq!(t.switches(), 1);
+        t.resample::<2>(&x, |_, _| true);
+        assert!(t.switching_value::<2>(0, &x) < 0.0);
+        // Pair moves to 3.5 apart: beyond r_s = 3, the oriented value turns positive.
+        let x2 = [0.0, 0.0, 3.5, 0.0, 4.0, 0.0];
+        assert!(t.switching_value::<2>(0, &x2) > 0.0);
+        t.toggle(0);
+        assert!(t.switching_value::<2>(0, &x2) < 0.0);
+        assert_eq!(t.neighbors(0).count(), 0);
+        assert_eq!(t.cut_off_from(|i| i == 0), vec![1, 2]);
+        // within_alliance drops cross-alliance pairs.
+        let p = Proximity::new(3.0, 2.0, 0.5, 0.1, true).unwrap();
+        let mut t = Topology::proximity(3, p);
+        t.resample::<2>(&x, |i, j| (i == 0) == (j == 0));
+        assert!(t.edges().is_empty());
+    }
+
+    #[test]
+    fn dwell_instants() {
+        let p = Proximity::new(3.0, 2.0, 0.5, 0.1, false).unwrap();
+        let t = Topology::proximity(1, p);
+        assert_eq!(t.next_dwell(0.0), 0.1);
+        assert_eq!(t.next_dwell(0.1), 2.0 * 0.1);
+        assert_eq!(t.next_dwell(0.25), 3.0 * 0.1);
+        assert!(Proximity::new(3.0, 4.0, 0.5, 0.1, false).is_err());
+        assert!(Proximity::new(3.0, 2.0, 0.5, 0.0, false).is_err());
+    }
+}
