@@ -13,6 +13,10 @@ use skein_cli::scenario::Scenario;
 #[derive(Parser)]
 #[command(name = "skein", version, about)]
 struct Cli {
+    /// Worker threads for the right-hand side (default: all cores). Results
+    /// are bit-identical for any number.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -35,6 +39,21 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+    },
+    /// Scale benchmark: N = 10² … max-n agents on 1 and 2 threads.
+    Bench {
+        /// Largest swarm (powers of ten from 100 up to it).
+        #[arg(long, default_value_t = 100_000)]
+        max_n: usize,
+        /// Agent-steps per row (steps = this / N, between 20 and 2000).
+        #[arg(long, default_value_t = 20_000_000)]
+        agent_steps: u64,
+        /// Largest N whose all-pairs right-hand side is timed for the speed-up.
+        #[arg(long, default_value_t = 20_000)]
+        all_pairs_max: usize,
+        /// Where to write the table as JSON.
+        #[arg(long, default_value = "out/bench.json")]
+        json: PathBuf,
     },
     /// List the built-in presets.
     Presets,
@@ -63,6 +82,14 @@ fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<Scenario> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(threads) = cli.threads {
+        if threads == 0 {
+            eprintln!("error: --threads: expected at least 1, found 0");
+            return ExitCode::from(2);
+        }
+        // Only fails if a pool exists already, which nothing here creates first.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    }
     let result =
         match cli.command.unwrap_or(Command::Run { scenario: None, preset: None, out: None, force: false, seed: None })
         {
@@ -75,6 +102,23 @@ fn main() -> ExitCode {
                 let summary = run(&s, &RunOptions { out: out.clone(), force })?;
                 println!("{}", describe(&summary, &out));
                 Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            })(),
+            Command::Bench { max_n, agent_steps, all_pairs_max, json } => (|| {
+                let mut sizes = Vec::new();
+                let mut n = 100;
+                while n <= max_n {
+                    sizes.push(n);
+                    n *= 10;
+                }
+                let rows = skein_cli::bench::table(&sizes, agent_steps, all_pairs_max)?;
+                print!("{}", skein_cli::bench::format_table(&rows));
+                if let Some(dir) = json.parent() {
+                    std::fs::create_dir_all(dir)?;
+                }
+                std::fs::write(&json, serde_json::to_string_pretty(&rows)? + "\n")
+                    .with_context(|| format!("writing {}", json.display()))?;
+                eprintln!("table written to {}", json.display());
+                Ok(ExitCode::SUCCESS)
             })(),
             Command::Presets => {
                 for p in PRESETS {

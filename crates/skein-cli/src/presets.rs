@@ -25,6 +25,21 @@ pub const PRESETS: &[Preset] = &[
         description: "two alliances of six, proximity topology with dwell-time switching, 30 s",
         toml: include_str!("../presets/proximity-2x6.toml"),
     },
+    Preset {
+        name: "swarm-10k",
+        description: "10,000 agents in 100 alliances, proximity topology, semi-implicit Euler, 10 s",
+        toml: include_str!("../presets/swarm-10k.toml"),
+    },
+    Preset {
+        name: "swarm-100k",
+        description: "100,000 agents in 1,000 alliances, proximity topology, semi-implicit Euler, 10 s",
+        toml: include_str!("../presets/swarm-100k.toml"),
+    },
+    Preset {
+        name: "swarm-1m",
+        description: "1,000,000 agents (demonstration), 1 s, summary and metrics only",
+        toml: include_str!("../presets/swarm-1m.toml"),
+    },
 ];
 
 /// The preset called `name`.

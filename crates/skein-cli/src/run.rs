@@ -117,7 +117,9 @@ const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
 
 /// Streams trajectory and metrics rows, folds the run metrics.
 struct Writer {
-    trajectory: BufWriter<File>,
+    trajectory: Option<BufWriter<File>>,
+    /// Agents written to the trajectory (the first ones).
+    agents: usize,
     metrics: BufWriter<File>,
     run: RunMetrics,
     obstacles: bool,
@@ -128,25 +130,26 @@ impl Writer {
     fn write_sample<const D: usize>(&mut self, s: &Sample<'_, D>) -> std::io::Result<()> {
         let m = s.model;
         let n = m.n();
-        let l = m.leader.state(s.t);
-        let w = &mut self.trajectory;
-        write!(w, "{},0,leader", s.t)?;
-        for k in 0..D {
-            write!(w, ",{}", l.x[k])?;
-        }
-        for k in 0..D {
-            write!(w, ",{}", l.v[k])?;
-        }
-        writeln!(w)?;
-        for i in 0..n {
-            write!(w, "{},{},{}", s.t, i + 1, m.structure.role(i).as_str())?;
+        if let Some(w) = &mut self.trajectory {
+            let l = m.leader.state(s.t);
+            write!(w, "{},0,leader", s.t)?;
             for k in 0..D {
-                write!(w, ",{}", s.y[i * D + k])?;
+                write!(w, ",{}", l.x[k])?;
             }
             for k in 0..D {
-                write!(w, ",{}", s.y[(n + i) * D + k])?;
+                write!(w, ",{}", l.v[k])?;
             }
             writeln!(w)?;
+            for i in 0..self.agents {
+                write!(w, "{},{},{}", s.t, i + 1, m.structure.role(i).as_str())?;
+                for k in 0..D {
+                    write!(w, ",{}", s.y[i * D + k])?;
+                }
+                for k in 0..D {
+                    write!(w, ",{}", s.y[(n + i) * D + k])?;
+                }
+                writeln!(w)?;
+            }
         }
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
@@ -213,14 +216,18 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
         let path = dir.join(name);
         Ok(BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?))
     };
+    let out = &scenario.output;
     let mut writer = Writer {
-        trajectory: create("trajectory.csv")?,
+        trajectory: if out.trajectory { Some(create("trajectory.csv")?) } else { None },
+        agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
         metrics: create("metrics.csv")?,
         run: RunMetrics::default(),
         obstacles: !model.obstacles.list.is_empty(),
         error: None,
     };
-    writeln!(writer.trajectory, "{}", trajectory_header(D))?;
+    if let Some(w) = &mut writer.trajectory {
+        writeln!(w, "{}", trajectory_header(D))?;
+    }
     write!(writer.metrics, "t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance")?;
     if writer.obstacles {
         write!(writer.metrics, ",min_obstacle_clearance")?;
@@ -234,7 +241,9 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     if let Some(e) = writer.error.take() {
         return Err(e).context("writing the trajectory");
     }
-    writer.trajectory.flush()?;
+    if let Some(w) = &mut writer.trajectory {
+        w.flush()?;
+    }
     writer.metrics.flush()?;
 
     let run = writer.run;

@@ -13,9 +13,10 @@
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use skein_core::control::{BetweenAlliances, ControlLaw};
-use skein_core::initial::Uniform;
+use skein_core::initial::{Uniform, spaced_points};
 use skein_core::integrate::{Dopri5, Dopri5Options, Integrator, Rk4, SemiImplicitEuler};
 use skein_core::leader::Leader;
+use skein_core::model::{NeighborSearch, SearchMode};
 use skein_core::obstacle::{Obstacle, ObstacleModel, Obstacles};
 use skein_core::potential::{DEFAULT_CAP_EPSILON, DEFAULT_H, LeaderPotential, LeaderPotentialKind, PairPotential};
 use skein_core::simulate::RunSettings;
@@ -49,7 +50,8 @@ pub struct Scenario {
     pub leader: LeaderSection,
     /// The communication graph.
     pub topology: TopologySection,
-    /// Alliances, each with one AA.
+    /// Alliances, each with one AA (or `[swarm] alliance_size`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub alliances: Vec<AllianceSection>,
     /// Explicit agents (or `[swarm]`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -60,6 +62,39 @@ pub struct Scenario {
     /// Obstacles.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<ObstacleSection>,
+    /// What is written.
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// `[output]`: what `skein run` writes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Write `trajectory.csv` (default true); metrics and summary are always written.
+    pub trajectory: bool,
+    /// Only the leader and agents `1..=trajectory_agents` in `trajectory.csv` (default: all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory_agents: Option<usize>,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self { trajectory: true, trajectory_agents: None }
+    }
+}
+
+/// Scenario spelling of [`SearchMode`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum NeighborSearchKey {
+    /// Cell grid from 64 agents on, all pairs below.
+    #[default]
+    Auto,
+    /// Always the cell grid.
+    Grid,
+    /// Always all pairs.
+    AllPairs,
 }
 
 /// Integrator choice.
@@ -95,6 +130,9 @@ pub struct Sim {
     /// Step of the fixed-step integrators (default 0.01 s).
     #[serde(default = "default_dt")]
     pub dt: f64,
+    /// How sensed agents are found: `auto` (default), `grid`, `all-pairs`.
+    #[serde(default)]
+    pub neighbor_search: NeighborSearchKey,
 }
 
 fn default_rtol() -> f64 {
@@ -291,6 +329,15 @@ pub struct SwarmSection {
     /// Box of initial velocities (default: all zero).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity_box: Option<[Vec<f64>; 2]>,
+    /// Smallest initial distance between agents (dart throwing; default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_spacing: Option<f64>,
+    /// Form alliances automatically: the position box is cut into tiles of
+    /// about this many agents; each tile's agents are an alliance, its AA the
+    /// member nearest the tile's centre (lowest id on a tie), its anchor
+    /// offset the tile's centre relative to the leader's initial position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alliance_size: Option<usize>,
 }
 
 /// `[[obstacles]]`.
@@ -306,6 +353,50 @@ pub struct ObstacleSection {
     pub detect: f64,
     /// Critical radius (inner ring).
     pub critical: f64,
+}
+
+/// Alliances from tiles of the box `[lo, hi]` holding about `size` agents
+/// each (see [`SwarmSection::alliance_size`]); empty tiles are skipped.
+fn tile_alliances<const D: usize>(
+    x: &[Vector<D>],
+    lo: &Vector<D>,
+    hi: &Vector<D>,
+    size: usize,
+    leader: &Vector<D>,
+) -> Vec<Alliance<D>> {
+    let per_axis = ((x.len() as f64 / size as f64).powf(1.0 / D as f64).round() as usize).max(1);
+    let width = (hi - lo) / per_axis as f64;
+    let tile_of = |p: &Vector<D>| -> usize {
+        let mut t = 0;
+        for k in (0..D).rev() {
+            let c = if width[k] > 0.0 { ((p[k] - lo[k]) / width[k]).floor() as usize } else { 0 };
+            t = t * per_axis + c.min(per_axis - 1);
+        }
+        t
+    };
+    let tiles = per_axis.pow(D as u32);
+    let mut members = vec![Vec::new(); tiles];
+    for (i, p) in x.iter().enumerate() {
+        members[tile_of(p)].push(i);
+    }
+    members
+        .into_iter()
+        .enumerate()
+        .filter(|(_, m)| !m.is_empty())
+        .map(|(t, members)| {
+            let mut rest = t;
+            let centre = Vector::<D>::from_fn(|k, _| {
+                let c = rest % per_axis;
+                rest /= per_axis;
+                lo[k] + (c as f64 + 0.5) * width[k]
+            });
+            let aa = *members
+                .iter()
+                .min_by(|&&a, &&b| (x[a] - centre).norm_squared().total_cmp(&(x[b] - centre).norm_squared()))
+                .expect("non-empty");
+            Alliance { aa, members, offset: centre - leader }
+        })
+        .collect()
 }
 
 /// A scenario turned into what the core runs.
@@ -435,7 +526,19 @@ impl Scenario {
             bail!("agents: expected at least one agent");
         }
 
+        let tiled = self.swarm.as_ref().and_then(|s| s.alliance_size);
         let mut alliances = Vec::with_capacity(self.alliances.len());
+        if let Some(size) = tiled {
+            if !self.alliances.is_empty() {
+                bail!("alliances: expected either [[alliances]] or swarm.alliance_size, found both");
+            }
+            if size == 0 {
+                bail!("swarm.alliance_size: expected at least 1, found 0");
+            }
+            let swarm = self.swarm.as_ref().expect("alliance_size is a swarm key");
+            let (lo, hi) = boxed::<D>(&swarm.position_box, "swarm.position_box")?;
+            alliances = tile_alliances(&positions, &lo, &hi, size, &x_l);
+        }
         for (a, al) in self.alliances.iter().enumerate() {
             let key = format!("alliances[{a}]");
             let members = al
@@ -518,7 +621,12 @@ impl Scenario {
             IntegratorKind::Rk4 => Box::new(Rk4::new(len, positive(sim.dt, "sim.dt")?)),
             IntegratorKind::SemiImplicitEuler => Box::new(SemiImplicitEuler::new(len, positive(sim.dt, "sim.dt")?)),
         };
-        let model = Model { law, structure, topology, leader, obstacles };
+        let neighbors = NeighborSearch::new(match sim.neighbor_search {
+            NeighborSearchKey::Auto => SearchMode::Auto,
+            NeighborSearchKey::Grid => SearchMode::Grid,
+            NeighborSearchKey::AllPairs => SearchMode::AllPairs,
+        });
+        let model = Model { law, structure, topology, leader, obstacles, neighbors };
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
     }
 
@@ -530,7 +638,18 @@ impl Scenario {
             (None, true) => bail!("agents: expected [[agents]] tables or a [swarm] table, found neither"),
             (Some(s), true) => {
                 let (lo, hi) = boxed::<D>(&s.position_box, "swarm.position_box")?;
-                let x = (0..s.count).map(|_| rng.in_box(&lo, &hi)).collect();
+                let x = match s.min_spacing {
+                    None => (0..s.count).map(|_| rng.in_box(&lo, &hi)).collect(),
+                    Some(d) => {
+                        positive(d, "swarm.min_spacing")?;
+                        spaced_points(rng, s.count, &lo, &hi, d).with_context(|| {
+                            format!(
+                                "swarm.min_spacing: cannot place {} agents {d} apart in swarm.position_box",
+                                s.count
+                            )
+                        })?
+                    }
+                };
                 let v = match &s.velocity_box {
                     Some(b) => {
                         let (lo, hi) = boxed::<D>(b, "swarm.velocity_box")?;

@@ -25,7 +25,9 @@
 use crate::math::Vector;
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential};
-use crate::sigma::{sigma_grad, sigma_norm_of_squared};
+
+/// Sensed agents per chunk of the pair term.
+const PAIR_CHUNK: usize = 32;
 
 /// Which part of φ_a acts between agents of different alliances (a **\[choice\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -91,13 +93,47 @@ impl ControlLaw {
         if z2 >= p.range * p.range {
             return Vector::<D>::zeros();
         }
-        let d = sigma_norm_of_squared(z2, p.sigma);
+        // One square root serves both the σ-norm and σ_ε(z) = z / s.
+        let s = (1.0 + p.sigma * z2).sqrt();
+        let d = z2 / (s + 1.0);
         let phi = if same_alliance || self.between_alliances == BetweenAlliances::Full {
             p.action(d)
         } else {
             p.action_repulsive(d)
         };
-        sigma_grad(&z, p.sigma) * phi
+        z * (phi / s)
+    }
+
+    /// `Σ_k φ_a'(d_k) n_k` over the first `len` relative positions
+    /// `z_k = x_j − x_i`, the same value as summing [`ControlLaw::pair_force`]
+    /// in order, written branch-free.
+    #[inline(always)]
+    fn pair_forces<const D: usize>(
+        &self,
+        z: &[[f64; D]; PAIR_CHUNK],
+        same: &[bool; PAIR_CHUNK],
+        len: usize,
+    ) -> Vector<D> {
+        let p = &self.pair;
+        let full = self.between_alliances == BetweenAlliances::Full;
+        let mut w = [0.0; PAIR_CHUNK];
+        for k in 0..len {
+            let z2: f64 = z[k].iter().map(|c| c * c).sum();
+            let s = (1.0 + p.sigma * z2).sqrt();
+            // One division gives both 1/s and 1/(s + 1).
+            let inv = 1.0 / (s * (s + 1.0));
+            let d = z2 * (s * inv);
+            let phi = p.action_branchless(d);
+            let phi = if same[k] || full { phi } else { phi.min(0.0) };
+            w[k] = phi * ((s + 1.0) * inv);
+        }
+        let mut f = Vector::<D>::zeros();
+        for k in 0..len {
+            for c in 0..D {
+                f[c] += z[k][c] * w[k];
+            }
+        }
+        f
     }
 
     /// The control input `u_i` of eq. 13 for one agent.
@@ -117,8 +153,27 @@ impl ControlLaw {
         obstacles: &Obstacles<D>,
     ) -> Vector<D> {
         let mut u = *u_l;
+        // Sensed agents go through the pair term in chunks: a straight-line
+        // loop over a chunk lets the processor overlap the pairs' square
+        // roots, divisions and bump polynomials; the sum stays in order.
+        let mut z = [[0.0; D]; PAIR_CHUNK];
+        let mut same = [false; PAIR_CHUNK];
+        let mut len = 0;
+        let range2 = self.pair.range * self.pair.range;
         for s in sensed {
-            u += self.pair_force(&own.x, &s.x, s.same_alliance);
+            let zk = s.x - own.x;
+            // Only pairs within range stay in the chunk (beyond, φ_a' = 0);
+            // written without a branch, as most candidates are out of range.
+            z[len] = zk.into();
+            same[len] = s.same_alliance;
+            len += (zk.norm_squared() < range2) as usize;
+            if len == PAIR_CHUNK {
+                u += self.pair_forces(&z, &same, len);
+                len = 0;
+            }
+        }
+        if len > 0 {
+            u += self.pair_forces(&z, &same, len);
         }
         for v_j in neighbor_velocities {
             u -= (own.v - v_j) * self.a;

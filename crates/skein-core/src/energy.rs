@@ -56,13 +56,7 @@ impl<const D: usize> Model<D> {
         let l = self.leader.state(t);
         let s = &self.structure;
         let mut v_a = 0.0;
-        for i in 0..n {
-            let xi = vector_at::<D>(x, i);
-            for j in i + 1..n {
-                let z2 = (vector_at::<D>(x, j) - xi).norm_squared();
-                v_a += self.pair_energy(z2, s.alliance_of(i) == s.alliance_of(j));
-            }
-        }
+        self.for_each_pair_in_range(x, |i, j, z2| v_a += self.pair_energy(z2, s.alliance_of(i) == s.alliance_of(j)));
         let mut v_l = 0.0;
         let mut h = 0.0;
         for i in 0..n {

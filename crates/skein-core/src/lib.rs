@@ -22,6 +22,7 @@ pub mod leader;
 pub mod math;
 pub mod metrics;
 pub mod model;
+pub mod neighbors;
 pub mod obstacle;
 pub mod potential;
 pub mod sigma;

@@ -41,13 +41,21 @@ impl<const D: usize> Model<D> {
         let mut max_velocity_error: f64 = 0.0;
         let mut min_d2 = f64::INFINITY;
         let mut min_obstacle_clearance = f64::INFINITY;
+        let x = &y[..n * D];
         for i in 0..n {
             let xi = vector_at::<D>(y, i);
             max_velocity_error = max_velocity_error.max((self.velocity(y, i) - l.v).norm());
-            for j in i + 1..n {
-                min_d2 = min_d2.min((vector_at::<D>(y, j) - xi).norm_squared());
-            }
             min_obstacle_clearance = min_obstacle_clearance.min(self.obstacles.clearance(&xi));
+        }
+        self.for_each_pair_in_range(x, |_, _, d2| min_d2 = min_d2.min(d2));
+        if min_d2.is_infinite() {
+            // No pair within range: the closest pair is farther; find it by all pairs.
+            for i in 0..n {
+                let xi = vector_at::<D>(y, i);
+                for j in i + 1..n {
+                    min_d2 = min_d2.min((vector_at::<D>(y, j) - xi).norm_squared());
+                }
+            }
         }
         let aa_position_error = self
             .structure

@@ -8,14 +8,23 @@
 //! ([`crate::math`]).
 //!
 //! [`Model`] is an [`OdeSystem`]: its right-hand side calls
-//! [`ControlLaw::control`] for every agent in a fixed order, and only reads
-//! the graph, so it is smooth between the graph switches that the driver
+//! [`ControlLaw::control`] for every agent, and only reads the graph, so it
+//! is smooth between the graph switches that the driver
 //! ([`crate::simulate`]) stops on.
+//!
+//! The agents an agent senses come from a cell grid ([`crate::neighbors`])
+//! rebuilt at every evaluation, or from the all-pairs loop for small swarms
+//! ([`NeighborSearch`]). Each agent's sum runs over its candidates in a
+//! fixed order, so agents can be computed in parallel (feature `parallel`,
+//! rayon) with results bit-identical for any number of threads.
+
+use std::sync::Mutex;
 
 use crate::control::{AgentState, ControlLaw, LeaderMessage, Sensed};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
-use crate::math::{Vector, set_vector_at, vector_at};
+use crate::math::{Vector, vector_at};
+use crate::neighbors::CellGrid;
 use crate::obstacle::Obstacles;
 use crate::structure::Structure;
 use crate::topology::Topology;
@@ -33,6 +42,81 @@ pub struct Model<const D: usize> {
     pub leader: Leader<D>,
     /// Obstacles.
     pub obstacles: Obstacles<D>,
+    /// How sensed agents are found.
+    pub neighbors: NeighborSearch<D>,
+}
+
+/// How the agents within the interaction range are found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SearchMode {
+    /// The cell grid from [`GRID_MIN_AGENTS`] agents on, all pairs below (default).
+    #[default]
+    Auto,
+    /// Always the cell grid.
+    Grid,
+    /// Always the all-pairs loop (the reference).
+    AllPairs,
+}
+
+/// Swarms at least this large use the cell grid in [`SearchMode::Auto`].
+pub const GRID_MIN_AGENTS: usize = 64;
+
+/// Swarms at least this large compute their agents in parallel.
+pub const PARALLEL_MIN_AGENTS: usize = 512;
+
+/// The neighbour-search mode and its scratch grid (rebuilt per evaluation;
+/// behind a mutex so that the right-hand side can take `&self`).
+#[derive(Debug, Default)]
+pub struct NeighborSearch<const D: usize> {
+    /// Which search.
+    pub mode: SearchMode,
+    grid: Mutex<CellGrid<D>>,
+}
+
+impl<const D: usize> Clone for NeighborSearch<D> {
+    fn clone(&self) -> Self {
+        Self { mode: self.mode, grid: Mutex::new(CellGrid::new()) }
+    }
+}
+
+impl<const D: usize> NeighborSearch<D> {
+    /// A search in the given mode.
+    pub fn new(mode: SearchMode) -> Self {
+        Self { mode, grid: Mutex::new(CellGrid::new()) }
+    }
+
+    /// Whether `n` agents use the grid.
+    pub fn uses_grid(&self, n: usize) -> bool {
+        match self.mode {
+            SearchMode::Auto => n >= GRID_MIN_AGENTS,
+            SearchMode::Grid => true,
+            SearchMode::AllPairs => false,
+        }
+    }
+
+    /// Runs `f` with the grid rebuilt on positions `x` for `cutoff` (with
+    /// `tag(i)` kept per point), or with `None` for the all-pairs loop.
+    pub fn with_grid<R>(
+        &self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        tag: impl Fn(usize) -> u32,
+        f: impl FnOnce(Option<&CellGrid<D>>) -> R,
+    ) -> R {
+        if self.uses_grid(n) {
+            let mut g = self.grid.lock().unwrap_or_else(|e| e.into_inner());
+            g.rebuild_tagged(x, n, cutoff, tag);
+            f(Some(&g))
+        } else {
+            f(None)
+        }
+    }
+
+    /// Bytes held by the scratch grid.
+    pub fn bytes(&self) -> usize {
+        self.grid.lock().map(|g| g.bytes()).unwrap_or(0)
+    }
 }
 
 impl<const D: usize> Model<D> {
@@ -52,17 +136,82 @@ impl<const D: usize> Model<D> {
         let n = self.n();
         let (x, v) = y.split_at(n * D);
         let l = self.leader.state(t);
-        for i in 0..n {
-            let own = AgentState { x: vector_at::<D>(x, i), v: vector_at::<D>(v, i) };
-            let a_i = self.structure.alliance_of(i);
-            let sensed = (0..n)
-                .filter(move |&j| j != i)
-                .map(|j| Sensed { x: vector_at::<D>(x, j), same_alliance: self.structure.alliance_of(j) == a_i });
-            let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
-            let msg = self.leader_message(i, &l);
-            let u_i = self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles);
-            set_vector_at(u, i, &u_i);
-        }
+        let range = self.law.pair.range;
+        let tag = |i: usize| self.structure.alliance_of(i) as u32;
+        self.neighbors.with_grid(x, n, range, tag, |grid| {
+            let agent = |i: usize, u_i: &mut [f64]| {
+                let own = AgentState { x: vector_at::<D>(x, i), v: vector_at::<D>(v, i) };
+                let a_i = self.structure.alliance_of(i);
+                let sensed =
+                    |j: usize| Sensed { x: vector_at::<D>(x, j), same_alliance: self.structure.alliance_of(j) == a_i };
+                let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
+                let msg = self.leader_message(i, &l);
+                let u = match grid {
+                    Some(g) => {
+                        let a_tag = a_i as u32;
+                        let sensed = g.sorted_candidates(&x[i * D..(i + 1) * D]).filter_map(|k| {
+                            let (j, x_j, tag) = g.sorted(k);
+                            (j != i).then_some(Sensed { x: x_j, same_alliance: tag == a_tag })
+                        });
+                        self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+                    }
+                    None => self.law.control(
+                        &own,
+                        (0..n).filter(|&j| j != i).map(sensed),
+                        neighbors,
+                        msg.as_ref(),
+                        &l.u,
+                        &self.obstacles,
+                    ),
+                };
+                u_i.copy_from_slice(u.as_slice());
+            };
+            for_each_agent::<D>(u, agent);
+        });
+    }
+
+    /// Calls `f(i, d2)` for every pair `i < j` within the interaction range
+    /// (`d2 = |x_i − x_j|²`), by the grid or all pairs; `j` order is fixed.
+    pub fn for_each_pair_in_range(&self, x: &[f64], mut f: impl FnMut(usize, usize, f64)) {
+        let n = self.n();
+        let range = self.law.pair.range;
+        self.neighbors.with_grid(
+            x,
+            n,
+            range,
+            |_| 0,
+            |grid| match grid {
+                Some(g) => {
+                    for i in 0..n {
+                        g.for_each_within(x, i, range, |j, d2| {
+                            if j > i {
+                                f(i, j, d2)
+                            }
+                        });
+                    }
+                }
+                None => {
+                    let r2 = range * range;
+                    for i in 0..n {
+                        let xi = vector_at::<D>(x, i);
+                        for j in i + 1..n {
+                            let d2 = (vector_at::<D>(x, j) - xi).norm_squared();
+                            if d2 < r2 {
+                                f(i, j, d2);
+                            }
+                        }
+                    }
+                }
+            },
+        );
+    }
+
+    /// The number of ordered pairs `(i, j)` within the interaction range at
+    /// positions `x`: the pair interactions of one right-hand side.
+    pub fn pairs_in_range(&self, x: &[f64]) -> u64 {
+        let mut count = 0u64;
+        self.for_each_pair_in_range(x, |_, _, _| count += 2);
+        count
     }
 
     /// Positions of agent `i` from a state `y`.
@@ -87,6 +236,18 @@ impl<const D: usize> Model<D> {
     pub fn la_matrix(&self) -> Vec<f64> {
         self.topology.la_matrix(self.law.a, self.law.b, |i| self.structure.is_aa(i))
     }
+}
+
+/// Calls `f(i, u_i)` for every agent's `D` numbers of `u`, in parallel for
+/// large swarms when the `parallel` feature is on.
+fn for_each_agent<const D: usize>(u: &mut [f64], f: impl Fn(usize, &mut [f64]) + Sync + Send) {
+    #[cfg(feature = "parallel")]
+    if u.len() >= PARALLEL_MIN_AGENTS * D {
+        use rayon::prelude::*;
+        u.par_chunks_mut(D).enumerate().with_min_len(256).for_each(|(i, u_i)| f(i, u_i));
+        return;
+    }
+    u.chunks_mut(D).enumerate().for_each(|(i, u_i)| f(i, u_i));
 }
 
 impl<const D: usize> OdeSystem for Model<D> {

@@ -43,6 +43,9 @@ use crate::sigma::{bump, sigma_grad, sigma_norm, sigma_norm_of_length};
 /// Number of Gauss–Legendre points used on the bump interval.
 pub const QUADRATURE_POINTS: usize = 32;
 
+/// Intervals of the table of φ_a on the bump interval `[h r_2, r_2]`.
+pub const BUMP_TABLE: usize = 4096;
+
 /// Default collision-cap fraction `ε` of `z_c = r_0 + ε (r_1 − r_0)`.
 pub const DEFAULT_CAP_EPSILON: f64 = 0.01;
 
@@ -70,12 +73,22 @@ pub struct PairPotential {
     pub d_safe: f64,
     /// Collision-cap fraction `ε`.
     pub cap_epsilon: f64,
+    /// `1/(r_1 − r_0)²`.
+    a2: f64,
+    /// `1/r_2`.
+    inv_r2: f64,
+    /// `1/(1 − h)`.
+    inv_bump: f64,
     z_cap: f64,
     action_cap: f64,
     potential_cap: f64,
     potential_r1: f64,
     f_hr2: f64,
     q: f64,
+    /// `G_m = −∫_{s_m}^{r_2} φ_a'` at [`BUMP_TABLE`] + 1 equidistant nodes
+    /// `s_m` of `[h r_2, r_2]` (each interval by Gauss–Legendre), for cubic
+    /// Hermite interpolation of φ_a on the bump interval.
+    table: Vec<f64>,
     nodes: [f64; QUADRATURE_POINTS],
     weights: [f64; QUADRATURE_POINTS],
 }
@@ -148,18 +161,30 @@ impl PairPotential {
             range,
             d_safe,
             cap_epsilon,
+            a2: 1.0 / ((r1 - r0) * (r1 - r0)),
+            inv_r2: 1.0 / r2,
+            inv_bump: 1.0 / (1.0 - h),
             z_cap,
             action_cap: 0.0,
             potential_cap: 0.0,
             potential_r1: 0.0,
             f_hr2: 0.0,
             q: 0.0,
+            table: Vec::new(),
             nodes,
             weights,
         };
         p.action_cap = p.raw_action(z_cap);
         p.f_hr2 = p.antiderivative(h * r2);
-        p.q = p.quadrature(h * r2, r2);
+        // Cumulative integral from r_2 down to h r_2, interval by interval.
+        let step = (r2 - h * r2) / BUMP_TABLE as f64;
+        let mut table = vec![0.0; BUMP_TABLE + 1];
+        for m in (0..BUMP_TABLE).rev() {
+            let a = h * r2 + m as f64 * step;
+            table[m] = table[m + 1] - p.quadrature(a, a + step);
+        }
+        p.q = -table[0];
+        p.table = table;
         p.potential_cap = p.raw_potential(z_cap);
         p.potential_r1 = p.raw_potential(r1);
         Ok(p)
@@ -181,9 +206,9 @@ impl PairPotential {
         if z >= self.r2 {
             return 0.0;
         }
-        let a = 1.0 / (self.r1 - self.r0);
         let b = 1.0 / (z - self.r0);
-        self.k * (a * a - b * b) * bump(z / self.r2, self.h)
+        let f = self.k * (self.a2 - b * b);
+        if z < self.h * self.r2 { f } else { f * bump(z / self.r2, self.h) }
     }
 
     /// `F(s) = k (s/(r_1 − r_0)² + 1/(s − r_0))`, an antiderivative of φ_a' where ρ_h = 1.
@@ -211,14 +236,44 @@ impl PairPotential {
         } else if z < hr2 {
             self.antiderivative(z) - self.f_hr2 - self.q
         } else {
-            -self.quadrature(z, self.r2)
+            self.bump_potential(z)
         }
+    }
+
+    /// φ_a on `[h r_2, r_2)` by cubic Hermite interpolation of the table,
+    /// with the exact slopes φ_a' at the nodes: error O(Δ⁴ max|φ_a⁗|),
+    /// below 1e-12 of |φ_a(r_1)| for the tested parameters.
+    fn bump_potential(&self, z: f64) -> f64 {
+        let a = self.h * self.r2;
+        let step = (self.r2 - a) / BUMP_TABLE as f64;
+        let u = ((z - a) / step).clamp(0.0, BUMP_TABLE as f64);
+        let m = (u.floor() as usize).min(BUMP_TABLE - 1);
+        let t = u - m as f64;
+        let (s0, s1) = (a + m as f64 * step, a + (m + 1) as f64 * step);
+        let (g0, g1) = (self.table[m], self.table[m + 1]);
+        let (d0, d1) = (self.raw_action(s0) * step, self.raw_action(s1) * step);
+        let (t2, t3) = (t * t, t * t * t);
+        g0 * (2.0 * t3 - 3.0 * t2 + 1.0) + d0 * (t3 - 2.0 * t2 + t) + g1 * (-2.0 * t3 + 3.0 * t2) + d1 * (t3 - t2)
     }
 
     /// The action function `φ_a'(z)` with the collision guard: `φ_a'(z_c)` for `z ≤ z_c`.
     #[inline(always)]
     pub fn action(&self, z: f64) -> f64 {
         if z <= self.z_cap { self.action_cap } else { self.raw_action(z) }
+    }
+
+    /// [`PairPotential::action`] for `z < r_2` without branches (the cap by
+    /// `max`, the bump by selects), for the hot loop; the same value to
+    /// rounding, and exactly the same below `h r_2`.
+    #[inline(always)]
+    pub fn action_branchless(&self, z: f64) -> f64 {
+        let zc = z.max(self.z_cap);
+        let b = 1.0 / (zc - self.r0);
+        let f = self.k * (self.a2 - b * b);
+        let t = ((zc * self.inv_r2 - self.h) * self.inv_bump).clamp(0.0, 1.0);
+        let rho = 0.5 * (1.0 + crate::sigma::cos_0_pi(std::f64::consts::PI * t));
+        let rho = if zc < self.h * self.r2 { 1.0 } else { rho };
+        if z < self.r2 { f * rho } else { 0.0 }
     }
 
     /// The repulsive part `min(φ_a'(z), 0)`, used between alliances.
@@ -364,6 +419,35 @@ mod tests {
         assert!(p.action(2.0 * p.r1) > 0.0);
         assert_eq!(p.action_repulsive(2.0 * p.r1), 0.0);
         assert_eq!(p.action_repulsive(0.5 * p.r1), p.action(0.5 * p.r1));
+    }
+
+    #[test]
+    fn tabulated_potential_equals_quadrature_on_the_bump_interval() {
+        for p in [paper(), PairPotential::new(1.0, 1.0, 0.2, 0.2, 1.0, 2.5, 0.01).unwrap()] {
+            let scale = p.potential_min().abs();
+            let a = p.h * p.r2;
+            let mut worst: f64 = 0.0;
+            for k in 0..=10_000 {
+                let z = a + (p.r2 - a) * k as f64 / 10_000.0 * 0.999_999;
+                worst = worst.max((p.bump_potential(z) + p.quadrature(z, p.r2)).abs());
+            }
+            assert!(worst < 1e-12 * scale, "worst {worst:e} at scale {scale:e}");
+        }
+    }
+
+    #[test]
+    fn branchless_action_equals_the_reference() {
+        for p in [paper(), PairPotential::new(3.0, 0.7, 0.3, 0.2, 1.5, 6.0, 0.02).unwrap()] {
+            let mut z = 0.0;
+            while z < 1.2 * p.r2 {
+                let (a, b) = (p.action(z), p.action_branchless(z));
+                assert!((a - b).abs() <= 1e-14 * (1.0 + a.abs()), "z = {z}: {a} vs {b}");
+                if z < p.h * p.r2 || z >= p.r2 {
+                    assert_eq!(a, b, "z = {z}");
+                }
+                z += 1e-3;
+            }
+        }
     }
 
     #[test]

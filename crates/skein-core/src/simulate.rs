@@ -27,12 +27,12 @@
 //!   equations", Comput. Math. Appl. 39 (2000) 43–54,
 //!   doi:10.1016/S0898-1221(99)00331-5.
 
-use std::collections::HashSet;
 use std::ops::ControlFlow;
 
 use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
 use crate::model::Model;
+use crate::neighbors::{CellGrid, pairs_within_into};
 use crate::topology::TopologyMode;
 
 /// End time and output grid of a run.
@@ -176,13 +176,13 @@ pub fn simulate<const D: usize>(
     let proximity = matches!(model.topology.mode, TopologyMode::Proximity(_));
     let mut buf = vec![0.0; y0.len()];
     let mut collisions = Vec::new();
-    let mut colliding = HashSet::new();
+    let mut scratch = CollisionScratch { grid: CellGrid::<D>::new(), close: Vec::new(), colliding: Vec::new() };
     let last = settings.samples() - 1;
     let t_end = settings.t_end;
 
     model.resample_topology(y0);
     integrator.reset(model, 0.0, y0);
-    check_collisions(model, 0.0, y0, &mut colliding, &mut collisions);
+    check_collisions(model, &mut scratch, 0.0, y0, &mut collisions);
     let report = |outcome, integrator: &dyn Integrator, model: &Model<D>, collisions| RunReport {
         outcome,
         t: integrator.t(),
@@ -222,7 +222,7 @@ pub fn simulate<const D: usize>(
             k += 1;
         }
         let t = integrator.t();
-        check_collisions(model, t, integrator.y(), &mut colliding, &mut collisions);
+        check_collisions(model, &mut scratch, t, integrator.y(), &mut collisions);
         if switched {
             for &e in &crossed {
                 model.topology.toggle(e);
@@ -334,30 +334,37 @@ fn illinois(g: &mut impl FnMut(f64) -> f64, mut a: f64, mut ga: f64, mut b: f64,
     b
 }
 
-/// Records pairs that come within `d_safe` (once per contact).
+/// Records pairs that come within `d_safe` (once per contact: a pair is
+/// recorded again only after it has separated). With `d_safe = 0` only
+/// coincident agents count.
 fn check_collisions<const D: usize>(
     model: &Model<D>,
+    scratch: &mut CollisionScratch<D>,
     t: f64,
     y: &[f64],
-    colliding: &mut HashSet<(usize, usize)>,
     out: &mut Vec<Collision>,
 ) {
     let d_safe = model.law.pair.d_safe;
     let n = model.n();
+    let x = &y[..n * D];
     let limit = d_safe * d_safe;
-    for i in 0..n {
-        let xi = vector_at::<D>(y, i);
-        for j in i + 1..n {
-            let d2 = (vector_at::<D>(y, j) - xi).norm_squared();
-            if d2 <= limit {
-                if colliding.insert((i, j)) {
-                    out.push(Collision { t, i, j, distance: d2.sqrt() });
-                }
-            } else if !colliding.is_empty() {
-                colliding.remove(&(i, j));
-            }
+    let CollisionScratch { grid, close, colliding } = scratch;
+    pairs_within_into(grid, x, n, d_safe.max(1e-9), close);
+    close.retain(|&[i, j]| (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared() <= limit);
+    for &[i, j] in close.iter() {
+        if colliding.binary_search(&[i, j]).is_err() {
+            let distance = (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm();
+            out.push(Collision { t, i: i as usize, j: j as usize, distance });
         }
     }
+    std::mem::swap(colliding, close);
+}
+
+/// Reused buffers of the collision check (no allocation per step).
+struct CollisionScratch<const D: usize> {
+    grid: CellGrid<D>,
+    close: Vec<[u32; 2]>,
+    colliding: Vec<[u32; 2]>,
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@
 
 use crate::error::ModelError;
 use crate::math::vector_at;
+use crate::neighbors::{CellGrid, pairs_within};
 
 /// Parameters of the proximity mode (Euclidean lengths).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -175,18 +176,10 @@ impl Topology {
     pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool) {
         let TopologyMode::Proximity(p) = self.mode else { return };
         let before: Vec<[u32; 2]> = self.active_edges().collect();
-        self.edges.clear();
-        let r2 = p.r_nb * p.r_nb;
-        for i in 0..self.n {
-            let xi = vector_at::<D>(x, i);
-            for j in i + 1..self.n {
-                if p.within_alliance && !same_alliance(i, j) {
-                    continue;
-                }
-                if (vector_at::<D>(x, j) - xi).norm_squared() < r2 {
-                    self.edges.push([i as u32, j as u32]);
-                }
-            }
+        let mut grid = CellGrid::<D>::new();
+        self.edges = pairs_within(&mut grid, x, self.n, p.r_nb);
+        if p.within_alliance {
+            self.edges.retain(|&[i, j]| same_alliance(i as usize, j as usize));
         }
         self.rebuild_adjacency();
         if self.sampled && before != self.edges {

@@ -530,6 +530,18 @@ impl Integrator for Dopri5 {
         }
     }
 
+    fn workspace_bytes(&self) -> usize {
+        let w = &self.work;
+        let k: usize = w.k.iter().map(Vec::capacity).sum();
+        8 * (k
+            + w.y_stage.capacity()
+            + w.y_new.capacity()
+            + self.y.capacity()
+            + self.y_prev.capacity()
+            + self.f_prev.capacity()
+            + self.dense.capacity())
+    }
+
     fn stats(&self) -> Stats {
         self.stats
     }

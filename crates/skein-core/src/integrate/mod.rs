@@ -115,4 +115,8 @@ pub trait Integrator {
 
     /// Work counters.
     fn stats(&self) -> Stats;
+
+    /// Bytes of state and work vectors the integrator holds (its memory per
+    /// agent is this over `N`).
+    fn workspace_bytes(&self) -> usize;
 }

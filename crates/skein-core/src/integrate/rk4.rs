@@ -52,10 +52,11 @@ pub struct Rk4 {
     y_prev: Vec<f64>,
     /// Stage argument, then the new state of a trial.
     y_tmp: Vec<f64>,
-    /// Stages of the current trial.
+    /// Stages of the last step (also those of a failed trial: the dense
+    /// output is then invalid, but `t` and `y` are kept and a failed step
+    /// ends the run anyway). Seven vectors in all keep RK4 at 224 bytes per
+    /// 2-D agent.
     k: [Vec<f64>; 4],
-    /// Stages of the last accepted step, for the dense output.
-    k_dense: [Vec<f64>; 4],
     stats: Stats,
 }
 
@@ -74,7 +75,6 @@ impl Rk4 {
             y_prev: v(),
             y_tmp: v(),
             k: [v(), v(), v(), v()],
-            k_dense: [v(), v(), v(), v()],
             stats: Stats::default(),
         }
     }
@@ -159,7 +159,6 @@ impl Integrator for Rk4 {
             .map_err(|index| IntegrateError::NonFinite { t, index })?;
         std::mem::swap(&mut self.y_prev, &mut self.y);
         std::mem::swap(&mut self.y, &mut self.y_tmp);
-        std::mem::swap(&mut self.k, &mut self.k_dense);
         self.t_prev = t;
         self.t = t_end;
         self.h_last = h;
@@ -181,7 +180,6 @@ impl Integrator for Rk4 {
         Self::trial(sys, t0, h, t_new, &self.y_prev, &mut self.y_tmp, &mut self.k)
             .map_err(|index| IntegrateError::NonFinite { t: t0, index })?;
         std::mem::swap(&mut self.y, &mut self.y_tmp);
-        std::mem::swap(&mut self.k, &mut self.k_dense);
         self.t = t_new;
         self.h_last = h;
         Ok(())
@@ -220,10 +218,17 @@ impl Integrator for Rk4 {
         let b1 = h * (th - 1.5 * th2 + 2.0 / 3.0 * th3);
         let b23 = h * (th2 - 2.0 / 3.0 * th3);
         let b4 = h * (-0.5 * th2 + 2.0 / 3.0 * th3);
-        let [k1, k2, k3, k4] = &self.k_dense;
+        let [k1, k2, k3, k4] = &self.k;
         for i in 0..n {
             out[i] = self.y_prev[i] + b1 * k1[i] + b23 * (k2[i] + k3[i]) + b4 * k4[i];
         }
+    }
+
+    fn workspace_bytes(&self) -> usize {
+        8 * (self.y.capacity()
+            + self.y_prev.capacity()
+            + self.y_tmp.capacity()
+            + self.k.iter().map(Vec::capacity).sum::<usize>())
     }
 
     fn stats(&self) -> Stats {

@@ -198,6 +198,10 @@ impl Integrator for SemiImplicitEuler {
         }
     }
 
+    fn workspace_bytes(&self) -> usize {
+        8 * (self.y.capacity() + self.y_prev.capacity() + self.y_tmp.capacity() + self.f.capacity())
+    }
+
     fn stats(&self) -> Stats {
         self.stats
     }

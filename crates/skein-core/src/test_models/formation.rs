@@ -44,6 +44,7 @@ pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l
         topology: Topology::fixed(1, &[]).expect("no edges"),
         leader: Leader { x0: Vector::<D>::zeros(), v0: v_l, u: u_l },
         obstacles: Obstacles::none(1.0),
+        neighbors: Default::default(),
     };
     let mut y0 = x0.as_slice().to_vec();
     y0.extend_from_slice(v0.as_slice());
@@ -132,6 +133,7 @@ pub fn random_formation<const D: usize>(
             u: Vector::<D>::from_fn(|k, _| if k == 1 { 0.1 } else { 0.0 }),
         },
         obstacles: Obstacles::none(1.0),
+        neighbors: Default::default(),
     };
     let mut y0 = Vec::with_capacity(2 * n * D);
     x.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));

@@ -3,6 +3,7 @@
 mod energy;
 mod gradient;
 mod lone_aa;
+mod scale;
 mod switching;
 
 use std::ops::ControlFlow;

@@ -1,0 +1,162 @@
+//! # `skein bench`: scale benchmark
+//!
+//! Runs the large-swarm set-up of the `swarm-*` presets (density 1 agent per
+//! m², range 2.5, proximity topology inside alliances of about 100,
+//! semi-implicit Euler at dt = 0.01) at N = 10² … 10⁵ on 1 and 2 threads and
+//! prints, per row: steps, wall time, agent-steps per second, pair
+//! interactions per second (ordered pairs within the interaction range,
+//! times right-hand-side evaluations, over the wall time), bytes per agent
+//! (state plus integrator workspace; the model's graph and grid separately),
+//! and the speed-up of the grid over the all-pairs loop on one right-hand
+//! side. The table is also written as JSON.
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use skein_core::integrate::{Integrator, OdeSystem, SemiImplicitEuler};
+use skein_core::model::SearchMode;
+use skein_core::simulate::{Observer, RunSettings, Sample, simulate};
+
+use crate::presets;
+use crate::scenario::Scenario;
+
+/// One row of the table.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// Number of agents.
+    pub n: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Integrator.
+    pub integrator: &'static str,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall time of the steps (s).
+    pub wall_s: f64,
+    /// Agent-steps per second.
+    pub agent_steps_per_s: f64,
+    /// Pair interactions per second in the right-hand side.
+    pub pair_interactions_per_s: f64,
+    /// Ordered pairs within range per agent (the density check).
+    pub pairs_per_agent: f64,
+    /// State plus integrator workspace, bytes per agent.
+    pub bytes_per_agent: f64,
+    /// Graph (CSR) plus neighbour grid, bytes per agent.
+    pub model_bytes_per_agent: f64,
+    /// Wall time of one all-pairs right-hand side over one grid one (None where not measured).
+    pub speedup_over_all_pairs: Option<f64>,
+}
+
+struct Nothing;
+
+impl<const D: usize> Observer<D> for Nothing {
+    fn sample(&mut self, _: &Sample<'_, D>) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// The swarm preset scaled to `n` agents at the same density.
+pub fn swarm_scenario(n: usize) -> Result<Scenario> {
+    let p = presets::find("swarm-10k").context("the swarm-10k preset")?;
+    let mut s = Scenario::parse(p.toml, "preset swarm-10k")?;
+    let side = (n as f64).sqrt();
+    let swarm = s.swarm.as_mut().context("swarm-10k has a [swarm] table")?;
+    swarm.count = n;
+    swarm.position_box = [vec![0.0, 0.0], vec![side, side]];
+    s.leader.position = Some(vec![side / 2.0, side / 2.0]);
+    s.name = format!("bench-{n}");
+    Ok(s)
+}
+
+fn best_of<F: FnMut()>(repeats: usize, mut f: F) -> f64 {
+    (0..repeats)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Measures one row: `steps` steps of semi-implicit Euler on `threads` threads.
+pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize) -> Result<BenchRow> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let s = swarm_scenario(n)?;
+    pool.install(|| {
+        let b = s.build::<2>()?;
+        let (mut model, y0) = (b.model, b.y0);
+        let dt = s.sim.dt;
+        let mut integ = SemiImplicitEuler::new(y0.len(), dt);
+        model.resample_topology(&y0);
+        let pairs = model.pairs_in_range(&y0[..n * 2]);
+        // One right-hand side by the grid and by all pairs, best of a few.
+        let mut dy = vec![0.0; y0.len()];
+        let speedup = if n <= all_pairs_max {
+            let grid = best_of(3, || model.rhs(0.0, &y0, &mut dy));
+            model.neighbors.mode = SearchMode::AllPairs;
+            let brute = best_of(1, || model.rhs(0.0, &y0, &mut dy));
+            model.neighbors.mode = SearchMode::Auto;
+            Some(brute / grid)
+        } else {
+            None
+        };
+        let t_end = steps as f64 * dt;
+        let settings = RunSettings { t_end, output_dt: t_end };
+        let start = Instant::now();
+        let report = simulate(&mut model, &mut integ, &y0, settings, &mut Nothing);
+        let wall_s = start.elapsed().as_secs_f64();
+        let evals = report.stats.rhs_evaluations as f64;
+        let model_bytes = 8 * model.topology.edges().len() * 2 + model.neighbors.bytes();
+        Ok(BenchRow {
+            n,
+            threads,
+            integrator: integ.name(),
+            steps: report.stats.steps_accepted,
+            wall_s,
+            agent_steps_per_s: n as f64 * report.stats.steps_accepted as f64 / wall_s,
+            pair_interactions_per_s: pairs as f64 * evals / wall_s,
+            pairs_per_agent: pairs as f64 / n as f64,
+            bytes_per_agent: (8 * y0.len() + integ.workspace_bytes()) as f64 / n as f64,
+            model_bytes_per_agent: model_bytes as f64 / n as f64,
+            speedup_over_all_pairs: speedup,
+        })
+    })
+}
+
+/// Runs the table for `sizes` on 1 and 2 threads.
+pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    for &n in sizes {
+        let steps = (agent_steps / n as u64).clamp(20, 2000);
+        for threads in [1, 2] {
+            rows.push(measure(n, threads, steps, all_pairs_max)?);
+        }
+    }
+    Ok(rows)
+}
+
+/// The table as Markdown.
+pub fn format_table(rows: &[BenchRow]) -> String {
+    let mut out = String::from(
+        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pairs/agent | bytes/agent (state+integrator) | bytes/agent (graph+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        out += &format!(
+            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.1} | {:.0} | {:.0} | {} |\n",
+            r.n,
+            r.threads,
+            r.integrator,
+            r.steps,
+            r.wall_s,
+            r.agent_steps_per_s,
+            r.pair_interactions_per_s,
+            r.pairs_per_agent,
+            r.bytes_per_agent,
+            r.model_bytes_per_agent,
+            r.speedup_over_all_pairs.map_or("—".to_string(), |s| format!("{s:.1}×")),
+        );
+    }
+    out
+}
