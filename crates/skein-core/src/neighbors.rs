@@ -64,7 +64,7 @@ impl<const D: usize> CellGrid<D> {
     }
 
     /// [`CellGrid::rebuild`], keeping `tag(i)` of every point beside its
-    /// sorted position ([`CellGrid::tag`]).
+    /// sorted position ([`CellGrid::sorted`] returns it).
     pub fn rebuild_tagged(&mut self, x: &[f64], n: usize, cutoff: f64, tag: impl Fn(usize) -> u32) {
         let mut lo = [f64::INFINITY; D];
         let mut hi = [f64::NEG_INFINITY; D];
