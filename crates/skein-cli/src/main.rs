@@ -6,8 +6,9 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_cli::presets::{self, PRESETS};
-use skein_cli::run::{RunOptions, describe, run};
+use skein_cli::run::{RunOptions, describe, run, stop_on_signals};
 use skein_cli::scenario::Scenario;
+use skein_cli::validate::{ValidateOptions, validate};
 
 /// UAV swarm formation control: virtual leader, active agents, alliances.
 #[derive(Parser)]
@@ -35,6 +36,26 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Treat validation warnings (connectivity at t0) as errors.
+        #[arg(long)]
+        strict: bool,
+        /// Allow an estimated output above 4 GB.
+        #[arg(long)]
+        allow_large: bool,
+        /// Print the peak resident memory (VmHWM) at the end, for tests.
+        #[arg(long, hide = true)]
+        report_peak_rss: bool,
+    },
+    /// Check a scenario file and report every problem in it (exit 2 if any error).
+    Validate {
+        /// Scenario file (TOML, format v1).
+        file: PathBuf,
+        /// Treat warnings (connectivity at t0) as errors.
+        #[arg(long)]
+        strict: bool,
+        /// Allow an estimated output above 4 GB.
+        #[arg(long)]
+        allow_large: bool,
     },
     /// List the built-in presets.
     Presets,
@@ -45,37 +66,87 @@ enum Command {
     },
 }
 
-fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<Scenario> {
+/// The scenario text and where it came from (a path or `preset NAME`).
+fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<(String, String)> {
     match (scenario, preset) {
         (Some(path), _) => {
             let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            Scenario::parse(&text, &path.display().to_string())
+            Ok((text, path.display().to_string()))
         }
         (None, name) => {
             let name = name.unwrap_or_else(|| PRESETS[0].name.to_string());
             let Some(p) = presets::find(&name) else {
                 bail!("no preset named {name:?}; `skein presets` lists them");
             };
-            Scenario::parse(p.toml, &format!("preset {name}"))
+            Ok((p.toml.to_string(), format!("preset {name}")))
         }
     }
 }
 
+/// Validates, prints every diagnostic to stderr; the scenario, or exit status 2.
+fn checked(text: &str, origin: &str, opts: &ValidateOptions) -> Result<Scenario, ExitCode> {
+    let v = validate(text, origin, opts);
+    for d in &v.diagnostics {
+        eprintln!("{d}");
+    }
+    let (e, w) = (v.errors(), v.warnings());
+    v.scenario.ok_or_else(|| {
+        eprintln!("{origin}: {e} error{}, {w} warning{}", plural(e), plural(w));
+        ExitCode::from(2)
+    })
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
+}
+
+/// Peak resident set size of this process in kB (`VmHWM`), where Linux gives it.
+fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result =
-        match cli.command.unwrap_or(Command::Run { scenario: None, preset: None, out: None, force: false, seed: None })
-        {
-            Command::Run { scenario, preset, out, force, seed } => (|| {
-                let mut s = load(scenario, preset)?;
-                if let Some(seed) = seed {
-                    s.seed = seed;
+    let default = Command::Run {
+        scenario: None,
+        preset: None,
+        out: None,
+        force: false,
+        seed: None,
+        strict: false,
+        allow_large: false,
+        report_peak_rss: false,
+    };
+    let result = match cli.command.unwrap_or(default) {
+        Command::Run { scenario, preset, out, force, seed, strict, allow_large, report_peak_rss } => (|| {
+            let (text, origin) = load(scenario, preset)?;
+            let s = match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
+                Ok(s) => s,
+                Err(code) => return Ok(code),
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
+            stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
+            let summary = run(&s, &RunOptions { out: out.clone(), force })?;
+            println!("{}", describe(&summary, &out));
+            if report_peak_rss && let Some(kb) = peak_rss_kb() {
+                eprintln!("peak RSS: {kb} kB");
+            }
+            Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        })(),
+        Command::Validate { file, strict, allow_large } => (|| {
+            let text = std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
+            let origin = file.display().to_string();
+            Ok(match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed: None }) {
+                Ok(s) => {
+                    let w = s.agent_count();
+                    println!("{origin}: valid ({w} agent{}, dim {})", plural(w), s.dim);
+                    ExitCode::SUCCESS
                 }
-                let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
-                let summary = run(&s, &RunOptions { out: out.clone(), force })?;
-                println!("{}", describe(&summary, &out));
-                Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
-            })(),
+                Err(code) => code,
+            })
+        })(),
             Command::Presets => {
                 for p in PRESETS {
                     println!("{:<16} {}", p.name, p.description);

@@ -6,17 +6,24 @@
 //!   one row per agent per output time, id 0 the virtual leader;
 //! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
 //!   (plus `min_obstacle_clearance` when there are obstacles);
-//! - `summary.json`: the run's figures and `status` (`ok` | `failed`).
+//! - `summary.json`: the run's figures and `status` (`ok` | `failed` |
+//!   `interrupted`, with a `reason` when not `ok`), the skein version, the
+//!   scenario's SHA-256 and the seed.
 //!
-//! Rows are streamed as the run goes. Everything is written into a
-//! temporary folder beside the target and moved into place when the run
-//! ends, so an existing result is never half-overwritten; replacing one
-//! needs `force`.
+//! Rows are streamed as the run goes, so memory does not grow with its
+//! length. Everything is written into a temporary folder beside the target
+//! and moved into place when the run ends — completed, failed (non-finite
+//! state, step size below its floor: the rows before the fault are kept) or
+//! interrupted (SIGINT/SIGTERM after [`stop_on_signals`]: the rows so far
+//! are flushed) — so an existing result is never half-overwritten;
+//! replacing one needs `force`.
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -24,7 +31,8 @@ use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::lambda_min;
 use skein_core::metrics::RunMetrics;
-use skein_core::simulate::{Observer, Outcome, Sample, simulate};
+use skein_core::integrate::IntegrateError;
+use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simulate};
 
 use crate::scenario::Scenario;
 
@@ -53,15 +61,17 @@ pub struct CollisionRecord {
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
-    /// `ok` or `failed`.
+    /// `ok`, `failed` or `interrupted`.
     pub status: &'static str,
-    /// Why a run failed.
+    /// Why a run failed or stopped: time, agent and cause.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
     /// Scenario name.
     pub name: String,
     /// skein's version.
     pub skein_version: &'static str,
+    /// SHA-256 of the scenario file's text (lowercase hex).
+    pub scenario_sha256: String,
     /// Scenario seed.
     pub seed: u64,
     /// Dimension.
@@ -115,6 +125,32 @@ const DENSE_SPECTRUM_MAX: usize = 2000;
 /// Tolerance on the final velocity error for `converged`.
 const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
 
+/// Set by SIGINT/SIGTERM once [`stop_on_signals`] has run. Signals are
+/// process-wide, so the flag is too.
+static STOP: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+
+/// Makes SIGINT (Ctrl-C) and SIGTERM stop a run cleanly: the run ends after
+/// the step in progress, its rows are flushed and `summary.json` says
+/// `"status": "interrupted"`. A second signal while the first is pending
+/// exits at once (status 1), leaving the temporary folder behind.
+pub fn stop_on_signals() -> std::io::Result<()> {
+    if STOP.get().is_some() {
+        return Ok(());
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // Registered first, so it sees the flag before this signal sets it.
+        signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&flag))?;
+        signal_hook::flag::register(sig, Arc::clone(&flag))?;
+    }
+    let _ = STOP.set(flag);
+    Ok(())
+}
+
+fn stop_requested() -> bool {
+    STOP.get().is_some_and(|f| f.load(Ordering::Relaxed))
+}
+
 /// Streams trajectory and metrics rows, folds the run metrics.
 struct Writer {
     trajectory: BufWriter<File>,
@@ -122,6 +158,18 @@ struct Writer {
     run: RunMetrics,
     obstacles: bool,
     error: Option<std::io::Error>,
+    interrupted: bool,
+}
+
+impl Writer {
+    fn check_stop(&mut self) -> ControlFlow<()> {
+        if stop_requested() {
+            self.interrupted = true;
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
 }
 
 impl Writer {
@@ -166,12 +214,29 @@ impl Writer {
 impl<const D: usize> Observer<D> for Writer {
     fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
         match self.write_sample(s) {
-            Ok(()) => ControlFlow::Continue(()),
+            Ok(()) => self.check_stop(),
             Err(e) => {
                 self.error = Some(e);
                 ControlFlow::Break(())
             }
         }
+    }
+
+    fn step(&mut self, _step: &StepInfo<'_, D>) -> ControlFlow<()> {
+        self.check_stop()
+    }
+}
+
+/// The `reason` of a failed run: time, agent and cause.
+fn failure_reason(e: &SimError) -> String {
+    let SimError::Integrator { t, agent, quantity, source } = e;
+    match source {
+        IntegrateError::NonFinite { t: t0, index } => format!(
+            "at t = {t}: the {quantity} of agent {agent} became non-finite (NaN or infinite) in the step from t = {t0} (state component {index}); the gains are too large for this step size, or the state diverged"
+        ),
+        IntegrateError::StepTooSmall { h, h_min, .. } => format!(
+            "at t = {t}: the step size {h:e} fell below its floor {h_min:e} (the problem is stiff or singular there; no single agent is to blame)"
+        ),
     }
 }
 
@@ -219,6 +284,7 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
         run: RunMetrics::default(),
         obstacles: !model.obstacles.list.is_empty(),
         error: None,
+        interrupted: false,
     };
     writeln!(writer.trajectory, "{}", trajectory_header(D))?;
     write!(writer.metrics, "t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance")?;
@@ -237,12 +303,16 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     writer.trajectory.flush()?;
     writer.metrics.flush()?;
 
+    let interrupted = writer.interrupted;
     let run = writer.run;
     let last = run.last.expect("the initial sample is always written");
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),
-        Outcome::Stopped => ("interrupted", Some("stopped by an observer".to_string())),
-        Outcome::Failed(e) => ("failed", Some(e.to_string())),
+        Outcome::Stopped if interrupted => {
+            ("interrupted", Some(format!("interrupted by SIGINT or SIGTERM at t = {}", report.t)))
+        }
+        Outcome::Stopped => ("interrupted", Some(format!("stopped by an observer at t = {}", report.t))),
+        Outcome::Failed(e) => ("failed", Some(failure_reason(e))),
     };
     let collisions: Vec<CollisionRecord> = report
         .collisions
@@ -254,6 +324,7 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
         reason,
         name: scenario.name.clone(),
         skein_version: env!("CARGO_PKG_VERSION"),
+        scenario_sha256: scenario.sha256.clone(),
         seed: scenario.seed,
         dim: D,
         agents: model.n(),

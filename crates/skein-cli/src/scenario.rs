@@ -30,6 +30,10 @@ pub struct Scenario {
     /// Where the scenario came from (a file path or `preset NAME`), for errors.
     #[serde(skip)]
     pub origin: String,
+    /// SHA-256 of the text the scenario was parsed from (lowercase hex);
+    /// empty for a scenario built in code.
+    #[serde(skip)]
+    pub sha256: String,
     /// Name; the default output folder is `out/<name>/`.
     pub name: String,
     /// Dimension: 2 or 3.
@@ -308,6 +312,26 @@ pub struct ObstacleSection {
     pub critical: f64,
 }
 
+/// The largest number of agents a scenario may have (the state alone of
+/// 10⁷ agents in 3-D is 480 MB).
+pub const MAX_AGENTS: usize = 10_000_000;
+
+/// SHA-256 of `text` as lowercase hex.
+pub fn sha256_hex(text: &str) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The initial state a scenario describes, drawn from its seed.
+pub struct InitialState<const D: usize> {
+    /// The leader's position `x_l(0)`.
+    pub leader: Vector<D>,
+    /// Agent positions, in id order.
+    pub positions: Vec<Vector<D>>,
+    /// Agent velocities, in id order.
+    pub velocities: Vec<Vector<D>>,
+}
+
 /// A scenario turned into what the core runs.
 pub struct Built<const D: usize> {
     /// The model.
@@ -359,6 +383,7 @@ impl Scenario {
     pub fn parse(text: &str, origin: &str) -> Result<Self> {
         let mut s: Scenario = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
         s.origin = origin.to_string();
+        s.sha256 = sha256_hex(text);
         if s.dim != 2 && s.dim != 3 {
             bail!("{origin}: dim: expected 2 or 3, found {}", s.dim);
         }
@@ -410,16 +435,8 @@ impl Scenario {
             },
         };
 
-        let mut rng = Uniform::new(self.seed);
+        let InitialState { leader: x_l, positions, velocities } = self.initial_state::<D>()?;
         let lead = &self.leader;
-        let x_l = match (&lead.position, &lead.position_box) {
-            (Some(x), None) => vector::<D>(x, "leader.position")?,
-            (None, Some(b)) => {
-                let (lo, hi) = boxed::<D>(b, "leader.position_box")?;
-                rng.in_box(&lo, &hi)
-            }
-            _ => bail!("leader: expected exactly one of position or position_box"),
-        };
         let leader = Leader {
             x0: x_l,
             v0: vector::<D>(&lead.velocity, "leader.velocity")?,
@@ -429,11 +446,7 @@ impl Scenario {
             },
         };
 
-        let (positions, velocities) = self.initial_agents::<D>(&mut rng)?;
         let n = positions.len();
-        if n == 0 {
-            bail!("agents: expected at least one agent");
-        }
 
         let mut alliances = Vec::with_capacity(self.alliances.len());
         for (a, al) in self.alliances.iter().enumerate() {
@@ -522,6 +535,27 @@ impl Scenario {
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
     }
 
+    /// The leader's initial position and the agents' initial positions and
+    /// velocities, random ones drawn from the seed in the order of the
+    /// module docs. Checks the vectors and boxes on the way.
+    pub fn initial_state<const D: usize>(&self) -> Result<InitialState<D>> {
+        let mut rng = Uniform::new(self.seed);
+        let lead = &self.leader;
+        let leader = match (&lead.position, &lead.position_box) {
+            (Some(x), None) => vector::<D>(x, "leader.position")?,
+            (None, Some(b)) => {
+                let (lo, hi) = boxed::<D>(b, "leader.position_box")?;
+                rng.in_box(&lo, &hi)
+            }
+            _ => bail!("leader: expected exactly one of position or position_box"),
+        };
+        let (positions, velocities) = self.initial_agents::<D>(&mut rng)?;
+        if positions.is_empty() {
+            bail!("agents: expected at least one agent");
+        }
+        Ok(InitialState { leader, positions, velocities })
+    }
+
     /// Initial positions and velocities of the agents, in id order.
     #[allow(clippy::type_complexity)]
     fn initial_agents<const D: usize>(&self, rng: &mut Uniform) -> Result<(Vec<Vector<D>>, Vec<Vector<D>>)> {
@@ -529,6 +563,9 @@ impl Scenario {
             (Some(_), false) => bail!("agents: expected either [[agents]] or [swarm], found both"),
             (None, true) => bail!("agents: expected [[agents]] tables or a [swarm] table, found neither"),
             (Some(s), true) => {
+                if s.count > MAX_AGENTS {
+                    bail!("swarm.count: expected at most {MAX_AGENTS} agents, found {}", s.count);
+                }
                 let (lo, hi) = boxed::<D>(&s.position_box, "swarm.position_box")?;
                 let x = (0..s.count).map(|_| rng.in_box(&lo, &hi)).collect();
                 let v = match &s.velocity_box {

@@ -1,0 +1,1086 @@
+//! # Scenario validation
+//!
+//! Checks a scenario file and reports *every* problem it finds, each as a
+//! [`Diagnostic`]: the file, the key path (`potential.d_a`,
+//! `agents[3].position`; array indices are 0-based, as in the TOML), the
+//! line and column of the value (or of the table that lacks a key), what
+//! was found and what is expected.
+//!
+//! Three passes, each run as far as the previous one allows:
+//!
+//! 1. **Syntax and schema**, on the spanned TOML tree: syntax errors (all
+//!    that the parser recovers from), unknown keys with a "did you mean"
+//!    suggestion, missing keys, wrong types, vectors whose length is not
+//!    `dim`, `dim` not 2 or 3, numbers that are NaN or infinite, and the
+//!    one-key bounds (`σ, k, k_l, a, b, range, t_end, output_dt, rtol, atol,
+//!    dt, dwell > 0`, `h ∈ (0,1)`, …).
+//! 2. **Consistency**, on the typed [`Scenario`]: `d_safe < d_a < range`,
+//!    `output_dt ≤ t_end`, `0 < r_a < r_nb < r_s`, ids exactly `1..N` in
+//!    order, `[[agents]]` xor `[swarm]`, boxes with `min ≤ max`, edges
+//!    (unknown agents, self-loops, duplicates), alliances (AA a member,
+//!    every agent in exactly one, at least one alliance), obstacle rings
+//!    `radius ≤ critical < detect`, the estimated output size; then the
+//!    initial state drawn from the seed: no two agents within `d_safe`, no
+//!    agent inside an obstacle's critical radius.
+//! 3. **The model**, only when nothing above failed: [`Scenario::build`]
+//!    (the one place that constructs the model; any error it still finds is
+//!    reported too) and the connectivity assumption at t0 (the paper's
+//!    §4.2, MODEL.md §1–2: every agent has a path to an AA), a warning that
+//!    `strict` turns into an error.
+
+use std::collections::{HashMap, HashSet};
+use std::fmt;
+use std::ops::Range;
+
+use skein_core::Vector;
+use toml::de::{DeTable, DeValue};
+
+use crate::scenario::{InitialState, MAX_AGENTS, Scenario};
+
+/// How serious a [`Diagnostic`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// The scenario cannot run.
+    Error,
+    /// The scenario runs, but an assumption of the model fails.
+    Warning,
+}
+
+/// One problem of a scenario file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    /// Error or warning.
+    pub severity: Severity,
+    /// The file (or `preset NAME`).
+    pub file: String,
+    /// Key path, `""` for the file as a whole.
+    pub key: String,
+    /// 1-based line and column of the value, where the file gives one.
+    pub position: Option<(usize, usize)>,
+    /// What was found and what is expected.
+    pub message: String,
+}
+
+impl fmt::Display for Diagnostic {
+    /// `error: FILE:LINE:COL: KEY: MESSAGE`, leaving out what is unknown.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let sev = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        write!(f, "{sev}: {}", self.file)?;
+        if let Some((line, col)) = self.position {
+            write!(f, ":{line}:{col}")?;
+        }
+        if !self.key.is_empty() {
+            write!(f, ": {}", self.key)?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+/// What the caller allows.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ValidateOptions {
+    /// Treat warnings (the connectivity assumption) as errors.
+    pub strict: bool,
+    /// Allow an estimated output above [`OUTPUT_LIMIT_BYTES`].
+    pub allow_large: bool,
+    /// Use this seed instead of the file's (as `skein run --seed` does).
+    pub seed: Option<u64>,
+}
+
+/// The outcome of [`validate`].
+#[derive(Debug)]
+pub struct Validation {
+    /// Every problem found, in file order.
+    pub diagnostics: Vec<Diagnostic>,
+    /// The scenario (seed applied), when there is no error.
+    pub scenario: Option<Scenario>,
+}
+
+impl Validation {
+    /// Number of errors.
+    pub fn errors(&self) -> usize {
+        self.diagnostics.iter().filter(|d| d.severity == Severity::Error).count()
+    }
+
+    /// Number of warnings.
+    pub fn warnings(&self) -> usize {
+        self.diagnostics.len() - self.errors()
+    }
+}
+
+/// Largest estimated output (`trajectory.csv` + `metrics.csv`) allowed
+/// without [`ValidateOptions::allow_large`] (`--allow-large`): 4 GB.
+pub const OUTPUT_LIMIT_BYTES: f64 = 4e9;
+
+/// Largest proximity-mode swarm whose t0 connectivity is checked (the
+/// neighbour sampling is O(N²)).
+const CONNECTIVITY_MAX_PROXIMITY: usize = 20_000;
+
+/// At most this many problems of one kind (pairs too close, agents inside
+/// obstacles) are listed one by one; the rest are counted.
+const LIST_MAX: usize = 10;
+
+/// Validates the scenario `text` read from `origin`.
+pub fn validate(text: &str, origin: &str, opts: &ValidateOptions) -> Validation {
+    let mut ctx = Ctx { origin, text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new() };
+    let scenario = ctx.run(opts);
+    let Ctx { mut out, .. } = ctx;
+    if opts.strict {
+        for d in &mut out {
+            d.severity = Severity::Error;
+        }
+    }
+    // File order; the problems without a position last.
+    out.sort_by_key(|d| d.position.unwrap_or((usize::MAX, usize::MAX)));
+    let ok = !out.iter().any(|d| d.severity == Severity::Error);
+    Validation { diagnostics: out, scenario: scenario.filter(|_| ok) }
+}
+
+struct Ctx<'a> {
+    origin: &'a str,
+    text: &'a str,
+    /// Key path → byte span of its value (or table header).
+    spans: HashMap<String, Range<usize>>,
+    out: Vec<Diagnostic>,
+    /// Keys whose values serde cannot take; left out of the typed pass.
+    dropped: Vec<String>,
+}
+
+impl Ctx<'_> {
+    /// Leaves `key` out of the typed pass (its error is reported already).
+    fn drop_key(&mut self, key: &str) {
+        self.dropped.push(key.to_string());
+    }
+
+    /// The file as a TOML table without the [`Ctx::dropped`] keys, as a
+    /// [`Scenario`]: serde stops at the first bad value, and the typed pass
+    /// should see past the ones already reported.
+    fn typed_without_dropped(&self) -> Result<Scenario, toml::de::Error> {
+        let mut table: toml::Table = toml::from_str(self.text)?;
+        for key in &self.dropped {
+            remove_path(&mut table, key);
+        }
+        toml::Value::Table(table).try_into()
+    }
+
+    fn line_col(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let before = &self.text.as_bytes()[..offset];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+        let col = String::from_utf8_lossy(&before[start..]).chars().count() + 1;
+        (line, col)
+    }
+
+    /// The position of `key`, or of the nearest enclosing key the file has.
+    fn position_of(&self, key: &str) -> Option<(usize, usize)> {
+        let mut k = key;
+        loop {
+            if let Some(span) = self.spans.get(k) {
+                return Some(self.line_col(span.start));
+            }
+            let cut = k.rfind(['.', '['])?;
+            k = &k[..cut];
+        }
+    }
+
+    fn push(&mut self, severity: Severity, key: &str, position: Option<(usize, usize)>, message: String) {
+        self.out.push(Diagnostic { severity, file: self.origin.to_string(), key: key.to_string(), position, message });
+    }
+
+    fn error(&mut self, key: &str, message: String) {
+        let pos = self.position_of(key);
+        self.push(Severity::Error, key, pos, message);
+    }
+
+    fn warning(&mut self, key: &str, message: String) {
+        let pos = self.position_of(key);
+        self.push(Severity::Warning, key, pos, message);
+    }
+
+    fn has_errors(&self) -> bool {
+        self.out.iter().any(|d| d.severity == Severity::Error)
+    }
+
+    fn run(&mut self, opts: &ValidateOptions) -> Option<Scenario> {
+        let (root, syntax) = DeTable::parse_recoverable(self.text);
+        if !syntax.is_empty() {
+            for e in syntax {
+                let pos = e.span().map(|s| self.line_col(s.start));
+                self.push(Severity::Error, "", pos, format!("TOML syntax: {}", e.message()));
+            }
+            return None;
+        }
+        let root = root.into_inner();
+        let dim = self.check_dim(&root);
+        self.check_table(&root, SCENARIO, "", dim);
+        let mut s: Scenario = match self.typed_without_dropped() {
+            Ok(s) => s,
+            Err(e) => {
+                // The schema pass has said why, unless it missed something.
+                if !self.has_errors() {
+                    let pos = e.span().map(|s| self.line_col(s.start));
+                    self.push(Severity::Error, "", pos, e.message().to_string());
+                }
+                return None;
+            }
+        };
+        s.origin = self.origin.to_string();
+        s.sha256 = crate::scenario::sha256_hex(self.text);
+        if let Some(seed) = opts.seed {
+            s.seed = seed;
+        }
+        match dim {
+            Some(2) => self.check_scenario::<2>(&s, opts),
+            Some(3) => self.check_scenario::<3>(&s, opts),
+            _ => {}
+        }
+        Some(s)
+    }
+
+    fn check_dim(&mut self, root: &DeTable<'_>) -> Option<usize> {
+        let (_, v) = root.iter().find(|(k, _)| k.get_ref() == "dim")?;
+        match v.get_ref() {
+            DeValue::Integer(i) if matches!(i.as_str(), "2" | "3") && i.radix() == 10 => i.as_str().parse().ok(),
+            DeValue::Integer(i) => {
+                self.spans.insert("dim".into(), v.span());
+                self.error("dim", format!("found {i}, expected 2 or 3"));
+                None
+            }
+            // The schema pass reports the type.
+            _ => None,
+        }
+    }
+
+    // ---- pass 1: the schema -------------------------------------------------
+
+    fn check_table(&mut self, table: &DeTable<'_>, fields: &[Field], path: &str, dim: Option<usize>) {
+        for (k, v) in table.iter() {
+            let name = k.get_ref().as_ref();
+            let key = join(path, name);
+            self.spans.insert(key.clone(), v.span());
+            match fields.iter().find(|f| f.name == name) {
+                Some(f) => self.check_value(v.get_ref(), &f.kind, &key, dim),
+                None => {
+                    let names: Vec<&str> = fields.iter().map(|f| f.name).collect();
+                    let hint = suggest(name, &names).map(|s| format!("; did you mean `{s}`?")).unwrap_or_default();
+                    let pos = Some(self.line_col(k.span().start));
+                    self.drop_key(&key);
+                    let within = if path.is_empty() { "at the top level".to_string() } else { format!("in [{path}]") };
+                    self.push(
+                        Severity::Error,
+                        &key,
+                        pos,
+                        format!("found an unknown key `{name}`, expected one of {} {within}{hint}", names.join(", ")),
+                    );
+                }
+            }
+        }
+        for f in fields.iter().filter(|f| f.required) {
+            if !table.iter().any(|(k, _)| k.get_ref() == f.name) {
+                let key = join(path, f.name);
+                let what = if path.is_empty() { "the file".to_string() } else { format!("[{path}]") };
+                self.error(&key, format!("missing: {what} has no `{}`, expected {}", f.name, f.kind.expected(dim)));
+            }
+        }
+    }
+
+    fn type_error(&mut self, key: &str, v: &DeValue<'_>, kind: &Kind, dim: Option<usize>) {
+        let found = match v {
+            DeValue::String(s) => format!("the string \"{s}\""),
+            DeValue::Integer(i) => format!("the integer {i}"),
+            DeValue::Float(x) => format!("the float {x}"),
+            DeValue::Boolean(b) => format!("the boolean {b}"),
+            other => format!("a {}", other.type_str()),
+        };
+        self.drop_key(key);
+        self.error(key, format!("found {found}, expected {}", kind.expected(dim)));
+    }
+
+    fn check_value(&mut self, v: &DeValue<'_>, kind: &Kind, key: &str, dim: Option<usize>) {
+        match kind {
+            Kind::Int => match v {
+                DeValue::Integer(i) if i.as_str().starts_with('-') => {
+                    self.drop_key(key);
+                    self.error(key, format!("found {i}, expected a whole number ≥ 0"));
+                }
+                DeValue::Integer(_) => {}
+                _ => self.type_error(key, v, kind, dim),
+            },
+            Kind::Num(bound) => {
+                let Some(x) = number(v) else { return self.type_error(key, v, kind, dim) };
+                if !x.is_finite() {
+                    self.error(key, format!("found {x}, expected a finite number {}", bound.text()));
+                } else if !bound.holds(x) {
+                    self.error(key, format!("found {x}, expected a number {}", bound.text()));
+                }
+            }
+            Kind::Choice(options) => {
+                let DeValue::String(s) = v else { return self.type_error(key, v, kind, dim) };
+                if !options.contains(&s.as_ref()) {
+                    let hint = suggest(s, options).map(|s| format!("; did you mean \"{s}\"?")).unwrap_or_default();
+                    self.drop_key(key);
+                    self.error(key, format!("found \"{s}\", expected one of {}{hint}", quoted(options)));
+                }
+            }
+            Kind::Text => {
+                if !matches!(v, DeValue::String(_)) {
+                    self.type_error(key, v, kind, dim)
+                }
+            }
+            Kind::Bool => {
+                if !matches!(v, DeValue::Boolean(_)) {
+                    self.type_error(key, v, kind, dim)
+                }
+            }
+            Kind::Vector => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                if let Some(d) = dim
+                    && a.len() != d
+                {
+                    self.error(key, format!("found {} numbers, expected {d} (dim = {d})", a.len()));
+                }
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    self.check_value(item.get_ref(), &Kind::Num(Bound::Any), &ik, dim);
+                }
+            }
+            Kind::Box => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                if a.len() != 2 {
+                    self.drop_key(key);
+                    self.error(key, format!("found {} vectors, expected 2: {}", a.len(), kind.expected(dim)));
+                }
+                for (k, item) in a.iter().enumerate().take(2) {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
+                }
+            }
+            Kind::Ids => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    self.check_value(item.get_ref(), &Kind::Int, &ik, dim);
+                }
+            }
+            Kind::Edges => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    match item.get_ref() {
+                        DeValue::Array(pair) if pair.len() == 2 => {
+                            self.check_value(item.get_ref(), &Kind::Ids, &ik, dim);
+                        }
+                        other => {
+                            self.drop_key(&ik);
+                            self.error(
+                                &ik,
+                                format!("found {}, expected an edge [i, j] of two agent ids", describe(other)),
+                            )
+                        }
+                    }
+                }
+            }
+            Kind::Table(fields) => {
+                let DeValue::Table(t) = v else { return self.type_error(key, v, kind, dim) };
+                self.check_table(t, fields, key, dim);
+            }
+            Kind::Tables(fields) => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    match item.get_ref() {
+                        DeValue::Table(t) => self.check_table(t, fields, &ik, dim),
+                        other => {
+                            self.drop_key(&ik);
+                            self.error(&ik, format!("found {}, expected a table", describe(other)))
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    // ---- pass 2: consistency ------------------------------------------------
+
+    fn check_scenario<const D: usize>(&mut self, s: &Scenario, opts: &ValidateOptions) {
+        let before = self.out.len();
+        self.check_sim_and_potential(s);
+        self.check_agents_and_leader(s);
+        let n = s.agent_count();
+        self.check_topology(s, n);
+        self.check_alliances(s, n);
+        self.check_obstacles(s);
+        let size_ok = self.check_size::<D>(s, n, opts);
+        if size_ok && n <= MAX_AGENTS {
+            // Errors of its own (vectors, boxes, ids) are reported above.
+            if let Ok(init) = s.initial_state::<D>() {
+                self.check_initial_state(s, &init);
+            }
+        }
+        if self.out.len() > before || self.has_errors() {
+            return;
+        }
+        // ---- pass 3: the model ----
+        let built = match s.build::<D>() {
+            Ok(b) => b,
+            Err(e) => {
+                let msg = format!("{e:#}");
+                let msg = msg.strip_prefix(&format!("{}: ", s.origin)).unwrap_or(&msg).to_string();
+                return self.error("", msg);
+            }
+        };
+        let mut model = built.model;
+        let n = model.n();
+        let proximity = s.topology.mode == crate::scenario::TopologyModeKey::Proximity;
+        if proximity && n > CONNECTIVITY_MAX_PROXIMITY {
+            return self.warning(
+                "topology",
+                format!(
+                    "the connectivity at t0 was not checked: {n} agents in proximity mode (checked up to {CONNECTIVITY_MAX_PROXIMITY})"
+                ),
+            );
+        }
+        model.resample_topology(&built.y0);
+        let cut = model.topology.cut_off_from(|i| model.structure.is_aa(i));
+        if !cut.is_empty() {
+            let ids = id_list(&cut);
+            let how = if proximity { "closer than topology.r_nb to" } else { "joined by topology.edges to" };
+            self.warning(
+                "topology",
+                format!(
+                    "the connectivity assumption fails at t0: {} {ids} {} no path to an AA (every agent must be {how} a chain of agents that reaches an AA; paper §4.2, MODEL.md §1–2); `--strict` makes this an error",
+                    if cut.len() == 1 { "agent" } else { "agents" },
+                    if cut.len() == 1 { "has" } else { "have" },
+                ),
+            );
+        }
+    }
+
+    fn check_sim_and_potential(&mut self, s: &Scenario) {
+        let sim = &s.sim;
+        if sim.t_end > 0.0 && sim.output_dt > sim.t_end {
+            self.error("sim.output_dt", format!("found {}, expected at most sim.t_end = {}", sim.output_dt, sim.t_end));
+        }
+        let p = &s.potential;
+        if p.d_safe.is_finite() && p.d_a.is_finite() && p.d_safe >= p.d_a {
+            self.error("potential.d_safe", format!("found {}, expected less than potential.d_a = {}", p.d_safe, p.d_a));
+        }
+        if p.d_a.is_finite() && p.range.is_finite() && p.d_a >= p.range {
+            self.error("potential.d_a", format!("found {}, expected less than potential.range = {}", p.d_a, p.range));
+        }
+    }
+
+    fn check_agents_and_leader(&mut self, s: &Scenario) {
+        let lead = &s.leader;
+        match (&lead.position, &lead.position_box) {
+            (Some(_), Some(_)) => self.error(
+                "leader.position_box",
+                "found both leader.position and leader.position_box, expected exactly one".into(),
+            ),
+            (None, None) => {
+                self.error("leader.position", "missing: expected leader.position or leader.position_box".into())
+            }
+            (_, Some(b)) => self.check_box(b, "leader.position_box"),
+            _ => {}
+        }
+        match (&s.swarm, s.agents.is_empty()) {
+            (Some(_), false) => {
+                self.error("swarm", "found both [[agents]] and [swarm], expected exactly one of them".into())
+            }
+            (None, true) => self.error(
+                "agents",
+                "found neither [[agents]] nor [swarm], expected one [[agents]] table per agent or a [swarm] table"
+                    .into(),
+            ),
+            _ => {}
+        }
+        if let Some(sw) = &s.swarm {
+            if sw.count == 0 {
+                self.error("swarm.count", "found 0, expected at least 1 agent".into());
+            } else if sw.count > MAX_AGENTS {
+                self.error("swarm.count", format!("found {}, expected at most {MAX_AGENTS} agents", sw.count));
+            }
+            self.check_box(&sw.position_box, "swarm.position_box");
+            if let Some(b) = &sw.velocity_box {
+                self.check_box(b, "swarm.velocity_box");
+            }
+        }
+        let mut first_with: HashMap<usize, usize> = HashMap::new();
+        for (k, a) in s.agents.iter().enumerate() {
+            let key = format!("agents[{k}].id");
+            if let Some(&other) = first_with.get(&a.id) {
+                self.error(
+                    &key,
+                    format!(
+                        "found {}, already the id of agents[{other}]; expected {} (ids are 1..N, each once, in order)",
+                        a.id,
+                        k + 1
+                    ),
+                );
+            } else if a.id != k + 1 {
+                self.error(&key, format!("found {}, expected {} (ids are 1..N, each once, in order)", a.id, k + 1));
+            }
+            first_with.entry(a.id).or_insert(k);
+        }
+    }
+
+    fn check_box(&mut self, b: &[Vec<f64>; 2], key: &str) {
+        for (k, (lo, hi)) in b[0].iter().zip(&b[1]).enumerate() {
+            if lo > hi {
+                self.error(key, format!("component {k}: found min {lo} > max {hi}, expected min ≤ max"));
+            }
+        }
+    }
+
+    fn check_topology(&mut self, s: &Scenario, n: usize) {
+        let t = &s.topology;
+        match t.mode {
+            crate::scenario::TopologyModeKey::Fixed => {
+                let Some(edges) = &t.edges else {
+                    return self.error(
+                        "topology.edges",
+                        "missing: expected an edge list [[i, j], …] in fixed mode".into(),
+                    );
+                };
+                let mut seen = HashMap::new();
+                for (k, &[i, j]) in edges.iter().enumerate() {
+                    let key = format!("topology.edges[{k}]");
+                    let mut known = true;
+                    for (m, id) in [i, j].into_iter().enumerate() {
+                        if id == 0 || id > n {
+                            known = false;
+                            self.error(
+                                &format!("{key}[{m}]"),
+                                format!("found agent {id}, which does not exist: expected an id in 1..={n}"),
+                            );
+                        }
+                    }
+                    if i == j {
+                        self.error(&key, format!("found a self-loop on agent {i}, expected two different agents"));
+                    } else if known && let Some(first) = seen.insert([i.min(j), i.max(j)], k) {
+                        self.error(
+                            &key,
+                            format!("found a duplicate edge {i}-{j} (also topology.edges[{first}]), expected each edge once"),
+                        );
+                    }
+                }
+            }
+            crate::scenario::TopologyModeKey::Proximity => {
+                let mut get = |v: Option<f64>, name: &str| {
+                    if v.is_none() {
+                        self.error(
+                            &format!("topology.{name}"),
+                            format!("missing: proximity mode needs topology.{name} > 0"),
+                        );
+                    }
+                    v.filter(|x| x.is_finite())
+                };
+                let (r_s, r_nb, r_a, _dwell) =
+                    (get(t.r_s, "r_s"), get(t.r_nb, "r_nb"), get(t.r_a, "r_a"), get(t.dwell, "dwell"));
+                if let (Some(r_a), Some(r_nb)) = (r_a, r_nb)
+                    && r_a > 0.0
+                    && r_nb <= r_a
+                {
+                    self.error(
+                        "topology.r_nb",
+                        format!("found {r_nb}, expected more than topology.r_a = {r_a} (0 < r_a < r_nb < r_s)"),
+                    );
+                }
+                if let (Some(r_nb), Some(r_s)) = (r_nb, r_s)
+                    && r_nb > 0.0
+                    && r_s <= r_nb
+                {
+                    self.error(
+                        "topology.r_s",
+                        format!("found {r_s}, expected more than topology.r_nb = {r_nb} (0 < r_a < r_nb < r_s)"),
+                    );
+                }
+            }
+        }
+    }
+
+    fn check_alliances(&mut self, s: &Scenario, n: usize) {
+        if s.alliances.is_empty() {
+            return self.error(
+                "alliances",
+                "found no alliance, expected at least one [[alliances]] table with an AA".into(),
+            );
+        }
+        let mut owner: Vec<Option<usize>> = vec![None; n.min(MAX_AGENTS)];
+        for (a, al) in s.alliances.iter().enumerate() {
+            let key = format!("alliances[{a}]");
+            for (m, &id) in al.members.iter().enumerate() {
+                let mk = format!("{key}.members[{m}]");
+                if id == 0 || id > n {
+                    self.error(&mk, format!("found agent {id}, which does not exist: expected an id in 1..={n}"));
+                    continue;
+                }
+                let Some(slot) = owner.get_mut(id - 1) else { continue };
+                match *slot {
+                    Some(b) if b == a => self.error(&mk, format!("found agent {id} twice, expected each member once")),
+                    Some(b) => self.error(
+                        &mk,
+                        format!("found agent {id}, already a member of alliances[{b}]: expected each agent in exactly one alliance"),
+                    ),
+                    None => *slot = Some(a),
+                }
+            }
+            if al.aa == 0 || al.aa > n {
+                self.error(
+                    &format!("{key}.aa"),
+                    format!("found agent {}, which does not exist: expected an id in 1..={n}", al.aa),
+                );
+            } else if !al.members.contains(&al.aa) {
+                self.error(
+                    &format!("{key}.aa"),
+                    format!("found agent {}, which is not a member: expected one of {key}.members", al.aa),
+                );
+            }
+        }
+        let none: Vec<usize> = owner.iter().enumerate().filter(|(_, o)| o.is_none()).map(|(i, _)| i).collect();
+        if !none.is_empty() {
+            let (what, verb) = if none.len() == 1 { ("agent", "is") } else { ("agents", "are") };
+            self.error(
+                "alliances",
+                format!("{what} {} {verb} in no alliance, expected every agent in exactly one", id_list(&none)),
+            );
+        }
+    }
+
+    fn check_obstacles(&mut self, s: &Scenario) {
+        for (k, o) in s.obstacles.iter().enumerate() {
+            let key = format!("obstacles[{k}]");
+            if o.critical.is_finite() && o.detect.is_finite() && o.critical >= o.detect {
+                self.error(
+                    &format!("{key}.critical"),
+                    format!("found {}, expected less than {key}.detect = {}", o.critical, o.detect),
+                );
+            }
+            if o.radius.is_finite() && o.critical.is_finite() && o.radius > o.critical {
+                self.error(
+                    &format!("{key}.critical"),
+                    format!("found {}, expected at least {key}.radius = {}", o.critical, o.radius),
+                );
+            }
+        }
+    }
+
+    /// The output-size guard; returns whether it passed.
+    fn check_size<const D: usize>(&mut self, s: &Scenario, n: usize, opts: &ValidateOptions) -> bool {
+        let sim = &s.sim;
+        if !(sim.t_end > 0.0 && sim.output_dt > 0.0 && sim.t_end.is_finite()) {
+            return false;
+        }
+        let samples = (sim.t_end / sim.output_dt).floor() + 2.0;
+        // A row is t, id, role and 2D numbers of up to ~20 characters.
+        let row = 20.0 * (2 * D) as f64 + 24.0;
+        let metrics_row = 20.0 * 9.0;
+        let bytes = samples * ((n as f64 + 1.0) * row + metrics_row);
+        if bytes > OUTPUT_LIMIT_BYTES && !opts.allow_large {
+            self.error(
+                "sim.output_dt",
+                format!(
+                    "found an estimated output of {} ({samples:.3e} samples × {} rows of trajectory.csv), expected at most {}: pass --allow-large to run it anyway, or raise sim.output_dt",
+                    human_bytes(bytes),
+                    n + 1,
+                    human_bytes(OUTPUT_LIMIT_BYTES),
+                ),
+            );
+            return false;
+        }
+        true
+    }
+
+    fn check_initial_state<const D: usize>(&mut self, s: &Scenario, init: &InitialState<D>) {
+        let x = &init.positions;
+        let explicit = s.swarm.is_none();
+        let where_ = |i: usize| {
+            if explicit { format!("agents[{i}].position") } else { "swarm.position_box".to_string() }
+        };
+        let d_safe = s.potential.d_safe;
+        let close = pairs_within(x, d_safe);
+        for &(i, j, d) in close.iter().take(LIST_MAX) {
+            self.error(
+                &where_(j),
+                format!(
+                    "agents {} and {} start {d} apart, expected more than potential.d_safe = {d_safe}",
+                    i + 1,
+                    j + 1
+                ),
+            );
+        }
+        if close.len() > LIST_MAX {
+            self.error(
+                &where_(0),
+                format!("and {} more pairs start within potential.d_safe = {d_safe}", close.len() - LIST_MAX),
+            );
+        }
+        let mut inside = 0;
+        for (k, o) in s.obstacles.iter().enumerate() {
+            let Some(c) = vector::<D>(&o.center) else { continue };
+            for (i, xi) in x.iter().enumerate() {
+                let d = (xi - c).norm();
+                if d <= o.critical {
+                    inside += 1;
+                    if inside <= LIST_MAX {
+                        self.error(
+                            &where_(i),
+                            format!(
+                                "agent {} starts {d} from the centre of obstacles[{k}], expected more than its critical radius {}",
+                                i + 1,
+                                o.critical
+                            ),
+                        );
+                    }
+                }
+            }
+        }
+        if inside > LIST_MAX {
+            self.error("obstacles", format!("and {} more agents start inside a critical radius", inside - LIST_MAX));
+        }
+    }
+}
+
+/// The pairs `(i, j, d)`, `i < j`, of points at distance `d ≤ r`, sorted,
+/// by a uniform grid of cell `r` (exact duplicates when `r = 0`).
+fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    if r <= 0.0 {
+        let mut seen: HashMap<[u64; D], usize> = HashMap::new();
+        for (j, p) in x.iter().enumerate() {
+            // +0.0 and -0.0 are the same point.
+            let key: [u64; D] = std::array::from_fn(|k| (p[k] + 0.0).to_bits());
+            if let Some(&i) = seen.get(&key) {
+                out.push((i, j, 0.0));
+            } else {
+                seen.insert(key, j);
+            }
+        }
+        return out;
+    }
+    let cell = |p: &Vector<D>| -> [i64; D] { std::array::from_fn(|k| (p[k] / r).floor() as i64) };
+    let mut grid: HashMap<[i64; D], Vec<usize>> = HashMap::new();
+    for (i, p) in x.iter().enumerate() {
+        grid.entry(cell(p)).or_default().push(i);
+    }
+    let mut seen = HashSet::new();
+    for (j, p) in x.iter().enumerate() {
+        let c = cell(p);
+        for off in 0..3usize.pow(D as u32) {
+            let nb: [i64; D] = std::array::from_fn(|k| c[k] + (off / 3usize.pow(k as u32) % 3) as i64 - 1);
+            for &i in grid.get(&nb).map_or(&[][..], |v| v.as_slice()) {
+                if i < j {
+                    let d = (x[i] - p).norm();
+                    if d <= r && seen.insert((i, j)) {
+                        out.push((i, j, d));
+                    }
+                }
+            }
+        }
+    }
+    out.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    out
+}
+
+/// Removes the value at a key path (`a.b`, `a[2].b`) from `table`. An
+/// element of an array is not removed (that would renumber the rest): the
+/// whole array goes.
+fn remove_path(table: &mut toml::Table, path: &str) {
+    let (head, rest) = match path.find(['.', '[']) {
+        Some(i) => (&path[..i], &path[i..]),
+        None => (path, ""),
+    };
+    if rest.is_empty() || rest.starts_with('[') && !rest[1..].contains(['.', '[']) {
+        table.remove(head);
+        return;
+    }
+    let Some(value) = table.get_mut(head) else { return };
+    if let Some(tail) = rest.strip_prefix('.') {
+        if let toml::Value::Table(t) = value {
+            remove_path(t, tail);
+        }
+    } else if let Some((index, tail)) = rest[1..].split_once(']')
+        && let (Ok(index), Some(tail)) = (index.parse::<usize>(), tail.strip_prefix('.'))
+        && let toml::Value::Array(a) = value
+        && let Some(toml::Value::Table(t)) = a.get_mut(index)
+    {
+        remove_path(t, tail);
+    } else {
+        table.remove(head);
+    }
+}
+
+fn vector<const D: usize>(v: &[f64]) -> Option<Vector<D>> {
+    (v.len() == D && v.iter().all(|x| x.is_finite())).then(|| Vector::<D>::from_column_slice(v))
+}
+
+fn join(path: &str, name: &str) -> String {
+    if path.is_empty() { name.to_string() } else { format!("{path}.{name}") }
+}
+
+fn number(v: &DeValue<'_>) -> Option<f64> {
+    match v {
+        DeValue::Float(x) => x.as_str().parse().ok(),
+        DeValue::Integer(i) => i64::from_str_radix(i.as_str(), i.radix()).ok().map(|i| i as f64),
+        _ => None,
+    }
+}
+
+fn describe(v: &DeValue<'_>) -> String {
+    match v {
+        DeValue::Array(a) => format!("an array of {}", a.len()),
+        other => format!("a {}", other.type_str()),
+    }
+}
+
+fn quoted(options: &[&str]) -> String {
+    options.iter().map(|o| format!("\"{o}\"")).collect::<Vec<_>>().join(", ")
+}
+
+/// 1-based ids of 0-based agents, as `3, 5, 8` (at most [`LIST_MAX`], then `…`).
+fn id_list(agents: &[usize]) -> String {
+    let mut s: Vec<String> = agents.iter().take(LIST_MAX).map(|i| (i + 1).to_string()).collect();
+    if agents.len() > LIST_MAX {
+        s.push(format!("… ({} in all)", agents.len()));
+    }
+    s.join(", ")
+}
+
+fn human_bytes(b: f64) -> String {
+    match b {
+        b if b >= 1e12 => format!("{:.1} TB", b / 1e12),
+        b if b >= 1e9 => format!("{:.1} GB", b / 1e9),
+        b if b >= 1e6 => format!("{:.1} MB", b / 1e6),
+        b => format!("{b:.0} bytes"),
+    }
+}
+
+/// The closest of `options` to `word` by edit distance (Damerau–Levenshtein),
+/// if it is close enough to be a typo: at most 1 edit for words of up to 4
+/// characters, else at most a third of the word.
+fn suggest<'o>(word: &str, options: &[&'o str]) -> Option<&'o str> {
+    let limit = (word.chars().count() / 3).max(1);
+    options
+        .iter()
+        .map(|o| (strsim::damerau_levenshtein(word, o), *o))
+        .filter(|(d, _)| *d <= limit)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, o)| o)
+}
+
+// ---- the schema -----------------------------------------------------------
+
+/// One-key bounds on a number.
+#[derive(Debug, Clone, Copy)]
+enum Bound {
+    Any,
+    Positive,
+    NonNegative,
+    /// In the open interval (0, 1).
+    Open01,
+}
+
+impl Bound {
+    fn holds(self, x: f64) -> bool {
+        match self {
+            Bound::Any => true,
+            Bound::Positive => x > 0.0,
+            Bound::NonNegative => x >= 0.0,
+            Bound::Open01 => x > 0.0 && x < 1.0,
+        }
+    }
+
+    fn text(self) -> &'static str {
+        match self {
+            Bound::Any => "",
+            Bound::Positive => "> 0",
+            Bound::NonNegative => "≥ 0",
+            Bound::Open01 => "in (0, 1)",
+        }
+    }
+}
+
+/// What a key holds.
+enum Kind {
+    /// A whole number ≥ 0.
+    Int,
+    /// A number (integer or float), finite, within a bound.
+    Num(Bound),
+    /// One of the strings.
+    Choice(&'static [&'static str]),
+    /// Any string.
+    Text,
+    /// `true` or `false`.
+    Bool,
+    /// `dim` numbers.
+    Vector,
+    /// `[[min…], [max…]]`.
+    Box,
+    /// Agent ids.
+    Ids,
+    /// `[[i, j], …]`.
+    Edges,
+    /// A table.
+    Table(&'static [Field]),
+    /// An array of tables.
+    Tables(&'static [Field]),
+}
+
+impl Kind {
+    fn expected(&self, dim: Option<usize>) -> String {
+        let d = dim.map_or_else(|| "dim".to_string(), |d| d.to_string());
+        match self {
+            Kind::Int => "a whole number ≥ 0".into(),
+            Kind::Num(Bound::Any) => "a number".into(),
+            Kind::Num(b) => format!("a number {}", b.text()),
+            Kind::Choice(o) => format!("one of {}", quoted(o)),
+            Kind::Text => "a string".into(),
+            Kind::Bool => "true or false".into(),
+            Kind::Vector => format!("an array of {d} numbers"),
+            Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
+            Kind::Ids => "an array of agent ids".into(),
+            Kind::Edges => "an array of edges [[i, j], …]".into(),
+            Kind::Table(_) => "a table".into(),
+            Kind::Tables(_) => "an array of tables".into(),
+        }
+    }
+}
+
+struct Field {
+    name: &'static str,
+    kind: Kind,
+    required: bool,
+}
+
+const fn req(name: &'static str, kind: Kind) -> Field {
+    Field { name, kind, required: true }
+}
+
+const fn opt(name: &'static str, kind: Kind) -> Field {
+    Field { name, kind, required: false }
+}
+
+const POS: Kind = Kind::Num(Bound::Positive);
+
+const SIM: &[Field] = &[
+    req("t_end", POS),
+    req("output_dt", POS),
+    opt("integrator", Kind::Choice(&["dopri5", "rk4", "semi-implicit-euler"])),
+    opt("rtol", POS),
+    opt("atol", POS),
+    opt("dt", POS),
+];
+
+const POTENTIAL: &[Field] = &[
+    opt("k", POS),
+    opt("sigma", POS),
+    opt("h", Kind::Num(Bound::Open01)),
+    opt("d_safe", Kind::Num(Bound::NonNegative)),
+    opt("d_a", POS),
+    opt("range", POS),
+    opt("between_alliances", Kind::Choice(&["repulsive", "full"])),
+    opt("collision_cap", Kind::Num(Bound::Open01)),
+    opt("k_obstacle", POS),
+    opt("obstacle_model", Kind::Choice(&["rings", "literal"])),
+];
+
+const GAINS: &[Field] = &[
+    opt("a", POS),
+    opt("b", POS),
+    opt("k_l", POS),
+    opt("leader_potential", Kind::Choice(&["sigma", "quadratic"])),
+];
+
+const LEADER: &[Field] =
+    &[opt("position", Kind::Vector), opt("position_box", Kind::Box), req("velocity", Kind::Vector), opt("acceleration", Kind::Vector)];
+
+const TOPOLOGY: &[Field] = &[
+    req("mode", Kind::Choice(&["fixed", "proximity"])),
+    opt("edges", Kind::Edges),
+    opt("r_s", POS),
+    opt("r_nb", POS),
+    opt("r_a", POS),
+    opt("dwell", POS),
+    opt("within_alliance", Kind::Bool),
+];
+
+const ALLIANCE: &[Field] = &[req("aa", Kind::Int), req("members", Kind::Ids), opt("offset", Kind::Vector)];
+
+const AGENT: &[Field] = &[req("id", Kind::Int), req("position", Kind::Vector), opt("velocity", Kind::Vector)];
+
+const SWARM: &[Field] = &[req("count", Kind::Int), req("position_box", Kind::Box), opt("velocity_box", Kind::Box)];
+
+const OBSTACLE: &[Field] = &[
+    req("center", Kind::Vector),
+    opt("radius", Kind::Num(Bound::NonNegative)),
+    req("detect", POS),
+    req("critical", Kind::Num(Bound::NonNegative)),
+];
+
+const SCENARIO: &[Field] = &[
+    req("name", Kind::Text),
+    req("dim", Kind::Int),
+    opt("seed", Kind::Int),
+    req("sim", Kind::Table(SIM)),
+    opt("potential", Kind::Table(POTENTIAL)),
+    opt("gains", Kind::Table(GAINS)),
+    req("leader", Kind::Table(LEADER)),
+    req("topology", Kind::Table(TOPOLOGY)),
+    req("alliances", Kind::Tables(ALLIANCE)),
+    opt("agents", Kind::Tables(AGENT)),
+    opt("swarm", Kind::Table(SWARM)),
+    opt("obstacles", Kind::Tables(OBSTACLE)),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn suggestions_are_typos_only() {
+        assert_eq!(suggest("d_saf", &["d_safe", "d_a", "range"]), Some("d_safe"));
+        assert_eq!(suggest("rangee", &["d_safe", "d_a", "range"]), Some("range"));
+        assert_eq!(suggest("substeps", &["t_end", "dt", "rtol"]), None);
+        assert_eq!(suggest("dopri", &["dopri5", "rk4"]), Some("dopri5"));
+    }
+
+    #[test]
+    fn close_pairs_match_brute_force() {
+        let mut u = skein_core::initial::Uniform::new(5);
+        let (lo, hi) = (Vector::<2>::new(0.0, 0.0), Vector::<2>::new(10.0, 10.0));
+        let x: Vec<Vector<2>> = (0..300).map(|_| u.in_box(&lo, &hi)).collect();
+        for r in [0.05, 0.3, 1.0] {
+            let mut brute = Vec::new();
+            for i in 0..x.len() {
+                for j in i + 1..x.len() {
+                    let d = (x[i] - x[j]).norm();
+                    if d <= r {
+                        brute.push((i, j, d));
+                    }
+                }
+            }
+            assert!(!brute.is_empty());
+            assert_eq!(pairs_within(&x, r), brute, "r = {r}");
+        }
+        let dup = vec![Vector::<2>::new(1.0, 2.0), Vector::<2>::new(0.0, -0.0), Vector::<2>::new(0.0, 0.0)];
+        assert_eq!(pairs_within(&dup, 0.0), vec![(1, 2, 0.0)]);
+    }
+
+    #[test]
+    fn line_and_column_are_one_based() {
+        let text = "a = 1\nbb = 2\n";
+        let ctx = Ctx { origin: "f", text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new() };
+        assert_eq!(ctx.line_col(0), (1, 1));
+        assert_eq!(ctx.line_col(6), (2, 1));
+        assert_eq!(ctx.line_col(11), (2, 6));
+    }
+}
