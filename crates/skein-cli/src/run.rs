@@ -229,12 +229,12 @@ impl<const D: usize> Observer<D> for Writer {
 
 /// The `reason` of a failed run: time, agent and cause.
 fn failure_reason(e: &SimError) -> String {
-    let SimError::Integrator { t, agent, quantity, source } = e;
+    let SimError::Integrator { agent, quantity, source, .. } = e;
     match source {
-        IntegrateError::NonFinite { t: t0, index } => format!(
-            "at t = {t}: the {quantity} of agent {agent} became non-finite (NaN or infinite) in the step from t = {t0} (state component {index}); the gains are too large for this step size, or the state diverged"
+        IntegrateError::NonFinite { t, index } => format!(
+            "at t = {t}: the {quantity} of agent {agent} became non-finite (NaN or infinite) in the step that starts there (state component {index}): the state diverged, or the gains are too large for this step size"
         ),
-        IntegrateError::StepTooSmall { h, h_min, .. } => format!(
+        IntegrateError::StepTooSmall { t, h, h_min } => format!(
             "at t = {t}: the step size {h:e} fell below its floor {h_min:e} (the problem is stiff or singular there; no single agent is to blame)"
         ),
     }
@@ -396,7 +396,7 @@ fn publish(staging: &Path, target: &Path) -> Result<()> {
 /// The short human summary printed after a run.
 pub fn describe(s: &Summary, out: &Path) -> String {
     let verdict = if s.status != "ok" {
-        format!("{} at t = {}: {}", s.status.to_uppercase(), s.t_reached, s.reason.as_deref().unwrap_or(""))
+        format!("{}: {}", s.status.to_uppercase(), s.reason.as_deref().unwrap_or(""))
     } else if s.converged {
         "converged".to_string()
     } else {

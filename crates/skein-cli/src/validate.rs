@@ -283,7 +283,12 @@ impl Ctx<'_> {
             if !table.iter().any(|(k, _)| k.get_ref() == f.name) {
                 let key = join(path, f.name);
                 let what = if path.is_empty() { "the file".to_string() } else { format!("[{path}]") };
-                self.error(&key, format!("missing: {what} has no `{}`, expected {}", f.name, f.kind.expected(dim)));
+                let expected = match f.kind {
+                    Kind::Table(_) => format!("a [{key}] table"),
+                    Kind::Tables(_) => format!("one or more [[{key}]] tables"),
+                    _ => f.kind.expected(dim),
+                };
+                self.error(&key, format!("missing: {what} has no `{}`, expected {expected}", f.name));
             }
         }
     }
@@ -313,7 +318,7 @@ impl Ctx<'_> {
             Kind::Num(bound) => {
                 let Some(x) = number(v) else { return self.type_error(key, v, kind, dim) };
                 if !x.is_finite() {
-                    self.error(key, format!("found {x}, expected a finite number {}", bound.text()));
+                    self.error(key, format!("found {x}, expected a finite number{}", bound.suffix()));
                 } else if !bound.holds(x) {
                     self.error(key, format!("found {x}, expected a number {}", bound.text()));
                 }
@@ -341,7 +346,8 @@ impl Ctx<'_> {
                 if let Some(d) = dim
                     && a.len() != d
                 {
-                    self.error(key, format!("found {} numbers, expected {d} (dim = {d})", a.len()));
+                    let numbers = if a.len() == 1 { "number" } else { "numbers" };
+                    self.error(key, format!("found {} {numbers}, expected {d} (dim = {d})", a.len()));
                 }
                 for (k, item) in a.iter().enumerate() {
                     let ik = format!("{key}[{k}]");
@@ -453,11 +459,11 @@ impl Ctx<'_> {
         let cut = model.topology.cut_off_from(|i| model.structure.is_aa(i));
         if !cut.is_empty() {
             let ids = id_list(&cut);
-            let how = if proximity { "closer than topology.r_nb to" } else { "joined by topology.edges to" };
+            let chain = if proximity { "neighbours closer than topology.r_nb" } else { "topology.edges" };
             self.warning(
                 "topology",
                 format!(
-                    "the connectivity assumption fails at t0: {} {ids} {} no path to an AA (every agent must be {how} a chain of agents that reaches an AA; paper §4.2, MODEL.md §1–2); `--strict` makes this an error",
+                    "the connectivity assumption fails at t0: {} {ids} {} no path to an AA; expected a chain of {chain} from every agent to an AA (paper §4.2, MODEL.md §1–2); --strict makes this an error",
                     if cut.len() == 1 { "agent" } else { "agents" },
                     if cut.len() == 1 { "has" } else { "have" },
                 ),
@@ -897,6 +903,11 @@ impl Bound {
             Bound::NonNegative => x >= 0.0,
             Bound::Open01 => x > 0.0 && x < 1.0,
         }
+    }
+
+    /// [`Bound::text`] after a space, or nothing.
+    fn suffix(self) -> String {
+        if let Bound::Any = self { String::new() } else { format!(" {}", self.text()) }
     }
 
     fn text(self) -> &'static str {

@@ -1,7 +1,10 @@
 //! Integration tests of the `skein` CLI, one crate with submodules.
 
 mod command;
+mod faults;
+mod fuzz;
 mod presets;
+mod validate;
 
 use std::ops::ControlFlow;
 
