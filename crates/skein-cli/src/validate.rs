@@ -115,6 +115,9 @@ impl Validation {
 /// without [`ValidateOptions::allow_large`] (`--allow-large`): 4 GB.
 pub const OUTPUT_LIMIT_BYTES: f64 = 4e9;
 
+/// Largest number of output samples, `--allow-large` or not.
+const MAX_SAMPLES: f64 = 1e12;
+
 /// Largest proximity-mode swarm whose t0 connectivity is checked (the
 /// neighbour sampling is O(N²)).
 const CONNECTIVITY_MAX_PROXIMITY: usize = 20_000;
@@ -621,7 +624,9 @@ impl Ctx<'_> {
                 "found no alliance, expected at least one [[alliances]] table with an AA".into(),
             );
         }
-        let mut owner: Vec<Option<usize>> = vec![None; n.min(MAX_AGENTS)];
+        // Beyond MAX_AGENTS (an error of its own) membership is not tracked.
+        let tracked = if n <= MAX_AGENTS { n } else { 0 };
+        let mut owner: Vec<Option<usize>> = vec![None; tracked];
         for (a, al) in s.alliances.iter().enumerate() {
             let key = format!("alliances[{a}]");
             for (m, &id) in al.members.iter().enumerate() {
@@ -687,6 +692,15 @@ impl Ctx<'_> {
             return false;
         }
         let samples = (sim.t_end / sim.output_dt).floor() + 2.0;
+        if samples > MAX_SAMPLES {
+            self.error(
+                "sim.output_dt",
+                format!(
+                    "found {samples:.3e} output samples (sim.t_end / sim.output_dt), expected at most {MAX_SAMPLES:e} even with --allow-large"
+                ),
+            );
+            return false;
+        }
         // A row is t, id, role and 2D numbers of up to ~20 characters.
         let row = 20.0 * (2 * D) as f64 + 24.0;
         let metrics_row = 20.0 * 9.0;
