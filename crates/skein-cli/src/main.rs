@@ -147,20 +147,20 @@ fn main() -> ExitCode {
                 Err(code) => code,
             })
         })(),
-            Command::Presets => {
-                for p in PRESETS {
-                    println!("{:<16} {}", p.name, p.description);
-                }
+        Command::Presets => {
+            for p in PRESETS {
+                println!("{:<16} {}", p.name, p.description);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Preset { name } => match presets::find(&name) {
+            Some(p) => {
+                print!("{}", p.toml);
                 Ok(ExitCode::SUCCESS)
             }
-            Command::Preset { name } => match presets::find(&name) {
-                Some(p) => {
-                    print!("{}", p.toml);
-                    Ok(ExitCode::SUCCESS)
-                }
-                None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
-            },
-        };
+            None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
+        },
+    };
     match result {
         Ok(code) => code,
         Err(e) => {

@@ -30,8 +30,8 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::lambda_min;
-use skein_core::metrics::RunMetrics;
 use skein_core::integrate::IntegrateError;
+use skein_core::metrics::RunMetrics;
 use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simulate};
 
 use crate::scenario::Scenario;

@@ -555,10 +555,8 @@ impl Ctx<'_> {
         match t.mode {
             crate::scenario::TopologyModeKey::Fixed => {
                 let Some(edges) = &t.edges else {
-                    return self.error(
-                        "topology.edges",
-                        "missing: expected an edge list [[i, j], …] in fixed mode".into(),
-                    );
+                    return self
+                        .error("topology.edges", "missing: expected an edge list [[i, j], …] in fixed mode".into());
                 };
                 let mut seen = HashMap::new();
                 for (k, &[i, j]) in edges.iter().enumerate() {
@@ -578,7 +576,9 @@ impl Ctx<'_> {
                     } else if known && let Some(first) = seen.insert([i.min(j), i.max(j)], k) {
                         self.error(
                             &key,
-                            format!("found a duplicate edge {i}-{j} (also topology.edges[{first}]), expected each edge once"),
+                            format!(
+                                "found a duplicate edge {i}-{j} (also topology.edges[{first}]), expected each edge once"
+                            ),
                         );
                     }
                 }
@@ -619,10 +619,8 @@ impl Ctx<'_> {
 
     fn check_alliances(&mut self, s: &Scenario, n: usize) {
         if s.alliances.is_empty() {
-            return self.error(
-                "alliances",
-                "found no alliance, expected at least one [[alliances]] table with an AA".into(),
-            );
+            return self
+                .error("alliances", "found no alliance, expected at least one [[alliances]] table with an AA".into());
         }
         // Beyond MAX_AGENTS (an error of its own) membership is not tracked.
         let tracked = if n <= MAX_AGENTS { n } else { 0 };
@@ -771,7 +769,8 @@ impl Ctx<'_> {
 }
 
 /// The pairs `(i, j, d)`, `i < j`, of points at distance `d ≤ r`, sorted,
-/// by a uniform grid of cell `r` (exact duplicates when `r = 0`).
+/// by a uniform grid of cell `r` (exact duplicates when `r = 0`): O(N) for
+/// points spread wider than `r`.
 fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f64)> {
     let mut out = Vec::new();
     if r <= 0.0 {
@@ -796,7 +795,9 @@ fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f
     for (j, p) in x.iter().enumerate() {
         let c = cell(p);
         for off in 0..3usize.pow(D as u32) {
-            let nb: [i64; D] = std::array::from_fn(|k| c[k] + (off / 3usize.pow(k as u32) % 3) as i64 - 1);
+            // Saturating: far-out points (|x| / r beyond i64) share the edge cells.
+            let nb: [i64; D] =
+                std::array::from_fn(|k| c[k].saturating_add((off / 3usize.pow(k as u32) % 3) as i64 - 1));
             for &i in grid.get(&nb).map_or(&[][..], |v| v.as_slice()) {
                 if i < j {
                     let d = (x[i] - p).norm();
@@ -807,7 +808,7 @@ fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f
             }
         }
     }
-    out.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    out.sort_by_key(|&(i, j, _)| (i, j));
     out
 }
 
@@ -1018,15 +1019,15 @@ const POTENTIAL: &[Field] = &[
     opt("obstacle_model", Kind::Choice(&["rings", "literal"])),
 ];
 
-const GAINS: &[Field] = &[
-    opt("a", POS),
-    opt("b", POS),
-    opt("k_l", POS),
-    opt("leader_potential", Kind::Choice(&["sigma", "quadratic"])),
-];
+const GAINS: &[Field] =
+    &[opt("a", POS), opt("b", POS), opt("k_l", POS), opt("leader_potential", Kind::Choice(&["sigma", "quadratic"]))];
 
-const LEADER: &[Field] =
-    &[opt("position", Kind::Vector), opt("position_box", Kind::Box), req("velocity", Kind::Vector), opt("acceleration", Kind::Vector)];
+const LEADER: &[Field] = &[
+    opt("position", Kind::Vector),
+    opt("position_box", Kind::Box),
+    req("velocity", Kind::Vector),
+    opt("acceleration", Kind::Vector),
+];
 
 const TOPOLOGY: &[Field] = &[
     req("mode", Kind::Choice(&["fixed", "proximity"])),

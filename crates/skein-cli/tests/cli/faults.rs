@@ -24,7 +24,11 @@ fn fig4(edits: &[(&str, &str)]) -> String {
 /// far outside RK4's stability region, so the velocities grow by orders of
 /// magnitude per step until they overflow.
 fn blow_up() -> String {
-    fig4(&[("integrator = \"dopri5\"", "integrator = \"rk4\""), ("a = 10.0", "a = 1000.0"), ("output_dt = 0.01", "output_dt = 0.05")])
+    fig4(&[
+        ("integrator = \"dopri5\"", "integrator = \"rk4\""),
+        ("a = 10.0", "a = 1000.0"),
+        ("output_dt = 0.01", "output_dt = 0.05"),
+    ])
 }
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -100,8 +104,11 @@ fn a_failed_run_never_replaces_an_existing_result_without_force() {
 /// and checks the published partial result.
 fn interrupt_with(signal: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    fs::write(tmp.path().join("long.toml"), fig4(&[("t_end = 50.0", "t_end = 1e6"), ("output_dt = 0.01", "output_dt = 1.0")]))
-        .unwrap();
+    fs::write(
+        tmp.path().join("long.toml"),
+        fig4(&[("t_end = 50.0", "t_end = 1e6"), ("output_dt = 0.01", "output_dt = 1.0")]),
+    )
+    .unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_skein"))
         .args(["run", "long.toml", "--out", "o"])
         .current_dir(tmp.path())
@@ -138,7 +145,7 @@ fn interrupt_with(signal: &str) {
     assert!(t > 0.0 && t < 1e6, "{t}");
     assert!(s["reason"].as_str().unwrap().contains("SIGINT or SIGTERM"), "{s}");
     let rows = rows(&out);
-    assert!(rows.len() >= 10 && rows.len() % 5 == 0, "{} rows", rows.len());
+    assert!(rows.len() >= 10 && rows.len().is_multiple_of(5), "{} rows", rows.len());
     let last_t: f64 = rows.last().unwrap()[0].parse().unwrap();
     assert!(last_t <= t);
     assert_eq!(rows.len() / 5, last_t as usize + 1, "one sample per second up to {last_t}");
@@ -160,10 +167,8 @@ fn sigterm_leaves_a_readable_marked_partial_result() {
 /// output every 0.01 s, as the child reports it from `/proc/self/status`.
 fn peak_rss(dir: &Path, t_end: f64) -> (u64, u64) {
     let name = format!("m{t_end}");
-    let body = fig4(&[
-        ("t_end = 50.0", &format!("t_end = {t_end:?}")),
-        ("integrator = \"dopri5\"", "integrator = \"rk4\""),
-    ]);
+    let body =
+        fig4(&[("t_end = 50.0", &format!("t_end = {t_end:?}")), ("integrator = \"dopri5\"", "integrator = \"rk4\"")]);
     fs::write(dir.join(format!("{name}.toml")), body).unwrap();
     let o = skein(&["run", &format!("{name}.toml"), "--out", &name, "--report-peak-rss"], dir);
     assert!(o.status.success(), "{}", text(&o));
@@ -198,7 +203,9 @@ fn summary_records_version_scenario_hash_and_seed() {
     let sha = Command::new("sha256sum").arg("s.toml").current_dir(tmp.path()).output().unwrap();
     let sha = String::from_utf8_lossy(&sha.stdout).split_whitespace().next().unwrap().to_string();
     assert_eq!(sha.len(), 64);
-    for (args, seed) in [(&["run", "s.toml", "--out", "a"][..], 8), (&["run", "s.toml", "--out", "b", "--seed", "5"][..], 5)] {
+    for (args, seed) in
+        [(&["run", "s.toml", "--out", "a"][..], 8), (&["run", "s.toml", "--out", "b", "--seed", "5"][..], 5)]
+    {
         let o = skein(args, tmp.path());
         assert!(o.status.success(), "{}", text(&o));
         let s = summary(&tmp.path().join(args[3]));

@@ -87,12 +87,32 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ("unknown key", edit("dt = 0.01", "dt = 0.01\nrtoll = 1.0"), "sim.rtoll", "did you mean `rtol`"),
         ("unknown table", edit("[gains]", "[gain]"), "gain", "did you mean `gains`"),
         ("wrong type", edit("t_end = 5.0", "t_end = \"long\""), "sim.t_end", "expected a number > 0"),
-        ("wrong type in a vector", edit("velocity = [1.0, 0.0]", "velocity = [1.0, \"x\"]"), "leader.velocity[1]", "expected a number"),
-        ("vector length", edit("position = [0.0, 0.0]", "position = [0.0, 0.0, 0.0]"), "leader.position", "expected 2 (dim = 2)"),
-        ("agent vector length", edit("position = [2.0, 1.0]", "position = [2.0]"), "agents[2].position", "expected 2 (dim = 2)"),
+        (
+            "wrong type in a vector",
+            edit("velocity = [1.0, 0.0]", "velocity = [1.0, \"x\"]"),
+            "leader.velocity[1]",
+            "expected a number",
+        ),
+        (
+            "vector length",
+            edit("position = [0.0, 0.0]", "position = [0.0, 0.0, 0.0]"),
+            "leader.position",
+            "expected 2 (dim = 2)",
+        ),
+        (
+            "agent vector length",
+            edit("position = [2.0, 1.0]", "position = [2.0]"),
+            "agents[2].position",
+            "expected 2 (dim = 2)",
+        ),
         ("dim", edit("dim = 2", "dim = 4"), "dim", "expected 2 or 3"),
         ("NaN", edit("k = 10.0", "k = nan"), "potential.k", "expected a finite number > 0"),
-        ("infinite", edit("velocity = [1.0, 0.0]", "velocity = [inf, 0.0]"), "leader.velocity[0]", "expected a finite number"),
+        (
+            "infinite",
+            edit("velocity = [1.0, 0.0]", "velocity = [inf, 0.0]"),
+            "leader.velocity[0]",
+            "expected a finite number",
+        ),
         ("sigma zero", edit("sigma = 1.0", "sigma = 0.0"), "potential.sigma", "expected a number > 0"),
         ("k negative", edit("k = 10.0", "k = -1.0"), "potential.k", "expected a number > 0"),
         ("k_l zero", edit("k_l = 10.0", "k_l = 0"), "gains.k_l", "expected a number > 0"),
@@ -106,9 +126,19 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ("dt zero", edit("dt = 0.01", "dt = 0.0"), "sim.dt", "expected a number > 0"),
         ("h one", edit("h = 0.2", "h = 1.0"), "potential.h", "expected a number in (0, 1)"),
         ("h zero", edit("h = 0.2", "h = 0.0"), "potential.h", "expected a number in (0, 1)"),
-        ("d_safe = d_a", edit("d_safe = 0.1", "d_safe = 1.0"), "potential.d_safe", "expected less than potential.d_a = 1"),
+        (
+            "d_safe = d_a",
+            edit("d_safe = 0.1", "d_safe = 1.0"),
+            "potential.d_safe",
+            "expected less than potential.d_a = 1",
+        ),
         ("d_a = range", edit("d_a = 1.0", "d_a = 10.0"), "potential.d_a", "expected less than potential.range = 10"),
-        ("output_dt > t_end", edit("output_dt = 0.5", "output_dt = 6.0"), "sim.output_dt", "expected at most sim.t_end = 5"),
+        (
+            "output_dt > t_end",
+            edit("output_dt = 0.5", "output_dt = 6.0"),
+            "sim.output_dt",
+            "expected at most sim.t_end = 5",
+        ),
         ("r_s <= r_nb", prox("r_s = 8.0", "r_s = 6.0"), "topology.r_s", "expected more than topology.r_nb = 6"),
         ("r_nb <= r_a", prox("r_a = 2.0", "r_a = 7.0"), "topology.r_nb", "expected more than topology.r_a = 7"),
         ("r_a zero", prox("r_a = 2.0", "r_a = 0.0"), "topology.r_a", "expected a number > 0"),
@@ -118,11 +148,31 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ("ids not 1..N", edit("id = 3", "id = 7"), "agents[2].id", "expected 3 (ids are 1..N"),
         ("duplicate id", edit("id = 3", "id = 2"), "agents[2].id", "already the id of agents[1]; expected 3"),
         ("agents and swarm", format!("{}{SWARM}", base()), "swarm", "expected exactly one of them"),
-        ("neither agents nor swarm", format!("{HEAD}{ALLIANCES}"), "agents", "expected one [[agents]] table per agent or a [swarm] table"),
-        ("box min > max", swarm("[[0.0, 0.0], [5.0, 5.0]]", "[[6.0, 0.0], [5.0, 5.0]]"), "swarm.position_box", "component 0: found min 6 > max 5, expected min ≤ max"),
+        (
+            "neither agents nor swarm",
+            format!("{HEAD}{ALLIANCES}"),
+            "agents",
+            "expected one [[agents]] table per agent or a [swarm] table",
+        ),
+        (
+            "box min > max",
+            swarm("[[0.0, 0.0], [5.0, 5.0]]", "[[6.0, 0.0], [5.0, 5.0]]"),
+            "swarm.position_box",
+            "component 0: found min 6 > max 5, expected min ≤ max",
+        ),
         ("edge to an unknown agent", edit("[3, 4]]", "[3, 9]]"), "topology.edges[2][1]", "expected an id in 1..=4"),
-        ("self-loop", edit("[2, 3]", "[2, 2]"), "topology.edges[1]", "self-loop on agent 2, expected two different agents"),
-        ("duplicate edge", edit("[2, 3]", "[2, 1]"), "topology.edges[1]", "duplicate edge 2-1 (also topology.edges[0]), expected each edge once"),
+        (
+            "self-loop",
+            edit("[2, 3]", "[2, 2]"),
+            "topology.edges[1]",
+            "self-loop on agent 2, expected two different agents",
+        ),
+        (
+            "duplicate edge",
+            edit("[2, 3]", "[2, 1]"),
+            "topology.edges[1]",
+            "duplicate edge 2-1 (also topology.edges[0]), expected each edge once",
+        ),
         (
             "AA not a member",
             edit(ALLIANCES, "[[alliances]]\naa = 2\nmembers = [1]\n\n[[alliances]]\naa = 3\nmembers = [2, 3, 4]\n\n"),
@@ -131,18 +181,61 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ),
         (
             "agent in two alliances",
-            edit(ALLIANCES, "[[alliances]]\naa = 1\nmembers = [1, 2]\n\n[[alliances]]\naa = 3\nmembers = [2, 3, 4]\n\n"),
+            edit(
+                ALLIANCES,
+                "[[alliances]]\naa = 1\nmembers = [1, 2]\n\n[[alliances]]\naa = 3\nmembers = [2, 3, 4]\n\n",
+            ),
             "alliances[1].members[0]",
             "already a member of alliances[0]: expected each agent in exactly one alliance",
         ),
-        ("agent in no alliance", edit("members = [1, 2, 3, 4]", "members = [1, 2, 3]"), "alliances", "agent 4 is in no alliance, expected every agent in exactly one"),
-        ("no alliance", edit("seed = 1\n", "seed = 1\nalliances = []\n").replacen(ALLIANCES, "", 1), "alliances", "expected at least one [[alliances]] table with an AA"),
-        ("no alliances key", edit(ALLIANCES, ""), "alliances", "the file has no `alliances`, expected one or more [[alliances]] tables"),
-        ("two agents within d_safe", edit("position = [1.0, 1.0]", "position = [0.05, 1.0]"), "agents[1].position", "agents 1 and 2 start 0.05 apart, expected more than potential.d_safe = 0.1"),
-        ("coincident random agents", format!("{HEAD}{ALLIANCES}{}", SWARM.replacen("[5.0, 5.0]]", "[0.0, 0.0]]", 1)), "swarm.position_box", "expected more than potential.d_safe = 0.1"),
-        ("agent inside an obstacle", edit("center = [10.0, 10.0]", "center = [3.0, 1.5]"), "agents[3].position", "agent 4 starts 0.5 from the centre of obstacles[0], expected more than its critical radius 1"),
-        ("critical > detect", edit("critical = 1.0", "critical = 4.0"), "obstacles[0].critical", "expected less than obstacles[0].detect = 3"),
-        ("radius > critical", edit("critical = 1.0", "critical = 1.0\nradius = 2.0"), "obstacles[0].critical", "expected at least obstacles[0].radius = 2"),
+        (
+            "agent in no alliance",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3]"),
+            "alliances",
+            "agent 4 is in no alliance, expected every agent in exactly one",
+        ),
+        (
+            "no alliance",
+            edit("seed = 1\n", "seed = 1\nalliances = []\n").replacen(ALLIANCES, "", 1),
+            "alliances",
+            "expected at least one [[alliances]] table with an AA",
+        ),
+        (
+            "no alliances key",
+            edit(ALLIANCES, ""),
+            "alliances",
+            "the file has no `alliances`, expected one or more [[alliances]] tables",
+        ),
+        (
+            "two agents within d_safe",
+            edit("position = [1.0, 1.0]", "position = [0.05, 1.0]"),
+            "agents[1].position",
+            "agents 1 and 2 start 0.05 apart, expected more than potential.d_safe = 0.1",
+        ),
+        (
+            "coincident random agents",
+            format!("{HEAD}{ALLIANCES}{}", SWARM.replacen("[5.0, 5.0]]", "[0.0, 0.0]]", 1)),
+            "swarm.position_box",
+            "expected more than potential.d_safe = 0.1",
+        ),
+        (
+            "agent inside an obstacle",
+            edit("center = [10.0, 10.0]", "center = [3.0, 1.5]"),
+            "agents[3].position",
+            "agent 4 starts 0.5 from the centre of obstacles[0], expected more than its critical radius 1",
+        ),
+        (
+            "critical > detect",
+            edit("critical = 1.0", "critical = 4.0"),
+            "obstacles[0].critical",
+            "expected less than obstacles[0].detect = 3",
+        ),
+        (
+            "radius > critical",
+            edit("critical = 1.0", "critical = 1.0\nradius = 2.0"),
+            "obstacles[0].critical",
+            "expected at least obstacles[0].radius = 2",
+        ),
         (
             "absurd size",
             format!(
@@ -262,7 +355,11 @@ fn the_size_guard_states_the_estimate_and_the_flag_lifts_it() {
     // + a metrics row of 180) = 5.34e9 bytes by the estimate of the module docs.
     let body = format!(
         "{}[[alliances]]\naa = 1\nmembers = [{}]\n\n[swarm]\ncount = 100\nposition_box = [[0.0, 0.0], [100.0, 100.0]]\n",
-        HEAD.replacen("output_dt = 0.5", "output_dt = 1e-5", 1).replacen("edges = [[1, 2], [2, 3], [3, 4]]", "edges = []", 1),
+        HEAD.replacen("output_dt = 0.5", "output_dt = 1e-5", 1).replacen(
+            "edges = [[1, 2], [2, 3], [3, 4]]",
+            "edges = []",
+            1
+        ),
         (1..=100).map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
     );
     write(tmp.path(), "big.toml", &body);
