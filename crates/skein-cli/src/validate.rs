@@ -128,7 +128,7 @@ const LIST_MAX: usize = 10;
 
 /// Validates the scenario `text` read from `origin`.
 pub fn validate(text: &str, origin: &str, opts: &ValidateOptions) -> Validation {
-    let mut ctx = Ctx { origin, text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new() };
+    let mut ctx = Ctx { origin, text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new(), skip_typed: false };
     let scenario = ctx.run(opts);
     let Ctx { mut out, .. } = ctx;
     if opts.strict {
@@ -150,12 +150,29 @@ struct Ctx<'a> {
     out: Vec<Diagnostic>,
     /// Keys whose values serde cannot take; left out of the typed pass.
     dropped: Vec<String>,
+    /// A bad value that cannot be left out: no typed pass.
+    skip_typed: bool,
 }
 
 impl Ctx<'_> {
     /// Leaves `key` out of the typed pass (its error is reported already).
+    /// A bad array element takes its whole array with it; for the arrays
+    /// whose absence is an error of its own (edges, agents, alliances,
+    /// obstacles) the typed pass is skipped instead, so that it does not
+    /// report a missing array that is there.
     fn drop_key(&mut self, key: &str) {
-        self.dropped.push(key.to_string());
+        let mut k = key;
+        while k.ends_with(']')
+            && let Some(open) = k.rfind('[')
+        {
+            k = &k[..open];
+        }
+        let name = k.rsplit('.').next().unwrap_or(k);
+        if k != key && matches!(name, "edges" | "agents" | "alliances" | "obstacles") {
+            self.skip_typed = true;
+        } else {
+            self.dropped.push(k.to_string());
+        }
     }
 
     /// The file as a TOML table without the [`Ctx::dropped`] keys, as a
@@ -220,6 +237,9 @@ impl Ctx<'_> {
         let root = root.into_inner();
         let dim = self.check_dim(&root);
         self.check_table(&root, SCENARIO, "", dim);
+        if self.skip_typed {
+            return None;
+        }
         let mut s: Scenario = match self.typed_without_dropped() {
             Ok(s) => s,
             Err(e) => {
@@ -318,6 +338,11 @@ impl Ctx<'_> {
                 DeValue::Integer(_) => {}
                 _ => self.type_error(key, v, kind, dim),
             },
+            Kind::Dim => {
+                if !matches!(v, DeValue::Integer(_)) {
+                    self.type_error(key, v, kind, dim)
+                }
+            }
             Kind::Num(bound) => {
                 let Some(x) = number(v) else { return self.type_error(key, v, kind, dim) };
                 if !x.is_finite() {
@@ -812,9 +837,9 @@ fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f
     out
 }
 
-/// Removes the value at a key path (`a.b`, `a[2].b`) from `table`. An
-/// element of an array is not removed (that would renumber the rest): the
-/// whole array goes.
+/// Removes the value at a key path (`a.b`, `a[2].b`) from `table`; a path
+/// that ends in an array element removes the whole array (removing one
+/// element would renumber the rest).
 fn remove_path(table: &mut toml::Table, path: &str) {
     let (head, rest) = match path.find(['.', '[']) {
         Some(i) => (&path[..i], &path[i..]),
@@ -939,6 +964,8 @@ impl Bound {
 enum Kind {
     /// A whole number ≥ 0.
     Int,
+    /// `dim`: 2 or 3 (the value is checked by `check_dim`, the type here).
+    Dim,
     /// A number (integer or float), finite, within a bound.
     Num(Bound),
     /// One of the strings.
@@ -966,6 +993,7 @@ impl Kind {
         let d = dim.map_or_else(|| "dim".to_string(), |d| d.to_string());
         match self {
             Kind::Int => "a whole number ≥ 0".into(),
+            Kind::Dim => "2 or 3".into(),
             Kind::Num(Bound::Any) => "a number".into(),
             Kind::Num(b) => format!("a number {}", b.text()),
             Kind::Choice(o) => format!("one of {}", quoted(o)),
@@ -1054,7 +1082,7 @@ const OBSTACLE: &[Field] = &[
 
 const SCENARIO: &[Field] = &[
     req("name", Kind::Text),
-    req("dim", Kind::Int),
+    req("dim", Kind::Dim),
     opt("seed", Kind::Int),
     req("sim", Kind::Table(SIM)),
     opt("potential", Kind::Table(POTENTIAL)),
@@ -1104,7 +1132,8 @@ mod tests {
     #[test]
     fn line_and_column_are_one_based() {
         let text = "a = 1\nbb = 2\n";
-        let ctx = Ctx { origin: "f", text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new() };
+        let ctx =
+            Ctx { origin: "f", text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new(), skip_typed: false };
         assert_eq!(ctx.line_col(0), (1, 1));
         assert_eq!(ctx.line_col(6), (2, 1));
         assert_eq!(ctx.line_col(11), (2, 6));
