@@ -511,6 +511,23 @@ impl Ctx<'_> {
         if p.d_a.is_finite() && p.range.is_finite() && p.d_a >= p.range {
             self.error("potential.d_a", format!("found {}, expected less than potential.range = {}", p.d_a, p.range));
         }
+        // The bump must start beyond the collision cap: h ‖range‖_σ > r_0 + ε (r_1 − r_0).
+        let ordered = 0.0 <= p.d_safe && p.d_safe < p.d_a && p.d_a < p.range && p.range.is_finite();
+        if ordered && p.sigma > 0.0 && p.sigma.is_finite() && p.collision_cap > 0.0 && p.collision_cap < 1.0 {
+            let norm = |x: f64| skein_core::sigma::sigma_norm_of_length(x, p.sigma);
+            let (r0, r1, r2) = (norm(p.d_safe), norm(p.d_a), norm(p.range));
+            let cap = r0 + p.collision_cap * (r1 - r0);
+            if p.h > 0.0 && p.h < 1.0 && p.h * r2 <= cap {
+                self.error(
+                    "potential.h",
+                    format!(
+                        "found {}, expected more than {:.4}: the bump must start beyond the collision cap, h·‖range‖_σ > ‖d_safe‖_σ + collision_cap·(‖d_a‖_σ − ‖d_safe‖_σ) = {cap:.4}",
+                        p.h,
+                        cap / r2
+                    ),
+                );
+            }
+        }
     }
 
     fn check_agents_and_leader(&mut self, s: &Scenario) {
@@ -1127,6 +1144,19 @@ mod tests {
         }
         let dup = vec![Vector::<2>::new(1.0, 2.0), Vector::<2>::new(0.0, -0.0), Vector::<2>::new(0.0, 0.0)];
         assert_eq!(pairs_within(&dup, 0.0), vec![(1, 2, 0.0)]);
+    }
+
+    #[test]
+    fn removing_a_path_leaves_the_rest() {
+        let mut t: toml::Table =
+            toml::from_str("a = 1\n[s]\nx = 1\ny = 2\n[[v]]\nid = 1\nq = 3\n[[v]]\nid = 2\n").unwrap();
+        remove_path(&mut t, "s.x");
+        remove_path(&mut t, "v[0].q");
+        remove_path(&mut t, "missing.key");
+        let want: toml::Table = toml::from_str("a = 1\n[s]\ny = 2\n[[v]]\nid = 1\n[[v]]\nid = 2\n").unwrap();
+        assert_eq!(t, want);
+        remove_path(&mut t, "v[1]");
+        assert_eq!(t, toml::from_str::<toml::Table>("a = 1\n[s]\ny = 2\n").unwrap());
     }
 
     #[test]

@@ -126,6 +126,17 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ("dt zero", edit("dt = 0.01", "dt = 0.0"), "sim.dt", "expected a number > 0"),
         ("h one", edit("h = 0.2", "h = 1.0"), "potential.h", "expected a number in (0, 1)"),
         ("h zero", edit("h = 0.2", "h = 0.0"), "potential.h", "expected a number in (0, 1)"),
+        // ‖10‖_σ = 9.05, cap = ‖0.9‖_σ + 0.01 (‖1‖_σ − ‖0.9‖_σ) = 0.3461: h must exceed 0.0382.
+        (
+            "h below the collision cap",
+            edit("h = 0.2", "h = 0.01")
+                .replacen("d_safe = 0.1", "d_safe = 0.9", 1)
+                .replacen("[1.0, 1.0]", "[1.0, 3.0]", 1)
+                .replacen("[2.0, 1.0]", "[2.0, 5.0]", 1)
+                .replacen("[3.0, 1.0]", "[3.0, 7.0]", 1),
+            "potential.h",
+            "expected more than 0.0382",
+        ),
         (
             "d_safe = d_a",
             edit("d_safe = 0.1", "d_safe = 1.0"),
