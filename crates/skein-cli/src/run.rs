@@ -423,3 +423,29 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         out = out.display(),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failure_reasons_give_time_agent_and_cause() {
+        let nan = SimError::Integrator {
+            t: 0.31,
+            agent: 2,
+            quantity: "velocity",
+            source: IntegrateError::NonFinite { t: 0.31, index: 10 },
+        };
+        let r = failure_reason(&nan);
+        assert!(r.starts_with("at t = 0.31: the velocity of agent 2 became non-finite"), "{r}");
+        assert!(r.contains("state component 10"), "{r}");
+        let small = SimError::Integrator {
+            t: 1.5,
+            agent: 0,
+            quantity: "state",
+            source: IntegrateError::StepTooSmall { t: 1.5, h: 1e-16, h_min: 2e-15 },
+        };
+        let r = failure_reason(&small);
+        assert!(r.starts_with("at t = 1.5: the step size 1e-16 fell below its floor 2e-15"), "{r}");
+    }
+}
