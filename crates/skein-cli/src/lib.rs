@@ -8,3 +8,4 @@ pub mod bench;
 pub mod presets;
 pub mod run;
 pub mod scenario;
+pub mod validate;

@@ -62,7 +62,7 @@ pub fn spaced_points<const D: usize>(
         let mut free = true;
         let mut offset = [-1i64; D];
         'search: loop {
-            let key: [i64; D] = std::array::from_fn(|k| c[k] + offset[k]);
+            let key: [i64; D] = std::array::from_fn(|k| c[k].saturating_add(offset[k]));
             if let Some(list) = cells.get(&key) {
                 for &q in list {
                     if (points[q as usize] - p).norm_squared() < r2 {

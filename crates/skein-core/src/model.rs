@@ -71,18 +71,20 @@ pub struct NeighborSearch<const D: usize> {
     /// Which search.
     pub mode: SearchMode,
     grid: Mutex<CellGrid<D>>,
+    /// Controls in the grid's cell order, scattered to agent order after.
+    sorted_u: Mutex<Vec<f64>>,
 }
 
 impl<const D: usize> Clone for NeighborSearch<D> {
     fn clone(&self) -> Self {
-        Self { mode: self.mode, grid: Mutex::new(CellGrid::new()) }
+        Self::new(self.mode)
     }
 }
 
 impl<const D: usize> NeighborSearch<D> {
     /// A search in the given mode.
     pub fn new(mode: SearchMode) -> Self {
-        Self { mode, grid: Mutex::new(CellGrid::new()) }
+        Self { mode, grid: Mutex::new(CellGrid::new()), sorted_u: Mutex::new(Vec::new()) }
     }
 
     /// Whether `n` agents use the grid.
@@ -166,7 +168,20 @@ impl<const D: usize> Model<D> {
                 };
                 u_i.copy_from_slice(u.as_slice());
             };
-            for_each_agent::<D>(u, agent);
+            match grid {
+                // Agents in cell order, so that neighbouring agents, which
+                // read the same cells, run one after another (cache reuse).
+                Some(g) => {
+                    let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
+                    sorted.resize(n * D, 0.0);
+                    for_each_agent::<D>(&mut sorted, |k, u_k| agent(g.sorted(k).0, u_k));
+                    for k in 0..n {
+                        let i = g.sorted(k).0;
+                        u[i * D..(i + 1) * D].copy_from_slice(&sorted[k * D..(k + 1) * D]);
+                    }
+                }
+                None => for_each_agent::<D>(u, agent),
+            }
         });
     }
 

@@ -75,7 +75,7 @@ impl<const D: usize> CellGrid<D> {
                 hi[k] = hi[k].max(c);
             }
         }
-        let finite = n > 0 && lo.iter().chain(&hi).all(|c| c.is_finite()) && cutoff.is_finite() && cutoff > 0.0;
+        let finite = n > 0 && (0..D).all(|k| (hi[k] - lo[k]).is_finite()) && cutoff.is_finite() && cutoff > 0.0;
         self.origin = if finite { lo } else { [0.0; D] };
         let max_cells = (4 * n + 64) as f64;
         let mut cell = if finite { cutoff } else { f64::INFINITY };
@@ -83,6 +83,8 @@ impl<const D: usize> CellGrid<D> {
             let mut total = 1.0;
             for k in 0..D {
                 let d = if finite { ((hi[k] - lo[k]) / cell).floor() + 1.0 } else { 1.0 };
+                // NaN (an infinite cell over an infinite extent) means one cell.
+                let d = if d >= 1.0 { d } else { 1.0 };
                 self.dims[k] = d as usize;
                 total *= d;
             }
@@ -338,6 +340,10 @@ mod tests {
         let x = [0.0, 0.0, f64::NAN, 1.0, f64::INFINITY, 0.0, 0.5, 0.5];
         let p = pairs_within(&mut g, &x, 4, 1.0);
         assert_eq!(p, vec![[0, 3]]);
+        // Extents that overflow, and cut-offs far below them.
+        let x = [-1e308, 0.0, 1e308, 0.0, 0.0, 0.0, 0.0, 1e-300];
+        assert_eq!(pairs_within(&mut g, &x, 4, 1e-9), vec![[2, 3]]);
+        assert_eq!(pairs_within_brute::<2>(&x, 4, 1e-9), vec![[2, 3]]);
         assert!(pairs_within(&mut g, &[], 0, 1.0).is_empty());
     }
 

@@ -5,11 +5,11 @@ use std::fs;
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn skein(args: &[&str], dir: &Path) -> Output {
+pub fn skein(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_skein")).args(args).current_dir(dir).output().expect("skein runs")
 }
 
-fn text(o: &Output) -> String {
+pub fn text(o: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
@@ -88,7 +88,7 @@ fn same_seed_gives_identical_trajectories() {
     let a = fs::read(tmp.path().join("a/trajectory.csv")).unwrap();
     let b = fs::read(tmp.path().join("b/trajectory.csv")).unwrap();
     assert!(a == b, "trajectories differ");
-    assert!(skein(&["run", "--preset", "proximity-2x6", "--seed", "4", "--out", "c"], tmp.path()).status.success());
+    assert!(skein(&["run", "--preset", "proximity-2x6", "--seed", "5", "--out", "c"], tmp.path()).status.success());
     assert_ne!(fs::read(tmp.path().join("c/trajectory.csv")).unwrap(), a);
 }
 

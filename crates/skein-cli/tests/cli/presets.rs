@@ -111,6 +111,11 @@ fn every_preset_parses_builds_and_round_trips() {
         assert_eq!(s.name, p.name);
         let again = Scenario::parse(&s.to_toml(), p.name).unwrap();
         assert_eq!(again.to_toml(), s.to_toml());
+        // Building 10⁵–10⁶ agents takes seconds in a debug build; `skein bench`
+        // and docs/performance.md run those.
+        if s.agent_count() > 20_000 {
+            continue;
+        }
         match s.dim {
             2 => drop(s.build::<2>().unwrap()),
             _ => drop(s.build::<3>().unwrap()),
