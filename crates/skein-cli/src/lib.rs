@@ -1,9 +1,15 @@
 //! # skein (CLI)
 //!
 //! The `skein` command on top of `skein-core`: scenario files, presets, runs
-//! and their output files. The binary (`src/main.rs`) only parses arguments.
+//! and their output files, plots (`plot`), the animated viewer (`view`) and
+//! the progress bar (`progress`). The binary (`src/main.rs`) only parses
+//! arguments.
 #![warn(missing_docs)]
 
+pub mod plot;
 pub mod presets;
+pub mod progress;
 pub mod run;
+pub mod rundata;
 pub mod scenario;
+pub mod view;

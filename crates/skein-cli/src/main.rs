@@ -35,6 +35,25 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Also write the plots (as `skein plot`).
+        #[arg(long)]
+        plot: bool,
+        /// Also write the viewer (as `skein view`).
+        #[arg(long)]
+        view: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG).
+    Plot {
+        /// Output folder of `skein run`.
+        outdir: PathBuf,
+    },
+    /// Write OUTDIR/view.html, a self-contained animated viewer of a run.
+    View {
+        /// Output folder of `skein run`.
+        outdir: PathBuf,
     },
     /// List the built-in presets.
     Presets,
@@ -61,35 +80,62 @@ fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<Scenario> {
     }
 }
 
+fn report_plots(files: &[PathBuf]) {
+    if let Some(dir) = files.first().and_then(|f| f.parent()) {
+        println!("  plots: {} files in {}", files.len(), dir.display());
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result =
-        match cli.command.unwrap_or(Command::Run { scenario: None, preset: None, out: None, force: false, seed: None })
-        {
-            Command::Run { scenario, preset, out, force, seed } => (|| {
-                let mut s = load(scenario, preset)?;
-                if let Some(seed) = seed {
-                    s.seed = seed;
-                }
-                let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
-                let summary = run(&s, &RunOptions { out: out.clone(), force })?;
-                println!("{}", describe(&summary, &out));
-                Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
-            })(),
-            Command::Presets => {
-                for p in PRESETS {
-                    println!("{:<16} {}", p.name, p.description);
-                }
+    let result = match cli.command.unwrap_or(Command::Run {
+        scenario: None,
+        preset: None,
+        out: None,
+        force: false,
+        seed: None,
+        plot: false,
+        view: false,
+        quiet: false,
+    }) {
+        Command::Run { scenario, preset, out, force, seed, plot, view, quiet } => (|| {
+            let mut s = load(scenario, preset)?;
+            if let Some(seed) = seed {
+                s.seed = seed;
+            }
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
+            let summary = run(&s, &RunOptions { out: out.clone(), force, quiet })?;
+            println!("{}", describe(&summary, &out));
+            if plot {
+                report_plots(&skein_cli::plot::plot(&out)?);
+            }
+            if view {
+                println!("  viewer: {}", skein_cli::view::view(&out)?.display());
+            }
+            Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        })(),
+        Command::Plot { outdir } => skein_cli::plot::plot(&outdir).map(|files| {
+            report_plots(&files);
+            ExitCode::SUCCESS
+        }),
+        Command::View { outdir } => skein_cli::view::view(&outdir).map(|path| {
+            println!("viewer: {} (open it in a browser)", path.display());
+            ExitCode::SUCCESS
+        }),
+        Command::Presets => {
+            for p in PRESETS {
+                println!("{:<16} {}", p.name, p.description);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Preset { name } => match presets::find(&name) {
+            Some(p) => {
+                print!("{}", p.toml);
                 Ok(ExitCode::SUCCESS)
             }
-            Command::Preset { name } => match presets::find(&name) {
-                Some(p) => {
-                    print!("{}", p.toml);
-                    Ok(ExitCode::SUCCESS)
-                }
-                None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
-            },
-        };
+            None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
+        },
+    };
     match result {
         Ok(code) => code,
         Err(e) => {

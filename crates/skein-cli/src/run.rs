@@ -6,7 +6,12 @@
 //!   one row per agent per output time, id 0 the virtual leader;
 //! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
 //!   (plus `min_obstacle_clearance` when there are obstacles);
-//! - `summary.json`: the run's figures and `status` (`ok` | `failed`).
+//! - `summary.json`: the run's figures and `status` (`ok` | `failed`);
+//! - `scenario.toml`: the scenario as it ran (seed included), which
+//!   `skein plot` and `skein view` read back.
+//!
+//! A progress bar ([`crate::progress::Progress`]) runs beside the writer
+//! on stderr unless `quiet` or stderr is not a terminal.
 //!
 //! Rows are streamed as the run goes. Everything is written into a
 //! temporary folder beside the target and moved into place when the run
@@ -26,6 +31,7 @@ use skein_core::analysis::lambda_min;
 use skein_core::metrics::RunMetrics;
 use skein_core::simulate::{Observer, Outcome, Sample, simulate};
 
+use crate::progress::{Progress, Tee};
 use crate::scenario::Scenario;
 
 /// Where and how to write a run.
@@ -35,6 +41,8 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Replace an existing output folder.
     pub force: bool,
+    /// No progress bar.
+    pub quiet: bool,
 }
 
 /// A collision as written to `summary.json` (ids 1-based).
@@ -112,8 +120,9 @@ pub struct Summary {
 /// Largest N for which the dense `λ_min(La)` is computed.
 const DENSE_SPECTRUM_MAX: usize = 2000;
 
-/// Tolerance on the final velocity error for `converged`.
-const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
+/// Tolerance on the final velocity error for `converged` (the settling
+/// tolerance drawn on the `errors` plot).
+pub const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
 
 /// Streams trajectory and metrics rows, folds the run metrics.
 struct Writer {
@@ -194,7 +203,7 @@ fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Sum
         bail!("{} exists: pass --force to replace it (nothing was written)", opts.out.display());
     }
     let staging = staging_dir(&opts.out)?;
-    let result = run_into::<D>(scenario, built, &staging);
+    let result = run_into::<D>(scenario, built, &staging, opts.quiet);
     match result {
         Ok(summary) => {
             publish(&staging, &opts.out)?;
@@ -207,8 +216,14 @@ fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Sum
     }
 }
 
-fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D>, dir: &Path) -> Result<Summary> {
+fn run_into<const D: usize>(
+    scenario: &Scenario,
+    built: crate::scenario::Built<D>,
+    dir: &Path,
+    quiet: bool,
+) -> Result<Summary> {
     let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
+    fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
     let create = |name: &str| -> Result<BufWriter<File>> {
         let path = dir.join(name);
         Ok(BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?))
@@ -229,8 +244,11 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
 
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut writer);
+    let mut observers = Tee(writer, Progress::new(settings.t_end, quiet));
+    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut observers);
     let wall_time_s = start.elapsed().as_secs_f64();
+    let Tee(mut writer, progress) = observers;
+    progress.finish();
     if let Some(e) = writer.error.take() {
         return Err(e).context("writing the trajectory");
     }

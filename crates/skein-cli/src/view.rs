@@ -1,0 +1,212 @@
+//! # `skein view`: an animated viewer in one HTML file
+//!
+//! Writes `OUTDIR/view.html`: a self-contained page (no network; the data
+//! and the code inline) that plays the run on a `<canvas>`: play/pause, a
+//! time scrubber, speed, trails, communication edges, AAs and the virtual
+//! leader highlighted, obstacles with their critical (solid) and detection
+//! (dashed) rings, events on a timeline under the scrubber, and the
+//! current metrics beside the scene with a plot of the errors. A 3-D run
+//! is shown as its three projections x–y, x–z, y–z.
+//!
+//! Data travels as base64 little-endian typed arrays (`Float32Array` for
+//! positions and metrics, `Uint32Array` for edges). To keep the file small
+//! and playback smooth for 10,000 agents the run is decimated in time to at
+//! most [`VIEW_FLOATS`] position numbers (`frames · (N+1) · D`) and at most
+//! [`VIEW_FRAMES`] frames; the page interpolates linearly between frames.
+//!
+//! Edges: the fixed list, or for a proximity run the graph re-sampled on
+//! the frame's positions (`|x_i − x_j| < r_nb`, inside the alliance when
+//! `within_alliance`) at up to [`EDGE_KEYFRAMES`] keyframes, bounded by
+//! [`EDGE_PAIR_CHECKS`] pair checks (the O(N²) sampling) in all.
+//!
+//! Events: `collision` entries of `summary.json` are marked on the
+//! timeline; the `events` list of the embedded data (`{t, kind, label}`) is
+//! the hook for failures and take-overs.
+//!
+//! The URL fragment sets the initial state: `view.html#t=12.5&speed=5&play`
+//! (also `trails=0`, `edges=0`, `follow=1`). The page mirrors its state on
+//! `<body data-t=… data-frame=… data-playing=…>` and any script error on
+//! `data-error`, which is what the browser test reads.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde_json::json;
+
+use crate::plot::proximity_edges_at;
+use crate::rundata::RunData;
+use crate::scenario::TopologyModeKey;
+
+/// Most position numbers embedded (`frames · (N+1) · D`): 32 MB of `f32`.
+pub const VIEW_FLOATS: usize = 8_000_000;
+
+/// Most frames embedded.
+pub const VIEW_FRAMES: usize = 2000;
+
+/// Most edge keyframes of a proximity run.
+pub const EDGE_KEYFRAMES: usize = 500;
+
+/// Most pair checks spent on re-sampling proximity edges.
+pub const EDGE_PAIR_CHECKS: usize = 200_000_000;
+
+const TEMPLATE: &str = include_str!("view.html");
+
+/// Standard base64 (RFC 4648, with `=` padding) of `bytes`.
+pub fn base64(bytes: &[u8]) -> String {
+    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for c in bytes.chunks(3) {
+        let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
+        let digits = c.len() + 1;
+        for k in 0..4 {
+            s.push(if k < digits { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
+        }
+    }
+    s
+}
+
+fn f32_b64(v: impl IntoIterator<Item = f32>) -> String {
+    let bytes: Vec<u8> = v.into_iter().flat_map(f32::to_le_bytes).collect();
+    base64(&bytes)
+}
+
+fn u32_b64(v: impl IntoIterator<Item = u32>) -> String {
+    let bytes: Vec<u8> = v.into_iter().flat_map(u32::to_le_bytes).collect();
+    base64(&bytes)
+}
+
+/// Frames to keep for `n` agents in dimension `dim`.
+pub fn frame_budget(n: usize, dim: usize) -> usize {
+    (VIEW_FLOATS / ((n + 1) * dim)).clamp(2, VIEW_FRAMES)
+}
+
+/// Writes `dir/view.html` for the run in `dir`; returns its path.
+pub fn view(dir: &Path) -> Result<PathBuf> {
+    let probe = RunData::read_scenario(dir)?;
+    let d = RunData::read(dir, frame_budget(probe.agent_count(), probe.dim))?;
+    let data = embedded_data(&d)?;
+    // `</` inside the JSON would end the <script> element.
+    let json = serde_json::to_string(&data)?.replace("</", "<\\/");
+    let title = html_escape(&format!("skein — {}", d.scenario.name));
+    let html = TEMPLATE.replace("{{TITLE}}", &title).replace("{{DATA}}", &json);
+    let path = dir.join("view.html");
+    std::fs::write(&path, html).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The edge keyframes `[(frame, edges)]`, ids 0-based (0 = agent 1).
+fn edge_keyframes(d: &RunData) -> Result<Vec<(usize, Vec<u32>)>> {
+    let s = &d.scenario;
+    let flat = |e: &[[usize; 2]]| e.iter().flat_map(|&[i, j]| [i as u32 - 1, j as u32 - 1]).collect::<Vec<u32>>();
+    match s.topology.mode {
+        TopologyModeKey::Fixed => Ok(vec![(0, flat(&s.topology.edges.clone().unwrap_or_default()))]),
+        TopologyModeKey::Proximity => {
+            let pairs = (d.n * d.n.saturating_sub(1) / 2).max(1);
+            let keyframes = (EDGE_PAIR_CHECKS / pairs).clamp(1, EDGE_KEYFRAMES.min(d.frames()));
+            let step = d.frames().div_ceil(keyframes);
+            let mut out = Vec::new();
+            match d.dim {
+                2 => {
+                    let mut m = s.build::<2>()?.model;
+                    for f in (0..d.frames()).step_by(step) {
+                        out.push((f, flat(&proximity_edges_at(&mut m, d, f))));
+                    }
+                }
+                _ => {
+                    let mut m = s.build::<3>()?.model;
+                    for f in (0..d.frames()).step_by(step) {
+                        out.push((f, flat(&proximity_edges_at(&mut m, d, f))));
+                    }
+                }
+            }
+            Ok(out)
+        }
+    }
+}
+
+fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
+    let s = &d.scenario;
+    let mut alliance = vec![0u32; d.n];
+    for (a, al) in s.alliances.iter().enumerate() {
+        for &m in &al.members {
+            if (1..=d.n).contains(&m) {
+                alliance[m - 1] = a as u32;
+            }
+        }
+    }
+    let aa: Vec<u32> = (1..=d.n).map(|i| d.is_aa(i) as u32).collect();
+    let edges: Vec<serde_json::Value> =
+        edge_keyframes(d)?.into_iter().map(|(f, e)| json!({ "frame": f, "pairs": u32_b64(e) })).collect();
+    let obstacles: Vec<serde_json::Value> = s
+        .obstacles
+        .iter()
+        .map(|o| json!({ "center": o.center, "radius": o.radius, "detect": o.detect, "critical": o.critical }))
+        .collect();
+    let mut metrics = serde_json::Map::new();
+    for (name, col) in d.metric_names.iter().zip(&d.metrics).skip(1) {
+        metrics.insert(name.clone(), json!(f32_b64(col.iter().map(|&v| v as f32))));
+    }
+    let mut events = Vec::new();
+    if let Some(list) = d.summary.get("collisions").and_then(|c| c.as_array()) {
+        for c in list {
+            let mut label = String::new();
+            let _ = write!(label, "collision: agents {} and {} at distance {}", c["i"], c["j"], c["distance"]);
+            events.push(json!({ "t": c["t"], "kind": "collision", "label": label }));
+        }
+    }
+    Ok(json!({
+        "name": s.name,
+        "dim": d.dim,
+        "n": d.n,
+        "frames": d.frames(),
+        "stride": d.stride,
+        "output_dt": s.sim.output_dt,
+        "t": f32_b64(d.t.iter().map(|&t| t as f32)),
+        "pos": f32_b64(d.pos.iter().copied()),
+        "aa": u32_b64(aa),
+        "alliance": u32_b64(alliance),
+        "edges": edges,
+        "proximity": s.topology.mode == TopologyModeKey::Proximity,
+        "obstacles": obstacles,
+        "d_safe": s.potential.d_safe,
+        "metrics": metrics,
+        "events": events,
+        "summary": d.summary,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        // RFC 4648 §10.
+        for (plain, enc) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(plain.as_bytes()), enc);
+        }
+        // 1.0f32 is 0x3f800000, little-endian 00 00 80 3f.
+        assert_eq!(f32_b64([1.0]), "AACAPw==");
+    }
+
+    #[test]
+    fn frame_budget_bounds_the_embedded_numbers() {
+        assert_eq!(frame_budget(4, 2), VIEW_FRAMES);
+        // 10,000 agents in 2-D: 8e6 / (10001 · 2) = 399 frames.
+        assert_eq!(frame_budget(10_000, 2), 399);
+        assert_eq!(frame_budget(10_000_000, 3), 2);
+    }
+}
