@@ -257,6 +257,27 @@ fn circle(cx: f64, cy: f64, r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The points of a path at least 2 px apart (and its last point): wide
+/// lines through many sub-pixel segments render ragged.
+fn thin(points: impl Iterator<Item = (f64, f64)>, to_px: impl Fn(&(f64, f64)) -> (i32, i32)) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut last_px: Option<(i32, i32)> = None;
+    let mut pending = None;
+    for q in points {
+        let px = to_px(&q);
+        match last_px {
+            Some((x, y)) if (px.0 - x).pow(2) + (px.1 - y).pow(2) < 4 => pending = Some(q),
+            _ => {
+                out.push(q);
+                last_px = Some(px);
+                pending = None;
+            }
+        }
+    }
+    out.extend(pending);
+    out
+}
+
 /// `[lo, hi]` padded by 5 % (1 when the span is 0).
 fn padded(lo: f64, hi: f64) -> (f64, f64) {
     let pad = if hi > lo { 0.05 * (hi - lo) } else { 1.0 };
@@ -372,7 +393,8 @@ where
         } else {
             c.mix(if ctx.large() { 0.6 } else { 1.0 }).stroke_width(width)
         };
-        let s = chart.draw_series(LineSeries::new((0..d.frames()).map(|f| p(f, i)), style))?;
+        let path = thin((0..d.frames()).map(|f| p(f, i)), |q| chart.backend_coord(q));
+        let s = chart.draw_series(LineSeries::new(path, style))?;
         if d.is_aa(i) && !aa_labelled {
             aa_labelled = true;
             s.label("active agent (AA)").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
@@ -827,6 +849,14 @@ mod tests {
         let t = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
         let v = [1.0, 2.0, 0.0, -1.0, 3.0, f64::INFINITY];
         assert_eq!(positive_runs(&t, &v), vec![vec![(0.0, 1.0), (1.0, 2.0)], vec![(4.0, 3.0)]]);
+    }
+
+    #[test]
+    fn thin_keeps_points_two_pixels_apart_and_the_last() {
+        let pts = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (2.5, 0.0), (3.0, 0.0), (3.2, 0.0)];
+        // 1 unit = 1 px: kept 0, 2 (2 px from 0), then 3.2 as the last point.
+        let kept = thin(pts.into_iter(), |&(x, y)| (x as i32, y as i32));
+        assert_eq!(kept, vec![(0.0, 0.0), (2.0, 0.0), (3.2, 0.0)]);
     }
 
     #[test]

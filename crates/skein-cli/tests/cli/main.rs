@@ -1,6 +1,8 @@
 //! Integration tests of the `skein` CLI, one crate with submodules.
 
+mod browser;
 mod command;
+mod pictures;
 mod presets;
 
 use std::ops::ControlFlow;
