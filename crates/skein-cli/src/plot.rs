@@ -572,10 +572,8 @@ where
             for i in 1..=d.n {
                 let c = if d.n <= PALETTE.len() { PALETTE[(i - 1) % PALETTE.len()] } else { ctx.color(i) };
                 let style = c.stroke_width(2);
-                let s = chart.draw_series(LineSeries::new(
-                    times().map(|t| t).zip(0..).map(|(t, f)| (t, value(f, i, k))),
-                    style,
-                ))?;
+                let s =
+                    chart.draw_series(LineSeries::new(times().zip(0..).map(|(t, f)| (t, value(f, i, k))), style))?;
                 if d.n <= 10 {
                     let label = if d.is_aa(i) { format!("agent {i} (AA)") } else { format!("agent {i}") };
                     s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));

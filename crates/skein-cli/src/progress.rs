@@ -56,7 +56,7 @@ impl Progress {
         let target = if visible { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() };
         let bar = ProgressBar::with_draw_target(Some(TICKS), target);
         bar.set_style(
-            ProgressStyle::with_template("{bar:40.cyan/blue} {msg}")
+            ProgressStyle::with_template("{bar:30.cyan/blue} {msg}")
                 .expect("a fixed, valid template")
                 .progress_chars("=> "),
         );

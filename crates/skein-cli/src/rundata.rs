@@ -6,7 +6,8 @@
 //! loads them, keeping every `stride`-th output sample (and always the
 //! last) so that long or large runs fit in memory:
 //!
-//! `stride = ceil(samples / max_frames)`, `samples = round(t_end / output_dt) + 1`.
+//! `stride = ceil(samples / (max_frames − 1))`, with `samples` the run's
+//! number of output samples ([`RunSettings::samples`]).
 //!
 //! Positions and velocities are kept as `f32` (7 significant digits, far
 //! below a pixel), frame-major: `pos[(f · (N+1) + b) · D + k]` for frame `f`,
@@ -60,7 +61,13 @@ impl RunData {
         let text = std::fs::read_to_string(&scenario_path).with_context(|| {
             format!("reading {} (written by `skein run`; rerun the scenario)", scenario_path.display())
         })?;
-        Scenario::parse(&text, &scenario_path.display().to_string())
+        let scenario = Scenario::parse(&text, &scenario_path.display().to_string())?;
+        // An edited file must still describe a valid run (ids, edges, obstacles).
+        match scenario.dim {
+            2 => drop(scenario.build::<2>()?),
+            _ => drop(scenario.build::<3>()?),
+        }
+        Ok(scenario)
     }
 
     /// Reads `dir`, keeping at most `max_frames` samples (≥ 2).

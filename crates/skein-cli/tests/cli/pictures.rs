@@ -288,6 +288,20 @@ fn plot_of_a_folder_without_a_run_names_what_is_missing() {
 }
 
 #[test]
+fn an_edited_scenario_toml_is_checked_before_plotting() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["run", "--out", "e", "--quiet"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let path = tmp.path().join("e/scenario.toml");
+    let edited = fs::read_to_string(&path).unwrap().replace("[1, 2]", "[1, 9]");
+    assert!(edited.contains("[1, 9]"), "the edit applies");
+    fs::write(&path, edited).unwrap();
+    let o = skein(&["plot", "e"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("topology.edges[0]: agent 9 does not exist"), "{}", text(&o));
+}
+
+#[test]
 fn no_progress_bar_when_stderr_is_not_a_terminal() {
     let tmp = tempfile::tempdir().unwrap();
     let o = skein(&["run", "--out", "p"], tmp.path());
