@@ -149,7 +149,7 @@ impl RunData {
         for (k, line) in lines.enumerate() {
             let line = line.with_context(|| format!("reading {}", path.display()))?;
             let (block, b) = (k / bodies, k % bodies);
-            if b == 0 && k > 0 && (block - 1) % self.stride == 0 {
+            if b == 0 && k > 0 && (block - 1).is_multiple_of(self.stride) {
                 self.push_frame(block_t, &block_pos, &block_vel);
                 last_kept = block - 1;
             }
@@ -176,7 +176,7 @@ impl RunData {
                 dst[b * d + c % d] = v as f32;
             }
         }
-        if rows == 0 || rows % bodies != 0 {
+        if rows == 0 || !rows.is_multiple_of(bodies) {
             bail!(
                 "{}: expected whole blocks of {bodies} rows (leader + {} agents), found {rows} rows",
                 path.display(),
@@ -206,7 +206,7 @@ impl RunData {
         self.metrics = vec![Vec::with_capacity(self.t.len()); width];
         let rows: Vec<&str> = lines.collect();
         for (k, line) in rows.iter().enumerate() {
-            if k % self.stride != 0 && k + 1 != rows.len() {
+            if !k.is_multiple_of(self.stride) && k + 1 != rows.len() {
                 continue;
             }
             let values: Vec<&str> = line.split(',').collect();
