@@ -203,6 +203,24 @@ mod tests {
     }
 
     #[test]
+    fn collisions_of_the_summary_become_timeline_events() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("r");
+        let mut s = crate::scenario::Scenario::parse(crate::presets::find("paper-fig4").unwrap().toml, "t").unwrap();
+        s.sim.t_end = 1.0;
+        crate::run::run(&s, &crate::run::RunOptions { out: out.clone(), force: false, quiet: true }).unwrap();
+        // The capped barrier keeps paper-fig4 collision-free: add one by hand.
+        let path = out.join("summary.json");
+        let mut summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        summary["collisions"] = json!([{ "t": 0.5, "i": 2, "j": 4, "distance": 0.01 }]);
+        std::fs::write(&path, summary.to_string()).unwrap();
+        let html = std::fs::read_to_string(view(&out).unwrap()).unwrap();
+        assert!(html.contains(
+            r#""events":[{"kind":"collision","label":"collision: agents 2 and 4 at distance 0.01","t":0.5}]"#
+        ));
+    }
+
+    #[test]
     fn frame_budget_bounds_the_embedded_numbers() {
         assert_eq!(frame_budget(4, 2), VIEW_FRAMES);
         // 10,000 agents in 2-D: 8e6 / (10001 · 2) = 399 frames.
