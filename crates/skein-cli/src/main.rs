@@ -49,6 +49,25 @@ enum Command {
         /// Print the peak resident memory (VmHWM) at the end, for tests.
         #[arg(long, hide = true)]
         report_peak_rss: bool,
+        /// Also write the plots (as `skein plot`).
+        #[arg(long)]
+        plot: bool,
+        /// Also write the viewer (as `skein view`).
+        #[arg(long)]
+        view: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG).
+    Plot {
+        /// Output folder of `skein run`.
+        outdir: PathBuf,
+    },
+    /// Write OUTDIR/view.html, a self-contained animated viewer of a run.
+    View {
+        /// Output folder of `skein run`.
+        outdir: PathBuf,
     },
     /// Check a scenario file and report every problem in it (exit 2 if any error).
     Validate {
@@ -126,6 +145,12 @@ fn peak_rss_kb() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+fn report_plots(files: &[PathBuf]) {
+    if let Some(dir) = files.first().and_then(|f| f.parent()) {
+        println!("  plots: {} files in {}", files.len(), dir.display());
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Some(threads) = cli.threads {
@@ -145,9 +170,24 @@ fn main() -> ExitCode {
         strict: false,
         allow_large: false,
         report_peak_rss: false,
+        plot: false,
+        view: false,
+        quiet: false,
     };
     let result = match cli.command.unwrap_or(default) {
-        Command::Run { scenario, preset, out, force, seed, strict, allow_large, report_peak_rss } => (|| {
+        Command::Run {
+            scenario,
+            preset,
+            out,
+            force,
+            seed,
+            strict,
+            allow_large,
+            report_peak_rss,
+            plot,
+            view,
+            quiet,
+        } => (|| {
             let (text, origin) = load(scenario, preset)?;
             let s = match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
                 Ok(s) => s,
@@ -155,8 +195,14 @@ fn main() -> ExitCode {
             };
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
             stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
-            let summary = run(&s, &RunOptions { out: out.clone(), force })?;
+            let summary = run(&s, &RunOptions { out: out.clone(), force, quiet })?;
             println!("{}", describe(&summary, &out));
+            if plot {
+                report_plots(&skein_cli::plot::plot(&out)?);
+            }
+            if view {
+                println!("  viewer: {}", skein_cli::view::view(&out)?.display());
+            }
             if report_peak_rss && let Some(kb) = peak_rss_kb() {
                 eprintln!("peak RSS: {kb} kB");
             }
@@ -191,6 +237,14 @@ fn main() -> ExitCode {
                 Err(code) => code,
             })
         })(),
+        Command::Plot { outdir } => skein_cli::plot::plot(&outdir).map(|files| {
+            report_plots(&files);
+            ExitCode::SUCCESS
+        }),
+        Command::View { outdir } => skein_cli::view::view(&outdir).map(|path| {
+            println!("viewer: {} (open it in a browser)", path.display());
+            ExitCode::SUCCESS
+        }),
         Command::Presets => {
             for p in PRESETS {
                 println!("{:<16} {}", p.name, p.description);

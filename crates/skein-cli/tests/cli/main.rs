@@ -1,8 +1,10 @@
 //! Integration tests of the `skein` CLI, one crate with submodules.
 
+mod browser;
 mod command;
 mod faults;
 mod fuzz;
+mod pictures;
 mod presets;
 mod validate;
 
