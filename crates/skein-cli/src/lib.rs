@@ -4,6 +4,7 @@
 //! and their output files. The binary (`src/main.rs`) only parses arguments.
 #![warn(missing_docs)]
 
+pub mod analyze;
 pub mod presets;
 pub mod run;
 pub mod scenario;

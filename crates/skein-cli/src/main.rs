@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use skein_cli::analyze::{analyze_scenario, report, to_json};
 use skein_cli::presets::{self, PRESETS};
 use skein_cli::run::{RunOptions, describe, run};
 use skein_cli::scenario::Scenario;
@@ -32,6 +33,20 @@ enum Command {
         /// Replace an existing output folder.
         #[arg(long)]
         force: bool,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Analyse a scenario at t0: graph spectra, the theorems' conditions, energy.
+    Analyze {
+        /// Scenario file (TOML, format v1).
+        scenario: Option<PathBuf>,
+        /// Analyse a built-in preset instead of a file (default: paper-fig4).
+        #[arg(long, conflicts_with = "scenario")]
+        preset: Option<String>,
+        /// Print the analysis as JSON.
+        #[arg(long)]
+        json: bool,
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -75,6 +90,19 @@ fn main() -> ExitCode {
                 let summary = run(&s, &RunOptions { out: out.clone(), force })?;
                 println!("{}", describe(&summary, &out));
                 Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            })(),
+            Command::Analyze { scenario, preset, json, seed } => (|| {
+                let mut s = load(scenario, preset)?;
+                if let Some(seed) = seed {
+                    s.seed = seed;
+                }
+                let a = analyze_scenario(&s)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&to_json(&a))?);
+                } else {
+                    print!("{}", report(&a));
+                }
+                Ok(ExitCode::SUCCESS)
             })(),
             Command::Presets => {
                 for p in PRESETS {

@@ -5,7 +5,9 @@
 //! - `trajectory.csv`: `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`),
 //!   one row per agent per output time, id 0 the virtual leader;
 //! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
-//!   (plus `min_obstacle_clearance` when there are obstacles);
+//!   (plus `min_obstacle_clearance` when there are obstacles), then
+//!   `lambda_min_La,graph_switches,control_effort,sum_u2,max_u,formation_error_1,…`
+//!   (one formation error per alliance; [`skein_core::metrics::Tracker`]);
 //! - `summary.json`: the run's figures and `status` (`ok` | `failed`).
 //!
 //! Rows are streamed as the run goes. Everything is written into a
@@ -22,9 +24,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use skein_core::Model;
-use skein_core::analysis::lambda_min;
-use skein_core::metrics::RunMetrics;
-use skein_core::simulate::{Observer, Outcome, Sample, simulate};
+use skein_core::analysis::DENSE_MAX;
+use skein_core::metrics::{RunMetrics, Tracker};
+use skein_core::simulate::{Observer, Outcome, Sample, StepInfo, simulate};
 
 use crate::scenario::Scenario;
 
@@ -88,9 +90,29 @@ pub struct Summary {
     pub energy_final: f64,
     /// Largest `J(t_{n+1}) − J(t_n)` over the output grid, 0 if none.
     pub energy_max_increase: f64,
-    /// `λ_min(L + B)` at t = 0 (null above 2000 agents).
+    /// `λ_min(L + B)` at t = 0 (dense up to 2000 agents, Lanczos above).
     #[serde(rename = "lambda_min_La")]
     pub lambda_min_la: Option<f64>,
+    /// `λ_m = min_t λ_min(La(t))` over every graph of the run.
+    #[serde(rename = "lambda_min_La_min")]
+    pub lambda_min_la_min: Option<f64>,
+    /// How many distinct graphs `λ_min(La)` was computed for.
+    #[serde(rename = "lambda_min_La_evaluations")]
+    pub lambda_min_la_evaluations: u64,
+    /// `∫ Σ_i |u_i|² dt` (trapezoid rule on the output grid).
+    pub control_effort: f64,
+    /// `max_{t, i} |u_i|` over the output samples.
+    pub max_u: f64,
+    /// Tolerance of `velocity_settling_time` (`[analysis] settle_tolerance`).
+    pub settle_tolerance: f64,
+    /// First output time after which `max_i |v_i − v_l|` stays below the tolerance (null: not settled).
+    pub velocity_settling_time: Option<f64>,
+    /// Tolerance of `aa_position_settling_time` (`[analysis] aa_settle_tolerance`).
+    pub aa_settle_tolerance: f64,
+    /// First output time after which the AA position error stays below its tolerance (null: not settled).
+    pub aa_position_settling_time: Option<f64>,
+    /// Per alliance, the RMS deviation of its graph-neighbour distances from `d_a` at the last sample.
+    pub final_formation_error: Vec<Option<f64>>,
     /// Number of collisions.
     pub collision_count: usize,
     /// Collisions (ids 1-based).
@@ -109,9 +131,6 @@ pub struct Summary {
     pub converged: bool,
 }
 
-/// Largest N for which the dense `λ_min(La)` is computed.
-const DENSE_SPECTRUM_MAX: usize = 2000;
-
 /// Tolerance on the final velocity error for `converged`.
 const CONVERGED_VELOCITY_ERROR: f64 = 1e-2;
 
@@ -120,6 +139,7 @@ struct Writer {
     trajectory: BufWriter<File>,
     metrics: BufWriter<File>,
     run: RunMetrics,
+    tracker: Tracker,
     obstacles: bool,
     error: Option<std::io::Error>,
 }
@@ -159,6 +179,21 @@ impl Writer {
         if self.obstacles {
             write!(self.metrics, ",{}", sm.min_obstacle_clearance)?;
         }
+        let tr = &mut self.tracker;
+        tr.sample(s, &sm);
+        let lambda = tr.lambda.map_or(f64::NAN, |e| e.value);
+        write!(
+            self.metrics,
+            ",{},{},{},{},{}",
+            lambda,
+            m.topology.switches(),
+            tr.control_effort,
+            tr.control.sum_u2,
+            tr.control.max_u
+        )?;
+        for e in &tr.formation {
+            write!(self.metrics, ",{e}")?;
+        }
         writeln!(self.metrics)
     }
 }
@@ -172,6 +207,11 @@ impl<const D: usize> Observer<D> for Writer {
                 ControlFlow::Break(())
             }
         }
+    }
+
+    fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
+        self.tracker.step(s);
+        ControlFlow::Continue(())
     }
 }
 
@@ -217,6 +257,13 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
         trajectory: create("trajectory.csv")?,
         metrics: create("metrics.csv")?,
         run: RunMetrics::default(),
+        tracker: Tracker::new(
+            model.n(),
+            D,
+            model.structure.alliances().len(),
+            scenario.analysis.settle_tolerance,
+            scenario.analysis.aa_settle_tolerance,
+        ),
         obstacles: !model.obstacles.list.is_empty(),
         error: None,
     };
@@ -224,6 +271,10 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     write!(writer.metrics, "t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance")?;
     if writer.obstacles {
         write!(writer.metrics, ",min_obstacle_clearance")?;
+    }
+    write!(writer.metrics, ",lambda_min_La,graph_switches,control_effort,sum_u2,max_u")?;
+    for a in 1..=model.structure.alliances().len() {
+        write!(writer.metrics, ",formation_error_{a}")?;
     }
     writeln!(writer.metrics)?;
 
@@ -238,6 +289,7 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     writer.metrics.flush()?;
 
     let run = writer.run;
+    let tracker = &writer.tracker;
     let last = run.last.expect("the initial sample is always written");
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),
@@ -268,6 +320,15 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
         energy_final: run.energy_final,
         energy_max_increase: run.energy_max_increase,
         lambda_min_la: lambda,
+        lambda_min_la_min: tracker.lambda_m.is_finite().then_some(tracker.lambda_m),
+        lambda_min_la_evaluations: tracker.lambda_evaluations,
+        control_effort: tracker.control_effort,
+        max_u: tracker.max_u,
+        settle_tolerance: tracker.velocity.tolerance,
+        velocity_settling_time: tracker.velocity.time(),
+        aa_settle_tolerance: tracker.aa_position.tolerance,
+        aa_position_settling_time: tracker.aa_position.time(),
+        final_formation_error: tracker.formation.iter().map(|e| e.is_finite().then_some(*e)).collect(),
         collision_count: collisions.len(),
         converged: status == "ok" && last.max_velocity_error < CONVERGED_VELOCITY_ERROR && collisions.is_empty(),
         collisions,
@@ -282,15 +343,11 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     Ok(summary)
 }
 
-/// `λ_min(La)` at t = 0 on the graph the run starts with.
+/// `λ_min(La)` at t = 0 on the graph the run starts with (NaN for no agents: null).
 fn initial_lambda_min<const D: usize>(model: &mut Model<D>, y0: &[f64]) -> Option<f64> {
-    let n = model.n();
-    if n > DENSE_SPECTRUM_MAX {
-        return None;
-    }
     let mut probe = model.clone();
     probe.resample_topology(y0);
-    Some(lambda_min(&probe.la_matrix(), n))
+    Some(probe.lambda_min_la(DENSE_MAX).value).filter(|v| v.is_finite())
 }
 
 /// A fresh temporary folder beside `target`.

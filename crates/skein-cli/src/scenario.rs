@@ -16,6 +16,7 @@ use skein_core::control::{BetweenAlliances, ControlLaw};
 use skein_core::initial::Uniform;
 use skein_core::integrate::{Dopri5, Dopri5Options, Integrator, Rk4, SemiImplicitEuler};
 use skein_core::leader::Leader;
+use skein_core::metrics::DEFAULT_SETTLE_TOLERANCE;
 use skein_core::obstacle::{Obstacle, ObstacleModel, Obstacles};
 use skein_core::potential::{DEFAULT_CAP_EPSILON, DEFAULT_H, LeaderPotential, LeaderPotentialKind, PairPotential};
 use skein_core::simulate::RunSettings;
@@ -60,6 +61,31 @@ pub struct Scenario {
     /// Obstacles.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<ObstacleSection>,
+    /// Tolerances of the run metrics.
+    #[serde(default, skip_serializing_if = "AnalysisSection::is_default")]
+    pub analysis: AnalysisSection,
+}
+
+/// `[analysis]`: tolerances of the settling times in `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnalysisSection {
+    /// Settling tolerance of `max_i |v_i − v_l|` (default 1e-2).
+    pub settle_tolerance: f64,
+    /// Settling tolerance of the AA position error (default 1e-2).
+    pub aa_settle_tolerance: f64,
+}
+
+impl Default for AnalysisSection {
+    fn default() -> Self {
+        Self { settle_tolerance: DEFAULT_SETTLE_TOLERANCE, aa_settle_tolerance: DEFAULT_SETTLE_TOLERANCE }
+    }
+}
+
+impl AnalysisSection {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 /// Integrator choice.
@@ -391,6 +417,8 @@ impl Scenario {
         if sim.output_dt > sim.t_end {
             bail!("sim.output_dt: expected at most sim.t_end = {}, found {}", sim.t_end, sim.output_dt);
         }
+        positive(self.analysis.settle_tolerance, "analysis.settle_tolerance")?;
+        positive(self.analysis.aa_settle_tolerance, "analysis.aa_settle_tolerance")?;
         let pair = PairPotential::new(p.k, p.sigma, p.h, p.d_safe, p.d_a, p.range, p.collision_cap)?;
         let kind = match g.leader_potential {
             LeaderPotentialKey::Sigma => LeaderPotentialKind::Sigma,

@@ -1,11 +1,36 @@
-//! # Graph spectra
+//! # Graph spectra and the theorems' conditions
 //!
 //! MODEL.md §2: the connectivity assumption holds iff `La = L + B` is
 //! positive definite, `λ_min(La) > 0`; `λ_m = min_t λ_min(La(t))` is the
-//! convergence-rate figure of Theorem 3. Dense symmetric eigenvalues here
-//! (nalgebra's symmetric QR), for up to a few thousand agents.
+//! convergence-rate figure of Theorem 3. The algebraic connectivity
+//! `λ_2(L)` (second smallest eigenvalue of the Laplacian) is positive iff the
+//! communication graph is connected.
+//!
+//! Eigenvalues come from nalgebra's dense symmetric QR up to
+//! [`DENSE_MAX`] agents, from thick-restart Lanczos ([`crate::spectrum`])
+//! above. Two cases are exact by the graph alone: `xᵀ La x =
+//! Σ_{edges} a (x_i − x_j)² + b Σ_{i ∈ W} x_i²` vanishes for the indicator of a
+//! component without an AA, so `λ_min(La) = 0` iff some agent has no path to
+//! an AA; and `λ_2(L) = 0` iff the graph has more than one component.
+//!
+//! [`analyze`] gathers what `skein analyze` reports before a run (MODEL.md
+//! §2, §5, §7): the spectra, the agents and alliances cut off from every AA,
+//! `J(t_0)` and its parts, Theorem 2's dwell bound
+//! `τ_d* = min(r_s − r_nb, r_nb − r_a) √σ / (2 √(2 J⁺(t_0)))`, the closest
+//! initial pair and its margin over `d_safe`, and the potential's lengths in
+//! both units.
 
 use nalgebra::DMatrix;
+
+use crate::energy::{Energy, theorem2_dwell_bound};
+use crate::math::vector_at;
+use crate::model::Model;
+use crate::sigma::length_of_sigma_norm;
+use crate::spectrum::{LanczosOptions, SparseSymmetric, components, smallest_eigenvalue};
+use crate::topology::{Topology, TopologyMode};
+
+/// Largest `N` solved with the dense solver by [`analyze`] (above: Lanczos).
+pub const DENSE_MAX: usize = 2000;
 
 /// Eigenvalues, ascending, of a symmetric `n×n` row-major matrix.
 pub fn symmetric_eigenvalues(m: &[f64], n: usize) -> Vec<f64> {
@@ -21,6 +46,239 @@ pub fn symmetric_eigenvalues(m: &[f64], n: usize) -> Vec<f64> {
 /// `λ_min` of a symmetric `n×n` row-major matrix (NaN for `n = 0`).
 pub fn lambda_min(m: &[f64], n: usize) -> f64 {
     symmetric_eigenvalues(m, n).first().copied().unwrap_or(f64::NAN)
+}
+
+/// How an eigenvalue was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EigenMethod {
+    /// Zero by the graph's connectivity alone (see the module docs).
+    Graph,
+    /// Dense symmetric QR (nalgebra).
+    Dense,
+    /// Thick-restart Lanczos ([`crate::spectrum`]).
+    Lanczos,
+}
+
+impl EigenMethod {
+    /// `graph`, `dense` or `lanczos`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EigenMethod::Graph => "graph",
+            EigenMethod::Dense => "dense",
+            EigenMethod::Lanczos => "lanczos",
+        }
+    }
+}
+
+/// An eigenvalue and how far it can be trusted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eigenvalue {
+    /// The value.
+    pub value: f64,
+    /// Lanczos: `‖A y − θ y‖` of its Ritz vector (an eigenvalue lies within
+    /// it); 0 for the graph and dense methods.
+    pub residual: f64,
+    /// Whether Lanczos met its tolerance (always true otherwise).
+    pub converged: bool,
+    /// The method.
+    pub method: EigenMethod,
+}
+
+impl Eigenvalue {
+    fn exact(value: f64, method: EigenMethod) -> Self {
+        Self { value, residual: 0.0, converged: true, method }
+    }
+}
+
+/// `λ_min(La)`, `La = L + B`, of the active graph with weights `a` and `b`
+/// on the AAs; dense up to `dense_max` agents, Lanczos above. NaN for no agents.
+pub fn lambda_min_la(topology: &Topology, a: f64, b: f64, is_aa: impl Fn(usize) -> bool, dense_max: usize) -> Eigenvalue {
+    let n = topology.len();
+    if n == 0 {
+        return Eigenvalue::exact(f64::NAN, EigenMethod::Graph);
+    }
+    if !topology.cut_off_from(&is_aa).is_empty() {
+        return Eigenvalue::exact(0.0, EigenMethod::Graph);
+    }
+    if n <= dense_max {
+        return Eigenvalue::exact(lambda_min(&topology.la_matrix(a, b, is_aa), n), EigenMethod::Dense);
+    }
+    let e = smallest_eigenvalue(&SparseSymmetric::la(topology, a, b, is_aa), &[], &LanczosOptions::default());
+    Eigenvalue { value: e.value, residual: e.residual, converged: e.converged, method: EigenMethod::Lanczos }
+}
+
+/// The algebraic connectivity `λ_2(L)` of the active graph with weight `a`;
+/// dense up to `dense_max` agents, Lanczos on `1^⊥` above. `None` below two agents.
+pub fn algebraic_connectivity(topology: &Topology, a: f64, dense_max: usize) -> Option<Eigenvalue> {
+    let n = topology.len();
+    if n < 2 {
+        return None;
+    }
+    if components(topology) > 1 {
+        return Some(Eigenvalue::exact(0.0, EigenMethod::Graph));
+    }
+    let l = SparseSymmetric::laplacian(topology, a);
+    if n <= dense_max {
+        return Some(Eigenvalue::exact(symmetric_eigenvalues(&l.to_dense(), n)[1], EigenMethod::Dense));
+    }
+    let one = vec![1.0 / (n as f64).sqrt(); n];
+    let e = smallest_eigenvalue(&l, &[one], &LanczosOptions::default());
+    Some(Eigenvalue { value: e.value, residual: e.residual, converged: e.converged, method: EigenMethod::Lanczos })
+}
+
+/// A length in both units: Euclidean `s` and `‖s‖_σ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Length {
+    /// Euclidean.
+    pub euclidean: f64,
+    /// σ-norm.
+    pub sigma: f64,
+}
+
+/// The pair potential's lengths (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spacing {
+    /// Safety distance `d_safe` ↔ `r_0`.
+    pub d_safe: Length,
+    /// Equilibrium spacing of one pair `d_a` ↔ `r_1` (φ_a' = 0).
+    pub d_a: Length,
+    /// Where the bump starts, `h r_2` in σ-norm.
+    pub bump_start: Length,
+    /// Interaction range ↔ `r_2`.
+    pub range: Length,
+}
+
+/// The closest pair of agents at `t_0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosestPair {
+    /// First agent (0-based).
+    pub i: usize,
+    /// Second agent (0-based).
+    pub j: usize,
+    /// Euclidean distance `|x_i − x_j|`.
+    pub distance: f64,
+    /// `distance − d_safe`: Theorem 2 needs every pair `> 0`.
+    pub margin: f64,
+}
+
+/// Theorem 2's dwell-time condition (proximity mode).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DwellCheck {
+    /// The scenario's `τ_d`.
+    pub dwell: f64,
+    /// `τ_d* = min(r_s − r_nb, r_nb − r_a) √σ / (2 √(2 J⁺(t_0)))`.
+    pub bound: f64,
+    /// `τ_d < τ_d*`.
+    pub satisfied: bool,
+}
+
+/// What [`analyze`] finds at `t_0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Analysis {
+    /// Number of agents `N`.
+    pub agents: usize,
+    /// Active communication edges at `t_0`.
+    pub edges: usize,
+    /// Stored non-zeros of `La` (`N` + twice the edges).
+    pub la_nonzeros: usize,
+    /// `λ_min(La)` at `t_0`.
+    pub lambda_min_la: Eigenvalue,
+    /// `λ_2(L)` at `t_0` (`None` below two agents).
+    pub lambda_2: Option<Eigenvalue>,
+    /// Agents with no path to any AA (0-based, ascending).
+    pub cut_off: Vec<usize>,
+    /// Alliances with at least one such agent (0-based, ascending).
+    pub cut_off_alliances: Vec<usize>,
+    /// `J(t_0)` and its parts.
+    pub energy: Energy,
+    /// `V_min = Σ_pairs min ψ_ij`.
+    pub energy_floor: f64,
+    /// `J⁺ = J(t_0) − V_min ≥ 0`.
+    pub j_plus: f64,
+    /// Theorem 2's dwell condition, in proximity mode.
+    pub dwell: Option<DwellCheck>,
+    /// The closest initial pair (`None` for one agent).
+    pub closest_pair: Option<ClosestPair>,
+    /// The potential's lengths.
+    pub spacing: Spacing,
+}
+
+impl Analysis {
+    /// Whether the connectivity assumption holds at `t_0` (`λ_min(La) > 0`).
+    pub fn connected_to_aa(&self) -> bool {
+        self.cut_off.is_empty() && self.lambda_min_la.value > 0.0
+    }
+
+    /// Whether Theorem 2's hypotheses hold: every pair beyond `d_safe` and,
+    /// in proximity mode, `τ_d < τ_d*`.
+    pub fn theorem2_holds(&self) -> bool {
+        self.closest_pair.is_none_or(|c| c.margin > 0.0) && self.dwell.is_none_or(|d| d.satisfied)
+    }
+}
+
+impl<const D: usize> Model<D> {
+    /// `λ_min(La)` of the current graph (dense up to `dense_max` agents).
+    pub fn lambda_min_la(&self, dense_max: usize) -> Eigenvalue {
+        lambda_min_la(&self.topology, self.law.a, self.law.b, |i| self.structure.is_aa(i), dense_max)
+    }
+}
+
+/// Analyses `model` at `t_0 = 0`, state `y0`: in proximity mode on the graph
+/// sampled from `y0` (the model itself is left as it is).
+pub fn analyze<const D: usize>(model: &Model<D>, y0: &[f64]) -> Analysis {
+    let mut m = model.clone();
+    m.resample_topology(y0);
+    let n = m.n();
+    let s = &m.structure;
+    let is_aa = |i: usize| s.is_aa(i);
+    let cut_off = m.topology.cut_off_from(is_aa);
+    let mut cut_off_alliances: Vec<usize> = cut_off.iter().map(|&i| s.alliance_of(i)).collect();
+    cut_off_alliances.sort_unstable();
+    cut_off_alliances.dedup();
+    let energy = m.energy(0.0, y0);
+    let energy_floor = m.energy_floor();
+    let j_plus = (energy.j - energy_floor).max(0.0);
+    let p = &m.law.pair;
+    let dwell = match m.topology.mode {
+        TopologyMode::Fixed => None,
+        TopologyMode::Proximity(q) => {
+            let bound = theorem2_dwell_bound(q.r_s, q.r_nb, q.r_a, p.sigma, j_plus);
+            Some(DwellCheck { dwell: q.dwell, bound, satisfied: q.dwell < bound })
+        }
+    };
+    let mut closest: Option<ClosestPair> = None;
+    for i in 0..n {
+        let xi = vector_at::<D>(y0, i);
+        for j in i + 1..n {
+            let d = (vector_at::<D>(y0, j) - xi).norm();
+            if closest.is_none_or(|c| d < c.distance) {
+                closest = Some(ClosestPair { i, j, distance: d, margin: d - p.d_safe });
+            }
+        }
+    }
+    let length = |z: f64| Length { euclidean: length_of_sigma_norm(z, p.sigma), sigma: z };
+    let spacing = Spacing {
+        d_safe: Length { euclidean: p.d_safe, sigma: p.r0 },
+        d_a: length(p.r1),
+        bump_start: length(p.h * p.r2),
+        range: Length { euclidean: p.range, sigma: p.r2 },
+    };
+    let edges = m.topology.active_edges().count();
+    Analysis {
+        agents: n,
+        edges,
+        la_nonzeros: n + 2 * edges,
+        lambda_min_la: m.lambda_min_la(DENSE_MAX),
+        lambda_2: algebraic_connectivity(&m.topology, m.law.a, DENSE_MAX),
+        cut_off,
+        cut_off_alliances,
+        energy,
+        energy_floor,
+        j_plus,
+        dwell,
+        closest_pair: closest,
+        spacing,
+    }
 }
 
 #[cfg(test)]

@@ -26,6 +26,7 @@ pub mod obstacle;
 pub mod potential;
 pub mod sigma;
 pub mod simulate;
+pub mod spectrum;
 pub mod structure;
 pub mod test_models;
 pub mod topology;

@@ -10,11 +10,25 @@
 //! min_obstacle_clearance = min_{i, o} |x_i − c_o| − r_crit,o
 //! ```
 //!
-//! and the energy `J` and its parts ([`crate::energy`]).
+//! and the energy `J` and its parts ([`crate::energy`]). [`Tracker`] adds
+//! what needs the controls, the graph or the whole history:
+//!
+//! ```text
+//! sum_u2            = Σ_i |u_i|²                    (u from Model::controls)
+//! max_u             = max_i |u_i|
+//! control_effort    = ∫_0^t Σ_i |u_i|² dt           (trapezoid rule on the output grid)
+//! formation_error_a = sqrt( mean over graph edges i–j inside alliance a of (|x_i − x_j| − d_a)² )
+//! lambda_min_La     = λ_min(L + B) of the graph in effect (recomputed whenever it changes:
+//!                     each dwell re-sampling that changes it and each r_s crossing)
+//! settling time     = the first output time after which the error stays below its tolerance
+//! ```
 
+use crate::analysis::Eigenvalue;
 use crate::energy::Energy;
 use crate::math::vector_at;
 use crate::model::Model;
+use crate::sigma::length_of_sigma_norm;
+use crate::simulate::{Sample, StepInfo};
 
 /// The metrics at one output time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,5 +125,168 @@ impl RunMetrics {
         self.min_obstacle_clearance = self.min_obstacle_clearance.min(m.min_obstacle_clearance);
         self.last = Some(*m);
         self.samples += 1;
+    }
+}
+
+/// The control figures at one time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlSample {
+    /// `Σ_i |u_i|²`.
+    pub sum_u2: f64,
+    /// `max_i |u_i|`.
+    pub max_u: f64,
+}
+
+impl<const D: usize> Model<D> {
+    /// `Σ_i |u_i|²` and `max_i |u_i|` at time `t`, state `y`; `u` (length
+    /// `N·D`) receives the controls.
+    pub fn control_sample(&self, t: f64, y: &[f64], u: &mut [f64]) -> ControlSample {
+        self.controls(t, y, u);
+        let mut c = ControlSample::default();
+        for ui in u.chunks_exact(D) {
+            let u2: f64 = ui.iter().map(|x| x * x).sum();
+            c.sum_u2 += u2;
+            c.max_u = c.max_u.max(u2.sqrt());
+        }
+        c
+    }
+
+    /// Per alliance `a`, the RMS deviation of the distances of its graph
+    /// neighbour pairs (active edges with both ends in `a`) from `d_a`:
+    /// `sqrt(mean (|x_i − x_j| − d_a)²)`, into `out` (one entry per alliance;
+    /// NaN for an alliance without such a pair).
+    pub fn formation_errors(&self, y: &[f64], out: &mut [f64]) {
+        let p = &self.law.pair;
+        let d_a = length_of_sigma_norm(p.r1, p.sigma);
+        let s = &self.structure;
+        for (a, (al, e)) in s.alliances().iter().zip(out.iter_mut()).enumerate() {
+            let (mut sum, mut pairs) = (0.0, 0usize);
+            for &i in &al.members {
+                let xi = vector_at::<D>(y, i);
+                for j in self.topology.neighbors(i) {
+                    if j > i && s.alliance_of(j) == a {
+                        let dev = (vector_at::<D>(y, j) - xi).norm() - d_a;
+                        sum += dev * dev;
+                        pairs += 1;
+                    }
+                }
+            }
+            *e = if pairs == 0 { f64::NAN } else { (sum / pairs as f64).sqrt() };
+        }
+    }
+}
+
+/// The settling time of one error: the first output time after which it
+/// stays below `tolerance` (strictly), up to the last sample seen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settling {
+    /// The tolerance.
+    pub tolerance: f64,
+    since: Option<f64>,
+}
+
+impl Settling {
+    /// A settling tracker with the given tolerance.
+    pub fn new(tolerance: f64) -> Self {
+        Self { tolerance, since: None }
+    }
+
+    /// Folds in the error `e` at time `t` (times in order).
+    pub fn add(&mut self, t: f64, e: f64) {
+        if e < self.tolerance {
+            self.since.get_or_insert(t);
+        } else {
+            self.since = None;
+        }
+    }
+
+    /// The settling time, `None` if the last error seen is not below the tolerance.
+    pub fn time(&self) -> Option<f64> {
+        self.since
+    }
+}
+
+/// Default tolerance of the settling times (velocity and AA position error).
+pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-2;
+
+/// Largest `N` for which [`Tracker`] uses the dense eigen-solver (Lanczos above).
+pub const TRACKER_DENSE_MAX: usize = 400;
+
+/// The run metrics that need the controls, the graph or the history:
+/// feed it every output sample ([`Tracker::sample`]) and every accepted step
+/// ([`Tracker::step`]). Its buffers are allocated once, in [`Tracker::new`].
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    /// Settling of `max_i |v_i − v_l|`.
+    pub velocity: Settling,
+    /// Settling of the AA position error.
+    pub aa_position: Settling,
+    /// The controls at the last sample (flat `N·D`).
+    pub u: Vec<f64>,
+    /// The formation error per alliance at the last sample.
+    pub formation: Vec<f64>,
+    /// Control figures at the last sample.
+    pub control: ControlSample,
+    /// `∫ Σ|u_i|² dt` up to the last sample (trapezoid rule).
+    pub control_effort: f64,
+    /// `max_{t, i} |u_i|` over the samples.
+    pub max_u: f64,
+    /// `λ_min(La)` of the graph in effect.
+    pub lambda: Option<Eigenvalue>,
+    /// `λ_m = min_t λ_min(La(t))` over every graph in effect so far.
+    pub lambda_m: f64,
+    /// Times `λ_min(La)` was computed (one per distinct graph).
+    pub lambda_evaluations: u64,
+    seen_switches: Option<u64>,
+    last: Option<(f64, f64)>,
+}
+
+impl Tracker {
+    /// A tracker for `n` agents in `D` dimensions and `alliances` alliances.
+    pub fn new(n: usize, dim: usize, alliances: usize, velocity_tolerance: f64, position_tolerance: f64) -> Self {
+        Self {
+            velocity: Settling::new(velocity_tolerance),
+            aa_position: Settling::new(position_tolerance),
+            u: vec![0.0; n * dim],
+            formation: vec![f64::NAN; alliances],
+            control: ControlSample::default(),
+            control_effort: 0.0,
+            max_u: 0.0,
+            lambda: None,
+            lambda_m: f64::INFINITY,
+            lambda_evaluations: 0,
+            seen_switches: None,
+            last: None,
+        }
+    }
+
+    fn refresh_lambda<const D: usize>(&mut self, model: &Model<D>) {
+        let switches = model.topology.switches();
+        if self.seen_switches != Some(switches) {
+            let e = model.lambda_min_la(TRACKER_DENSE_MAX);
+            self.lambda_m = self.lambda_m.min(e.value);
+            self.lambda = Some(e);
+            self.lambda_evaluations += 1;
+            self.seen_switches = Some(switches);
+        }
+    }
+
+    /// Folds in an output sample; `m` is its [`Model::sample_metrics`].
+    pub fn sample<const D: usize>(&mut self, s: &Sample<'_, D>, m: &SampleMetrics) {
+        self.refresh_lambda(s.model);
+        self.control = s.model.control_sample(s.t, s.y, &mut self.u);
+        if let Some((t0, r0)) = self.last {
+            self.control_effort += 0.5 * (s.t - t0) * (r0 + self.control.sum_u2);
+        }
+        self.last = Some((s.t, self.control.sum_u2));
+        self.max_u = self.max_u.max(self.control.max_u);
+        s.model.formation_errors(s.y, &mut self.formation);
+        self.velocity.add(s.t, m.max_velocity_error);
+        self.aa_position.add(s.t, m.aa_position_error);
+    }
+
+    /// Folds in an accepted step: the graph that holds from its end on.
+    pub fn step<const D: usize>(&mut self, s: &StepInfo<'_, D>) {
+        self.refresh_lambda(s.model);
     }
 }

@@ -1,5 +1,6 @@
 //! Integration tests of the `skein` CLI, one crate with submodules.
 
+mod analyze;
 mod command;
 mod presets;
 

@@ -3,7 +3,9 @@
 mod energy;
 mod gradient;
 mod lone_aa;
+mod spectrum;
 mod switching;
+mod theorems;
 
 use std::ops::ControlFlow;
 

@@ -1,0 +1,268 @@
+//! # `skein analyze`
+//!
+//! What a scenario promises before it is flown (MODEL.md §2, §5, §7), from
+//! [`skein_core::analysis::analyze`] at `t_0`:
+//!
+//! - the adjacency `A`, the Laplacian `L`, the leader gains `B` and
+//!   `La = L + B` (printed when `N ≤ 20`, otherwise their size and non-zeros);
+//! - `λ_min(La)` (the connectivity assumption of the paper's §4.2 holds iff it
+//!   is positive) and `λ_2(L)`, the agents with no path to an AA and their
+//!   alliances;
+//! - `J(t_0)`, its parts, `V_min` and `J⁺ = J − V_min`; Theorem 2's dwell
+//!   bound `τ_d* = min(r_s − r_nb, r_nb − r_a) √σ / (2 √(2 J⁺))` and whether
+//!   `dwell < τ_d*` (proximity mode);
+//! - the closest initial pair and its margin over `d_safe`; `d_safe`, `d_a`
+//!   (the equilibrium spacing of one pair), the start of the bump and the
+//!   range, in Euclidean and σ-norm units.
+//!
+//! [`report`] renders it as text, [`to_json`] as JSON (`--json`).
+
+use anyhow::{Result, bail};
+use serde_json::{Value, json};
+use skein_core::analysis::{Analysis, Eigenvalue, Length, analyze};
+use skein_core::topology::TopologyMode;
+
+use crate::scenario::Scenario;
+
+/// Largest `N` for which the matrices are printed.
+pub const PRINT_MATRICES_MAX: usize = 20;
+
+/// The analysis of a scenario with what is needed to print it.
+pub struct Analyzed {
+    /// Scenario name.
+    pub name: String,
+    /// Dimension.
+    pub dim: usize,
+    /// Number of alliances.
+    pub alliances: usize,
+    /// `fixed` or `proximity`.
+    pub mode: &'static str,
+    /// `a*`.
+    pub a: f64,
+    /// `b*`.
+    pub b: f64,
+    /// `d_safe` (Euclidean).
+    pub d_safe: f64,
+    /// The core's analysis.
+    pub analysis: Analysis,
+    /// `A`, `L`, `B`, `La` (row-major `N×N`), when `N ≤ PRINT_MATRICES_MAX`.
+    pub matrices: Option<[Vec<f64>; 4]>,
+}
+
+/// Builds `scenario` and analyses it at `t_0`.
+pub fn analyze_scenario(scenario: &Scenario) -> Result<Analyzed> {
+    match scenario.dim {
+        2 => analyze_dim::<2>(scenario),
+        3 => analyze_dim::<3>(scenario),
+        d => bail!("dim: expected 2 or 3, found {d}"),
+    }
+}
+
+fn analyze_dim<const D: usize>(scenario: &Scenario) -> Result<Analyzed> {
+    let built = scenario.build::<D>()?;
+    let mut model = built.model;
+    let analysis = analyze(&model, &built.y0);
+    let n = model.n();
+    let matrices = (n <= PRINT_MATRICES_MAX).then(|| {
+        model.resample_topology(&built.y0);
+        let (a, b) = (model.law.a, model.law.b);
+        let s = &model.structure;
+        let l = model.topology.la_matrix(a, 0.0, |_| false);
+        let la = model.topology.la_matrix(a, b, |i| s.is_aa(i));
+        let adjacency: Vec<f64> =
+            l.iter().enumerate().map(|(k, &x)| if k / n == k % n { 0.0 } else { -x }).map(|x| x + 0.0).collect();
+        let gains: Vec<f64> = (0..n * n).map(|k| if k / n == k % n && s.is_aa(k / n) { b } else { 0.0 }).collect();
+        [adjacency, l, gains, la]
+    });
+    Ok(Analyzed {
+        name: scenario.name.clone(),
+        dim: D,
+        alliances: model.structure.alliances().len(),
+        mode: match model.topology.mode {
+            TopologyMode::Fixed => "fixed",
+            TopologyMode::Proximity(_) => "proximity",
+        },
+        a: model.law.a,
+        b: model.law.b,
+        d_safe: model.law.pair.d_safe,
+        analysis,
+        matrices,
+    })
+}
+
+fn ids(list: &[usize]) -> String {
+    list.iter().map(|i| (i + 1).to_string()).collect::<Vec<_>>().join(", ")
+}
+
+fn matrix(title: &str, m: &[f64], n: usize) -> String {
+    let cells: Vec<String> = m.iter().map(|x| format!("{}", x + 0.0)).collect();
+    let width = cells.iter().map(|c| c.len()).max().unwrap_or(1).max(n.to_string().len());
+    let mut out = format!("{title}\n{:>4}", "");
+    for j in 0..n {
+        out += &format!(" {:>width$}", j + 1);
+    }
+    out.push('\n');
+    for i in 0..n {
+        out += &format!("{:>4}", i + 1);
+        for j in 0..n {
+            out += &format!(" {:>width$}", cells[i * n + j]);
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn eigen(e: &Eigenvalue) -> String {
+    match e.method.as_str() {
+        "lanczos" => format!(
+            "{:.6e} (lanczos, residual {:.1e}{})",
+            e.value,
+            e.residual,
+            if e.converged { "" } else { ", NOT converged" }
+        ),
+        m => format!("{:.6e} ({m})", e.value),
+    }
+}
+
+fn length(name: &str, sigma_name: &str, l: &Length) -> String {
+    format!("{name} = {} (σ-norm {sigma_name} = {:.6})", l.euclidean, l.sigma)
+}
+
+/// The text report.
+pub fn report(r: &Analyzed) -> String {
+    let a = &r.analysis;
+    let n = a.agents;
+    let mut out = format!(
+        "{}: analysis at t0 = 0 ({}-D, {} agents, {} alliance{}, {} topology, {} edges)\n\n",
+        r.name,
+        r.dim,
+        n,
+        r.alliances,
+        if r.alliances == 1 { "" } else { "s" },
+        r.mode,
+        a.edges
+    );
+    match &r.matrices {
+        Some([adj, l, b, la]) => {
+            out += &matrix(&format!("A (a* = {}):", r.a), adj, n);
+            out += &matrix("L (l_ii = Σ_k a_ik, l_ij = −a_ij):", l, n);
+            out += &matrix(&format!("B (b* = {} on the AAs):", r.b), b, n);
+            out += &matrix("La = L + B:", la, n);
+            out.push('\n');
+        }
+        None => {
+            out += &format!(
+                "A, L, B, La: {n}×{n}; A has {} non-zeros, L and La {} (matrices printed for N ≤ {PRINT_MATRICES_MAX})\n\n",
+                2 * a.edges,
+                a.la_nonzeros
+            );
+        }
+    }
+    let verdict = if a.connected_to_aa() {
+        "> 0: every agent has a path to an AA (connectivity assumption holds)".to_string()
+    } else {
+        "= 0: connectivity assumption FAILS".to_string()
+    };
+    out += &format!("lambda_min(La) = {}  {verdict}\n", eigen(&a.lambda_min_la));
+    match &a.lambda_2 {
+        Some(e) => {
+            let c = if e.value > 0.0 { "connected" } else { "disconnected" };
+            out += &format!("lambda_2(L)    = {}  graph {c}\n", eigen(e));
+        }
+        None => out += "lambda_2(L)    = undefined (one agent)\n",
+    }
+    if a.cut_off.is_empty() {
+        out += "cut off from every AA: none\n";
+    } else {
+        let al: Vec<usize> = a.cut_off_alliances.to_vec();
+        out += &format!("cut off from every AA: agents {} (alliances {})\n", ids(&a.cut_off), ids(&al));
+    }
+    let e = &a.energy;
+    out += &format!(
+        "\nJ(t0) = {:.6} = V_a {:.6} + V_l {:.6} + H {:.6}\nV_min = {:.6}, J+ = J - V_min = {:.6}\n",
+        e.j, e.v_a, e.v_l, e.h, a.energy_floor, a.j_plus
+    );
+    match &a.dwell {
+        None => out += "dwell bound (Theorem 2): fixed topology, no dwell condition\n",
+        Some(d) => {
+            let v = if d.satisfied { "satisfies the bound" } else { "VIOLATES the bound (dwell >= tau_d*)" };
+            out += &format!("dwell bound (Theorem 2): tau_d* = {:.6e} s; dwell = {} s {v}\n", d.bound, d.dwell);
+        }
+    }
+    match &a.closest_pair {
+        None => out += "closest pair: none (one agent)\n",
+        Some(c) => {
+            let ok = if c.margin > 0.0 { "" } else { " (Theorem 2 needs every pair beyond d_safe)" };
+            out += &format!(
+                "closest pair: agents {}-{} at {:.6}, margin {:.6} over d_safe = {}{ok}\n",
+                c.i + 1,
+                c.j + 1,
+                c.distance,
+                c.margin,
+                r.d_safe
+            );
+        }
+    }
+    let s = &a.spacing;
+    out += &format!(
+        "\npotential: {}\n           {}\n           {}\n           {}\n",
+        length("d_safe", "r0", &s.d_safe),
+        length("d_a (equilibrium spacing of a pair)", "r1", &s.d_a),
+        length("bump start", "h r2", &s.bump_start),
+        length("range", "r2", &s.range),
+    );
+    out += &format!(
+        "Theorem 2 hypotheses: {}\n",
+        if a.theorem2_holds() { "hold" } else { "do NOT hold" }
+    );
+    out
+}
+
+fn eigen_json(e: &Eigenvalue) -> Value {
+    json!({ "value": e.value, "method": e.method.as_str(), "residual": e.residual, "converged": e.converged })
+}
+
+fn rows(m: &[f64], n: usize) -> Value {
+    Value::Array(m.chunks(n).map(|r| json!(r.iter().map(|x| x + 0.0).collect::<Vec<_>>())).collect())
+}
+
+fn length_json(l: &Length) -> Value {
+    json!({ "euclidean": l.euclidean, "sigma": l.sigma })
+}
+
+/// The analysis as JSON (ids 1-based; infinities and NaN as null).
+pub fn to_json(r: &Analyzed) -> Value {
+    let a = &r.analysis;
+    let n = a.agents;
+    let e = &a.energy;
+    let s = &a.spacing;
+    json!({
+        "name": r.name,
+        "dim": r.dim,
+        "agents": n,
+        "alliances": r.alliances,
+        "topology": r.mode,
+        "edges": a.edges,
+        "la_nonzeros": a.la_nonzeros,
+        "matrices": r.matrices.as_ref().map(|[adj, l, b, la]| json!({
+            "A": rows(adj, n), "L": rows(l, n), "B": rows(b, n), "La": rows(la, n),
+        })),
+        "lambda_min_La": eigen_json(&a.lambda_min_la),
+        "lambda_2": a.lambda_2.as_ref().map(eigen_json),
+        "connectivity_assumption": a.connected_to_aa(),
+        "cut_off_agents": a.cut_off.iter().map(|i| i + 1).collect::<Vec<_>>(),
+        "cut_off_alliances": a.cut_off_alliances.iter().map(|i| i + 1).collect::<Vec<_>>(),
+        "energy": { "J": e.j, "V_a": e.v_a, "V_l": e.v_l, "H": e.h, "V_min": a.energy_floor, "J_plus": a.j_plus },
+        "dwell": a.dwell.map(|d| json!({ "dwell": d.dwell, "bound": d.bound, "satisfied": d.satisfied })),
+        "closest_pair": a.closest_pair.map(|c| json!({
+            "i": c.i + 1, "j": c.j + 1, "distance": c.distance, "margin": c.margin, "d_safe": r.d_safe,
+        })),
+        "spacing": {
+            "d_safe": length_json(&s.d_safe),
+            "d_a": length_json(&s.d_a),
+            "bump_start": length_json(&s.bump_start),
+            "range": length_json(&s.range),
+        },
+        "theorem2_hypotheses": a.theorem2_holds(),
+    })
+}
