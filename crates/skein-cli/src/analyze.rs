@@ -112,20 +112,31 @@ fn matrix(title: &str, m: &[f64], n: usize) -> String {
     out
 }
 
+/// Six significant digits, fixed-point when that reads well.
+fn num(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) { format!("{x:.6}") } else { format!("{x:.6e}") }
+}
+
 fn eigen(e: &Eigenvalue) -> String {
     match e.method.as_str() {
         "lanczos" => format!(
-            "{:.6e} (lanczos, residual {:.1e}{})",
-            e.value,
+            "{} (lanczos, residual {:.1e}{})",
+            num(e.value),
             e.residual,
             if e.converged { "" } else { ", NOT converged" }
         ),
-        m => format!("{:.6e} ({m})", e.value),
+        m => format!("{} ({m})", num(e.value)),
     }
 }
 
+/// A number as given when it is short (`0.1`), else to 6 decimals.
+fn short(x: f64) -> String {
+    let s = format!("{x}");
+    if s.len() <= 8 { s } else { format!("{x:.6}") }
+}
+
 fn length(name: &str, sigma_name: &str, l: &Length) -> String {
-    format!("{name} = {} (σ-norm {sigma_name} = {:.6})", l.euclidean, l.sigma)
+    format!("{name} = {} (σ-norm {sigma_name} = {})", short(l.euclidean), short(l.sigma))
 }
 
 /// The text report.
@@ -186,7 +197,7 @@ pub fn report(r: &Analyzed) -> String {
         None => out += "dwell bound (Theorem 2): fixed topology, no dwell condition\n",
         Some(d) => {
             let v = if d.satisfied { "satisfies the bound" } else { "VIOLATES the bound (dwell >= tau_d*)" };
-            out += &format!("dwell bound (Theorem 2): tau_d* = {:.6e} s; dwell = {} s {v}\n", d.bound, d.dwell);
+            out += &format!("dwell bound (Theorem 2): tau_d* = {} s; dwell = {} s {v}\n", num(d.bound), d.dwell);
         }
     }
     match &a.closest_pair {

@@ -9,7 +9,7 @@
 //! products alone.
 //!
 //! [`smallest_eigenvalue`] is the thick-restart Lanczos method (Wu & Simon)
-//! with full reorthogonalisation (classical Gram–Schmidt, applied twice):
+//! with full reorthogonalisation (Gram–Schmidt, repeated when needed, DGKS):
 //! with an orthonormal basis `V_m` of the Krylov space and
 //! `T_m = V_mᵀ A V_m`, a Ritz pair `(θ, y = V_m s)` of `T_m` has the residual
 //! `‖A y − θ y‖ = β_m |s_m|`. After `m` vectors the `keep` smallest Ritz
@@ -180,7 +180,8 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Makes `w` orthogonal to the unit `deflate` vectors and the orthonormal
-/// `basis` (two passes of classical Gram–Schmidt over both, DGKS); adds the
+/// `basis` by Gram–Schmidt over both, repeated once when the first pass
+/// removed more than `1 − 1/√2` of `w`'s norm (the DGKS criterion); adds the
 /// basis coefficients into `h`. Both sets in every pass: a component along a
 /// deflation vector left at rounding level would grow by `1/β` when `w` is
 /// normalised.
@@ -190,6 +191,7 @@ fn orthogonalise<'a>(
     basis: impl Iterator<Item = &'a [f64]> + Clone,
     h: &mut [f64],
 ) {
+    let mut before = dot(w, w);
     for _ in 0..2 {
         for d in deflate {
             let c = dot(d, w);
@@ -200,6 +202,11 @@ fn orthogonalise<'a>(
             w.iter_mut().zip(v).for_each(|(wi, vi)| *wi -= c * vi);
             h[k] += c;
         }
+        let after = dot(w, w);
+        if after > 0.5 * before {
+            break;
+        }
+        before = after;
     }
 }
 

@@ -176,29 +176,36 @@ fn run_metrics_columns_and_summary() {
         metrics.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
     let summary: Value = serde_json::from_str(&fs::read_to_string(tmp.path().join("p/summary.json")).unwrap()).unwrap();
     let get = |k: &str| summary[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", summary[k]));
+    // serde_json's default float parser may be one ulp off.
+    let same = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs());
     // ∫ Σ|u|² dt: the trapezoid rule over the sum_u2 column.
     let (t, u2, ce) = (col("t"), col("sum_u2"), col("control_effort"));
     let integral: f64 = rows.windows(2).map(|w| 0.5 * (w[1][t] - w[0][t]) * (w[0][u2] + w[1][u2])).sum();
     assert!((integral - get("control_effort")).abs() <= 1e-9 * integral, "{integral} vs {}", get("control_effort"));
-    assert_eq!(rows.last().unwrap()[ce], get("control_effort"));
+    assert!(same(rows.last().unwrap()[ce], get("control_effort")));
     let max_u = rows.iter().map(|r| r[col("max_u")]).fold(0.0, f64::max);
-    assert_eq!(max_u, get("max_u"));
+    assert!(same(max_u, get("max_u")), "{max_u} vs {}", get("max_u"));
     assert!(rows.iter().all(|r| r[col("max_u")].powi(2) <= r[u2] * (1.0 + 1e-12)));
     // The settling time: the first time after which the error column stays below 1e-2.
     let ve = col("max_velocity_error");
     let last_above = rows.iter().rposition(|r| r[ve] >= 1e-2).unwrap();
-    assert_eq!(get("velocity_settling_time"), rows[last_above + 1][t]);
+    assert!(same(get("velocity_settling_time"), rows[last_above + 1][t]));
     assert_eq!(get("settle_tolerance"), 1e-2);
     // λ_min(La(t)): the first row is the t0 value; λ_m is the smallest seen.
     let lam = col("lambda_min_La");
-    assert_eq!(rows[0][lam], get("lambda_min_La"));
-    assert!(rows.iter().all(|r| r[lam] >= get("lambda_min_La_min")));
-    assert!(get("lambda_min_La_min") > 0.0);
+    assert!(same(rows[0][lam], get("lambda_min_La")));
+    let lambda_m = rows.iter().map(|r| r[lam]).fold(f64::INFINITY, f64::min);
+    assert!(get("lambda_min_La_min") <= lambda_m * (1.0 + 1e-15));
+    // This preset starts with agents 3 and 6 cut off from their AA
+    // (λ_min(La(0)) = 0, as `skein analyze` reports); they are drawn in and
+    // the graph re-sampled at a dwell instant reaches them.
+    assert_eq!(get("lambda_min_La_min"), 0.0);
+    assert!(rows.last().unwrap()[lam] > 0.0);
     assert_eq!(rows.last().unwrap()[col("graph_switches")], get("graph_switches"));
     assert!(summary["lambda_min_La_evaluations"].as_u64().unwrap() >= 2);
     let fe = summary["final_formation_error"].as_array().unwrap();
     assert_eq!(fe.len(), 2);
-    assert_eq!(fe[0].as_f64().unwrap(), rows.last().unwrap()[col("formation_error_1")]);
+    assert!(same(fe[0].as_f64().unwrap(), rows.last().unwrap()[col("formation_error_1")]));
 }
 
 #[test]
