@@ -312,6 +312,26 @@ mod tests {
     }
 
     #[test]
+    fn analysis_of_small_cases_by_hand() {
+        use crate::math::Vector;
+        use crate::test_models::formation::lone_aa;
+        // One AA alone: La = [b] = [10]; no pair, no λ_2.
+        let (m, y0) =
+            lone_aa::<2>(Vector::<2>::new(1.0, 0.0), Vector::<2>::zeros(), Vector::<2>::zeros(), Vector::<2>::zeros());
+        let a = analyze(&m, &y0);
+        assert_eq!(a.lambda_min_la.value, 10.0);
+        assert!(a.lambda_2.is_none() && a.closest_pair.is_none() && a.dwell.is_none());
+        assert!(a.connected_to_aa() && a.theorem2_holds());
+        // σ = 1: ‖1‖_σ = √2 − 1, ‖10‖_σ = √101 − 1; h r_2 back to Euclidean.
+        assert!((a.spacing.d_a.sigma - (2f64.sqrt() - 1.0)).abs() < 1e-15);
+        assert!((a.spacing.range.sigma - (101f64.sqrt() - 1.0)).abs() < 1e-13);
+        let z = 0.2 * (101f64.sqrt() - 1.0);
+        assert!((a.spacing.bump_start.euclidean - (z * (z + 2.0)).sqrt()).abs() < 1e-13);
+        // J(t0) of a lone AA at distance 1, at rest, quadratic potential: ½ k_l = 5.
+        assert!((a.energy.j - 5.0).abs() < 1e-14);
+    }
+
+    #[test]
     fn leader_gain_makes_la_definite() {
         // Star on 4 agents, AA at the centre, a = 1, b = 1: La has λ_min > 0;
         // with the AA cut off from a leaf, λ_min = 0.

@@ -290,3 +290,72 @@ impl Tracker {
         self.refresh_lambda(s.model);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::leader::Leader;
+    use crate::math::Vector;
+    use crate::obstacle::Obstacles;
+    use crate::potential::LeaderPotentialKind;
+    use crate::structure::{Alliance, Structure};
+    use crate::test_models::formation::{lone_aa, paper_law};
+    use crate::topology::Topology;
+
+    #[test]
+    fn settling_time_is_the_start_of_the_last_stretch_below_tolerance() {
+        let mut s = Settling::new(1e-2);
+        for (t, e) in [(0.0, 0.5), (1.0, 0.005), (2.0, 0.02), (3.0, 0.001), (4.0, 0.002)] {
+            s.add(t, e);
+        }
+        assert_eq!(s.time(), Some(3.0));
+        s.add(5.0, 0.01); // not strictly below
+        assert_eq!(s.time(), None);
+    }
+
+    #[test]
+    fn control_of_a_lone_aa_by_hand() {
+        // Quadratic leader potential: u = k_l (x_l − x) − b (v − v_l) + u_l with
+        // x = (1, 0), v = 0, x_l = 0, v_l = (0, 2), u_l = (0.5, 0), k_l = b = 10:
+        // u = (−10, 0) + (0, 20) + (0.5, 0) = (−9.5, 20).
+        let (m, y0) = lone_aa::<2>(
+            Vector::<2>::new(1.0, 0.0),
+            Vector::<2>::zeros(),
+            Vector::<2>::new(0.0, 2.0),
+            Vector::<2>::new(0.5, 0.0),
+        );
+        let mut u = vec![0.0; 2];
+        let c = m.control_sample(0.0, &y0, &mut u);
+        assert_eq!(u, vec![-9.5, 20.0]);
+        assert_eq!(c.sum_u2, 9.5 * 9.5 + 400.0);
+        assert_eq!(c.max_u, (9.5f64 * 9.5 + 400.0).sqrt());
+    }
+
+    #[test]
+    fn formation_error_over_graph_neighbours_inside_each_alliance() {
+        // Alliance 0 = {0, 1, 2} on edges 0–1 (length 2) and 1–2 (length 1):
+        // deviations from d_a = 1 are 1 and 0, RMS sqrt(1/2). Edge 2–3 crosses
+        // alliances and is ignored; alliance 1 = {3} has no pair: NaN.
+        let structure = Structure::new(
+            4,
+            vec![
+                Alliance { aa: 0, members: vec![0, 1, 2], offset: Vector::<2>::zeros() },
+                Alliance { aa: 3, members: vec![3], offset: Vector::<2>::zeros() },
+            ],
+        )
+        .unwrap();
+        let m = Model {
+            law: paper_law(LeaderPotentialKind::Quadratic),
+            structure,
+            topology: Topology::fixed(4, &[[0, 1], [1, 2], [2, 3]]).unwrap(),
+            leader: Leader { x0: Vector::<2>::zeros(), v0: Vector::<2>::zeros(), u: Vector::<2>::zeros() },
+            obstacles: Obstacles::none(1.0),
+        };
+        let mut y = vec![0.0, 0.0, 2.0, 0.0, 2.0, 1.0, 5.0, 5.0];
+        y.extend([0.0; 8]);
+        let mut out = [0.0; 2];
+        m.formation_errors(&y, &mut out);
+        assert!((out[0] - 0.5f64.sqrt()).abs() < 1e-15, "{out:?}");
+        assert!(out[1].is_nan());
+    }
+}

@@ -172,3 +172,42 @@ fn theorems_2_3_4_on_random_scenarios() {
     assert!(dwell >= 40 && multi >= 80 && prox >= 100, "{dwell} {multi} {prox}");
     assert!(extended <= 20, "{extended} cases needed the long run");
 }
+
+/// Theorem 2's dwell part where it matters: a swarm spreading out fast
+/// (outward velocities 12·(x_i − x̄), weak consensus a = 2). With a dwell of
+/// 0.25 s, far above τ_d*, sampled neighbours leave r_s between dwell
+/// instants; with τ_d = 0.9 τ_d* from the same start, none does.
+#[test]
+fn theorem2_dwell_bound_prevents_the_rs_crossings_a_long_dwell_allows() {
+    let start = |dwell: f64| {
+        let (mut m, mut y0) = random_formation::<2>(5, 8, 2, true, false, LeaderPotentialKind::Quadratic);
+        let n = m.n();
+        let mut c = [0.0; 2];
+        for i in 0..n {
+            c[0] += y0[2 * i] / n as f64;
+            c[1] += y0[2 * i + 1] / n as f64;
+        }
+        for i in 0..n {
+            y0[2 * (n + i)] = 12.0 * (y0[2 * i] - c[0]);
+            y0[2 * (n + i) + 1] = 12.0 * (y0[2 * i + 1] - c[1]);
+        }
+        m.law.a = 2.0;
+        m.topology.mode = TopologyMode::Proximity(Proximity::new(4.0, 3.0, 1.0, dwell, false).unwrap());
+        (m, y0)
+    };
+    let run = |dwell: f64| {
+        let (mut m, y0) = start(dwell);
+        let check = analyze(&m, &y0).dwell.unwrap();
+        let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
+        let mut watch = Watch { j: Vec::new(), run: RunMetrics::default(), tracker: Tracker::new(8, 2, 2, 1e-2, 1e-2) };
+        let r = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut watch);
+        assert_eq!(r.outcome, Outcome::Completed);
+        (check, m.topology.crossings())
+    };
+    let (long, crossings) = run(0.25);
+    assert!(!long.satisfied && long.bound < 0.25, "{long:?}");
+    assert!(crossings >= 1, "the long dwell shows no crossing: the case does not exercise the bound");
+    let (short, crossings) = run(0.9 * long.bound);
+    assert!(short.satisfied, "{short:?}");
+    assert_eq!(crossings, 0, "τ_d = 0.9 τ_d* = {}, yet a neighbour left r_s", short.dwell);
+}
