@@ -222,10 +222,7 @@ pub fn report(r: &Analyzed) -> String {
         length("bump start", "h r2", &s.bump_start),
         length("range", "r2", &s.range),
     );
-    out += &format!(
-        "Theorem 2 hypotheses: {}\n",
-        if a.theorem2_holds() { "hold" } else { "do NOT hold" }
-    );
+    out += &format!("Theorem 2 hypotheses: {}\n", if a.theorem2_holds() { "hold" } else { "do NOT hold" });
     out
 }
 

@@ -92,7 +92,13 @@ impl Eigenvalue {
 
 /// `λ_min(La)`, `La = L + B`, of the active graph with weights `a` and `b`
 /// on the AAs; dense up to `dense_max` agents, Lanczos above. NaN for no agents.
-pub fn lambda_min_la(topology: &Topology, a: f64, b: f64, is_aa: impl Fn(usize) -> bool, dense_max: usize) -> Eigenvalue {
+pub fn lambda_min_la(
+    topology: &Topology,
+    a: f64,
+    b: f64,
+    is_aa: impl Fn(usize) -> bool,
+    dense_max: usize,
+) -> Eigenvalue {
     let n = topology.len();
     if n == 0 {
         return Eigenvalue::exact(f64::NAN, EigenMethod::Graph);

@@ -149,7 +149,8 @@ pub struct LanczosOptions {
     pub keep: usize,
     /// Stop when `‖A y − θ y‖ ≤ tol · ‖A‖` (Gershgorin bound; default 1e-10).
     pub tol: f64,
-    /// Budget of matrix–vector products (default 20,000).
+    /// Budget of matrix–vector products (default 20,000; one more computes
+    /// the final residual).
     pub max_products: usize,
     /// Seed of the start vector (default 1).
     pub seed: u64,
@@ -264,6 +265,10 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
             }
             let next = &mut v[(j + 1) * n..(j + 2) * n];
             next.iter_mut().zip(&w).for_each(|(x, wi)| *x = wi / beta);
+            if products >= opts.max_products {
+                top = j + 1;
+                break;
+            }
         }
         let tm = t.view((0, 0), (top, top)).into_owned();
         let eig = tm.symmetric_eigen();
@@ -352,6 +357,22 @@ mod tests {
         assert_eq!(s.nnz(), 5 + 2 * 6);
         // Row of agent 4 (0-based 3): degree 4, |40| + 4·|−10|.
         assert_eq!(s.norm_bound(), 80.0);
+    }
+
+    #[test]
+    fn an_exhausted_budget_is_reported() {
+        // P_2000: λ_2 ≈ 2.5e-6 against ‖L‖ ≈ 4; 200 products are far too few.
+        let n = 2000;
+        let l = SparseSymmetric::laplacian(&path(n), 1.0);
+        let one = vec![1.0 / (n as f64).sqrt(); n];
+        let e = smallest_eigenvalue(&l, &[one], &LanczosOptions { max_products: 200, ..Default::default() });
+        assert!(!e.converged, "{e:?}");
+        let want = 2.0 - 2.0 * (PI / n as f64).cos();
+        // Still a Rayleigh quotient on 1^⊥ (≥ λ_2), and the residual is honest:
+        // an eigenvalue lies within it, so it cannot be below |θ − λ_2| unless
+        // another eigenvalue (λ_3 = 4λ_2 …) is closer.
+        assert!(e.value >= want * (1.0 - 1e-9) && e.residual > 1e-10, "{e:?}");
+        assert!(e.products <= 201);
     }
 
     #[test]

@@ -20,9 +20,7 @@ fn stdout(o: &Output) -> String {
 /// The rows of the matrix printed under the line starting with `title`.
 fn printed_matrix(text: &str, title: &str, n: usize) -> Vec<Vec<f64>> {
     let mut lines = text.lines().skip_while(|l| !l.starts_with(title)).skip(2);
-    (0..n)
-        .map(|_| lines.next().unwrap().split_whitespace().skip(1).map(|x| x.parse().unwrap()).collect())
-        .collect()
+    (0..n).map(|_| lines.next().unwrap().split_whitespace().skip(1).map(|x| x.parse().unwrap()).collect()).collect()
 }
 
 #[test]
@@ -44,8 +42,9 @@ fn paper_fig4_prints_the_corrected_laplacian() {
     // JSON: La/10 restricted to (p, q, q, r) has the characteristic
     // polynomial (λ − 4)(λ² − 5λ + 1): λ_min(La) = 10 (5 − √21)/2; the graph
     // is K4 less an edge, Laplacian spectrum {0, 2, 4, 4}: λ_2 = 2·10.
-    let json: Value = serde_json::from_str(&stdout(&skein(&["analyze", "--preset", "paper-fig4", "--json"], tmp.path())))
-        .expect("valid JSON");
+    let json: Value =
+        serde_json::from_str(&stdout(&skein(&["analyze", "--preset", "paper-fig4", "--json"], tmp.path())))
+            .expect("valid JSON");
     let lmin = json["lambda_min_La"]["value"].as_f64().unwrap();
     assert!((lmin - 5.0 * (5.0 - 21f64.sqrt())).abs() < 1e-12, "{lmin}");
     assert!((json["lambda_2"]["value"].as_f64().unwrap() - 20.0).abs() < 1e-12);
@@ -115,7 +114,8 @@ fn an_agent_without_a_path_to_an_aa_is_flagged_and_does_not_reach_the_leader_vel
     // velocity (0.2, −0.1); its error |v_4 − v_l| = |(−0.8, −1.1)| stays.
     let o = skein(&["run", "cut.toml", "--out", "run"], tmp.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: Value = serde_json::from_str(&fs::read_to_string(tmp.path().join("run/summary.json")).unwrap()).unwrap();
+    let summary: Value =
+        serde_json::from_str(&fs::read_to_string(tmp.path().join("run/summary.json")).unwrap()).unwrap();
     let stuck = (0.8f64 * 0.8 + 1.1 * 1.1).sqrt();
     assert!((summary["final_max_velocity_error"].as_f64().unwrap() - stuck).abs() < 1e-12, "{summary}");
     assert_eq!(summary["converged"], false);

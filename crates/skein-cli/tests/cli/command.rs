@@ -29,7 +29,8 @@ fn default_run_writes_the_three_files() {
     assert!(traj.lines().any(|l| l.starts_with("50,1,aa,")));
     assert!(traj.lines().any(|l| l.starts_with("50,4,follower,")));
     let metrics = fs::read_to_string(out.join("metrics.csv")).unwrap();
-    assert_eq!(metrics.lines().next(), Some("t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance"));
+    // The original columns first, then the analysis columns (tests/cli/analyze.rs).
+    assert!(metrics.starts_with("t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance,lambda_min_La,"));
     assert_eq!(metrics.lines().count(), 1 + 5001);
     let summary: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -76,7 +76,7 @@ struct Case {
 fn run_case<const D: usize>(seed: u64, t_end: f64) -> Case {
     let mut rng = Uniform::new(1000 + seed);
     let n = 2 + (rng.unit() * 7.0) as usize;
-    let alliances = if seed % 3 == 0 { 1 } else { 1 + (rng.unit() * 3.0) as usize };
+    let alliances = if seed.is_multiple_of(3) { 1 } else { 1 + (rng.unit() * 3.0) as usize };
     let proximity = seed % 2 == 1;
     let within = rng.unit() < 0.5;
     let (mut model, y0): (Model<D>, _) =
@@ -141,7 +141,10 @@ fn theorems_2_3_4_on_random_scenarios() {
     let (mut consensus, mut single, mut dwell, mut multi, mut prox) = (0, 0, 0, 0, 0);
     if std::env::var("THEOREMS_DEBUG").is_ok() {
         for c in &cases {
-            eprintln!("{} | rise {:.1e} lm {:.3} ve {:.2e} ae {:.2e} cross {} dwell_ok {}", c.label, c.rise, c.lambda_m, c.velocity_error, c.aa_error, c.crossings, c.dwell_ok);
+            eprintln!(
+                "{} | rise {:.1e} lm {:.3} ve {:.2e} ae {:.2e} cross {} dwell_ok {}",
+                c.label, c.rise, c.lambda_m, c.velocity_error, c.aa_error, c.crossings, c.dwell_ok
+            );
         }
     }
     for c in &cases {
@@ -156,7 +159,13 @@ fn theorems_2_3_4_on_random_scenarios() {
         // Theorem 3.
         if c.lambda_m > 0.0 {
             consensus += 1;
-            assert!(c.velocity_error < VELOCITY_TOL, "{}: λ_m = {} but velocity error {}", c.label, c.lambda_m, c.velocity_error);
+            assert!(
+                c.velocity_error < VELOCITY_TOL,
+                "{}: λ_m = {} but velocity error {}",
+                c.label,
+                c.lambda_m,
+                c.velocity_error
+            );
         }
         // Theorem 4.
         if c.alliances == 1 && c.lambda_m > 0.0 {
