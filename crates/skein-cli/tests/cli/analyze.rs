@@ -248,3 +248,29 @@ fn formation_error_of_paper_fig4_from_the_trajectory() {
     assert!(summary["aa_position_settling_time"].is_null());
     assert!(summary["velocity_settling_time"].as_f64().unwrap() < 50.0);
 }
+
+#[test]
+fn large_swarms_print_sizes_instead_of_matrices() {
+    let tmp = tempfile::tempdir().unwrap();
+    let base = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/proximity-2x6.toml")).unwrap();
+    let text = stdout(&skein(&["analyze", "--preset", "proximity-2x6"], tmp.path()));
+    assert!(text.contains("La = L + B:"), "12 agents: matrices printed");
+    // 30 agents in one alliance, a path graph: 29 edges, La has 30 + 2·29 non-zeros.
+    let edges: Vec<String> = (1..30).map(|i| format!("[{i}, {}]", i + 1)).collect();
+    let members: Vec<String> = (1..=30).map(|i| i.to_string()).collect();
+    let head = base.split("[topology]").next().unwrap();
+    let scenario = format!(
+        "{head}[topology]\nmode = \"fixed\"\nedges = [{}]\n\n[[alliances]]\naa = 1\nmembers = [{}]\n\n[swarm]\ncount = 30\nposition_box = [[0.0, 0.0], [20.0, 20.0]]\n",
+        edges.join(", "),
+        members.join(", ")
+    );
+    fs::write(tmp.path().join("big.toml"), scenario).unwrap();
+    let text = stdout(&skein(&["analyze", "big.toml"], tmp.path()));
+    assert!(text.contains("A, L, B, La: 30×30; A has 58 non-zeros, L and La 88"), "{text}");
+    assert!(!text.contains("La = L + B:"));
+    // λ_2 of the path P_30 with a = 10: 10 (2 − 2 cos(π/30)).
+    let json: Value = serde_json::from_str(&stdout(&skein(&["analyze", "big.toml", "--json"], tmp.path()))).unwrap();
+    let want = 10.0 * (2.0 - 2.0 * (std::f64::consts::PI / 30.0).cos());
+    assert!((json["lambda_2"]["value"].as_f64().unwrap() - want).abs() < 1e-12);
+    assert!(json["matrices"].is_null());
+}
