@@ -153,3 +153,16 @@ fn hypercube_of_131072_agents() {
     assert!(e1.value > 0.0 && e1.value < 2.0, "{e1:?}");
     assert!((e1.value - e2.value).abs() < 1e-8 * e1.value, "{e1:?} {e2:?}");
 }
+
+#[test]
+fn dense_spectrum_of_2000_agents() {
+    // The largest N the analysis solves densely: the cycle C_2000, every
+    // eigenvalue against 2 − 2 cos(2πk/n) (double for 0 < k < n/2).
+    let n = 2000;
+    let t = Topology::fixed(n, &cycle(n)).unwrap();
+    let ev = symmetric_eigenvalues(&t.la_matrix(1.0, 0.0, |_| false), n);
+    let mut want: Vec<f64> = (0..n).map(|k| 2.0 - 2.0 * (2.0 * PI * k as f64 / n as f64).cos()).collect();
+    want.sort_by(f64::total_cmp);
+    let worst = ev.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-12, "largest error {worst:e}");
+}
