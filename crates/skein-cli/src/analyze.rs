@@ -69,8 +69,12 @@ fn analyze_dim<const D: usize>(scenario: &Scenario) -> Result<Analyzed> {
         let s = &model.structure;
         let l = model.topology.la_matrix(a, 0.0, |_| false);
         let la = model.topology.la_matrix(a, b, |i| s.is_aa(i));
-        let adjacency: Vec<f64> =
-            l.iter().enumerate().map(|(k, &x)| if k / n == k % n { 0.0 } else { -x }).map(|x| x + 0.0).collect();
+        let mut adjacency = vec![0.0; n * n];
+        for [i, j] in model.topology.active_edges() {
+            let (i, j) = (i as usize, j as usize);
+            adjacency[i * n + j] = a;
+            adjacency[j * n + i] = a;
+        }
         let gains: Vec<f64> = (0..n * n).map(|k| if k / n == k % n && s.is_aa(k / n) { b } else { 0.0 }).collect();
         [adjacency, l, gains, la]
     });
