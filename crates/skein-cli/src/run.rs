@@ -90,10 +90,10 @@ pub struct Summary {
     pub energy_final: f64,
     /// Largest `J(t_{n+1}) − J(t_n)` over the output grid, 0 if none.
     pub energy_max_increase: f64,
-    /// `λ_min(L + B)` at t = 0 (dense up to 2000 agents, Lanczos above).
+    /// `λ_min(L + B)` at t = 0 (null above 2000 agents).
     #[serde(rename = "lambda_min_La")]
     pub lambda_min_la: Option<f64>,
-    /// `λ_m = min_t λ_min(La(t))` over every graph of the run.
+    /// `λ_m = min_t λ_min(La(t))` over every graph of the run (null above 2000 agents).
     #[serde(rename = "lambda_min_La_min")]
     pub lambda_min_la_min: Option<f64>,
     /// How many distinct graphs `λ_min(La)` was computed for.
@@ -343,8 +343,12 @@ fn run_into<const D: usize>(scenario: &Scenario, built: crate::scenario::Built<D
     Ok(summary)
 }
 
-/// `λ_min(La)` at t = 0 on the graph the run starts with (NaN for no agents: null).
+/// `λ_min(La)` at t = 0 on the graph the run starts with (null above
+/// 2000 agents: `skein analyze` computes it for large swarms).
 fn initial_lambda_min<const D: usize>(model: &mut Model<D>, y0: &[f64]) -> Option<f64> {
+    if model.n() > DENSE_MAX {
+        return None;
+    }
     let mut probe = model.clone();
     probe.resample_topology(y0);
     Some(probe.lambda_min_la(DENSE_MAX).value).filter(|v| v.is_finite())

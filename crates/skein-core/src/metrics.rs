@@ -19,7 +19,8 @@
 //! control_effort    = ∫_0^t Σ_i |u_i|² dt           (trapezoid rule on the output grid)
 //! formation_error_a = sqrt( mean over graph edges i–j inside alliance a of (|x_i − x_j| − d_a)² )
 //! lambda_min_La     = λ_min(L + B) of the graph in effect (recomputed whenever it changes:
-//!                     each dwell re-sampling that changes it and each r_s crossing)
+//!                     each dwell re-sampling that changes it and each r_s crossing;
+//!                     up to TRACKER_SPECTRUM_MAX = 2000 agents)
 //! settling time     = the first output time after which the error stays below its tolerance
 //! ```
 
@@ -212,6 +213,11 @@ pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-2;
 /// Largest `N` for which [`Tracker`] uses the dense eigen-solver (Lanczos above).
 pub const TRACKER_DENSE_MAX: usize = 400;
 
+/// Largest `N` for which [`Tracker`] follows `λ_min(La(t))` at all: above
+/// it a proximity run would solve a large eigenproblem at every dwell
+/// instant (seconds each at 10⁵ agents); `skein analyze` gives the t0 value.
+pub const TRACKER_SPECTRUM_MAX: usize = 2000;
+
 /// The run metrics that need the controls, the graph or the history:
 /// feed it every output sample ([`Tracker::sample`]) and every accepted step
 /// ([`Tracker::step`]). Its buffers are allocated once, in [`Tracker::new`].
@@ -231,7 +237,7 @@ pub struct Tracker {
     pub control_effort: f64,
     /// `max_{t, i} |u_i|` over the samples.
     pub max_u: f64,
-    /// `λ_min(La)` of the graph in effect.
+    /// `λ_min(La)` of the graph in effect (`None` above [`TRACKER_SPECTRUM_MAX`] agents).
     pub lambda: Option<Eigenvalue>,
     /// `λ_m = min_t λ_min(La(t))` over every graph in effect so far.
     pub lambda_m: f64,
@@ -262,7 +268,7 @@ impl Tracker {
 
     fn refresh_lambda<const D: usize>(&mut self, model: &Model<D>) {
         let switches = model.topology.switches();
-        if self.seen_switches != Some(switches) {
+        if self.seen_switches != Some(switches) && model.n() <= TRACKER_SPECTRUM_MAX {
             let e = model.lambda_min_la(TRACKER_DENSE_MAX);
             self.lambda_m = self.lambda_m.min(e.value);
             self.lambda = Some(e);
