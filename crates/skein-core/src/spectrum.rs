@@ -9,7 +9,8 @@
 //! products alone.
 //!
 //! [`smallest_eigenvalue`] is the thick-restart Lanczos method (Wu & Simon)
-//! with full reorthogonalisation (Gram–Schmidt, repeated when needed, DGKS):
+//! with full reorthogonalisation (Gram–Schmidt against every basis vector,
+//! repeated when needed, DGKS):
 //! with an orthonormal basis `V_m` of the Krylov space and
 //! `T_m = V_mᵀ A V_m`, a Ritz pair `(θ, y = V_m s)` of `T_m` has the residual
 //! `‖A y − θ y‖ = β_m |s_m|`. After `m` vectors the `keep` smallest Ritz
@@ -27,8 +28,11 @@
 //! (a path of `10⁵` agents has `λ_2 ≈ 10⁻⁹`) do not converge within the
 //! default budget; the result then says `converged = false`.
 //!
-//! No crate was used: the Rust Lanczos/LOBPCG crates found either pin
-//! another nalgebra, work on `ndarray`, or come with a large framework.
+//! No crate was used: of the candidates found (`lanczos`, the LOBPCG of
+//! `linfa-linalg` on `ndarray`, `scirs2-sparse` inside a large framework),
+//! none was established to be both well kept and built on nalgebra 0.35;
+//! this module is small and is tested against closed forms and the dense
+//! solver.
 //!
 //! ## References
 //! - K. Wu, H. Simon, "Thick-restart Lanczos method for large symmetric
@@ -180,28 +184,34 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// `w ← w − c v` with `c = v·w`; returns `c`.
+fn project_out(w: &mut [f64], v: &[f64]) -> f64 {
+    let c = dot(v, w);
+    w.iter_mut().zip(v).for_each(|(wi, vi)| *wi -= c * vi);
+    c
+}
+
 /// Makes `w` orthogonal to the unit `deflate` vectors and the orthonormal
-/// `basis` by Gram–Schmidt over both, repeated once when the first pass
-/// removed more than `1 − 1/√2` of `w`'s norm (the DGKS criterion); adds the
-/// basis coefficients into `h`. Both sets in every pass: a component along a
-/// deflation vector left at rounding level would grow by `1/β` when `w` is
-/// normalised.
-fn orthogonalise<'a>(
-    w: &mut [f64],
-    deflate: &[Vec<f64>],
-    basis: impl Iterator<Item = &'a [f64]> + Clone,
-    h: &mut [f64],
-) {
+/// `basis` (`h.len()` contiguous vectors of `w.len()`), adding the basis
+/// coefficients into `h`. First the last two basis vectors (the Lanczos
+/// three-term recurrence: they hold nearly all of `w`), then one
+/// Gram–Schmidt pass over everything, repeated once when that pass removed
+/// more than `1 − 1/√2` of what was left (the DGKS criterion). The deflation
+/// vectors are in every full pass: a component along one left at rounding
+/// level would grow by `1/β` when `w` is normalised.
+fn orthogonalise(w: &mut [f64], deflate: &[Vec<f64>], basis: &[f64], h: &mut [f64]) {
+    let n = w.len();
+    let count = h.len();
+    for k in count.saturating_sub(2)..count {
+        h[k] += project_out(w, &basis[k * n..(k + 1) * n]);
+    }
     let mut before = dot(w, w);
     for _ in 0..2 {
         for d in deflate {
-            let c = dot(d, w);
-            w.iter_mut().zip(d).for_each(|(wi, di)| *wi -= c * di);
+            project_out(w, d);
         }
-        for (k, v) in basis.clone().enumerate() {
-            let c = dot(v, w);
-            w.iter_mut().zip(v).for_each(|(wi, vi)| *wi -= c * vi);
-            h[k] += c;
+        for (k, v) in basis.chunks_exact(n).enumerate() {
+            h[k] += project_out(w, v);
         }
         let after = dot(w, w);
         if after > 0.5 * before {
@@ -239,7 +249,7 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
         state ^= state >> 27;
         *x = (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
     }
-    orthogonalise(&mut v[..n], deflate, std::iter::empty(), &mut []);
+    orthogonalise(&mut v[..n], deflate, &[], &mut []);
     let norm = dot(&v[..n], &v[..n]).sqrt();
     v[..n].iter_mut().for_each(|x| *x /= norm);
 
@@ -251,7 +261,7 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
             a.mul(&v[j * n..(j + 1) * n], &mut w);
             products += 1;
             h[..=j].iter_mut().for_each(|x| *x = 0.0);
-            orthogonalise(&mut w, deflate, v[..(j + 1) * n].chunks_exact(n), &mut h[..=j]);
+            orthogonalise(&mut w, deflate, &v[..(j + 1) * n], &mut h[..=j]);
             for i in 0..=j {
                 t[(i, j)] = h[i];
                 t[(j, i)] = h[i];
