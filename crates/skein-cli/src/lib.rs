@@ -6,6 +6,7 @@
 //! arguments.
 #![warn(missing_docs)]
 
+pub mod analyze;
 pub mod bench;
 pub mod plot;
 pub mod presets;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use skein_cli::analyze::{analyze_scenario, report, to_json};
 use skein_cli::presets::{self, PRESETS};
 use skein_cli::run::{RunOptions, describe, run, stop_on_signals};
 use skein_cli::scenario::Scenario;
@@ -94,6 +95,20 @@ enum Command {
         /// Where to write the table as JSON.
         #[arg(long, default_value = "out/bench.json")]
         json: PathBuf,
+    },
+    /// Analyse a scenario at t0: graph spectra, the theorems' conditions, energy.
+    Analyze {
+        /// Scenario file (TOML, format v1).
+        scenario: Option<PathBuf>,
+        /// Analyse a built-in preset instead of a file (default: paper-fig4).
+        #[arg(long, conflicts_with = "scenario")]
+        preset: Option<String>,
+        /// Print the analysis as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// List the built-in presets.
     Presets,
@@ -223,6 +238,21 @@ fn main() -> ExitCode {
             std::fs::write(&json, serde_json::to_string_pretty(&rows)? + "\n")
                 .with_context(|| format!("writing {}", json.display()))?;
             eprintln!("table written to {}", json.display());
+            Ok(ExitCode::SUCCESS)
+        })(),
+        Command::Analyze { scenario, preset, json, seed } => (|| {
+            let (text, origin) = load(scenario, preset)?;
+            // Analysis reports the connectivity itself, so a cut-off agent is no error here.
+            let s = match checked(&text, &origin, &ValidateOptions { strict: false, allow_large: true, seed }) {
+                Ok(s) => s,
+                Err(code) => return Ok(code),
+            };
+            let a = analyze_scenario(&s)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&to_json(&a))?);
+            } else {
+                print!("{}", report(&a));
+            }
             Ok(ExitCode::SUCCESS)
         })(),
         Command::Validate { file, strict, allow_large } => (|| {

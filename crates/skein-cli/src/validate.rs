@@ -1081,6 +1081,8 @@ const SWARM: &[Field] = &[
 
 const OUTPUT: &[Field] = &[opt("trajectory", Kind::Bool), opt("trajectory_agents", Kind::Int)];
 
+const ANALYSIS: &[Field] = &[opt("settle_tolerance", POS), opt("aa_settle_tolerance", POS)];
+
 const OBSTACLE: &[Field] = &[
     req("center", Kind::Vector),
     opt("radius", Kind::Num(Bound::NonNegative)),
@@ -1102,6 +1104,7 @@ const SCENARIO: &[Field] = &[
     opt("swarm", Kind::Table(SWARM)),
     opt("obstacles", Kind::Tables(OBSTACLE)),
     opt("output", Kind::Table(OUTPUT)),
+    opt("analysis", Kind::Table(ANALYSIS)),
 ];
 
 #[cfg(test)]

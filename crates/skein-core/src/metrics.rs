@@ -10,11 +10,26 @@
 //! min_obstacle_clearance = min_{i, o} |x_i − c_o| − r_crit,o
 //! ```
 //!
-//! and the energy `J` and its parts ([`crate::energy`]).
+//! and the energy `J` and its parts ([`crate::energy`]). [`Tracker`] adds
+//! what needs the controls, the graph or the whole history:
+//!
+//! ```text
+//! sum_u2            = Σ_i |u_i|²                    (u from Model::controls)
+//! max_u             = max_i |u_i|
+//! control_effort    = ∫_0^t Σ_i |u_i|² dt           (trapezoid rule on the output grid)
+//! formation_error_a = sqrt( mean over graph edges i–j inside alliance a of (|x_i − x_j| − d_a)² )
+//! lambda_min_La     = λ_min(L + B) of the graph in effect (recomputed whenever it changes:
+//!                     each dwell re-sampling that changes it and each r_s crossing;
+//!                     up to TRACKER_SPECTRUM_MAX = 2000 agents)
+//! settling time     = the first output time after which the error stays below its tolerance
+//! ```
 
+use crate::analysis::Eigenvalue;
 use crate::energy::Energy;
 use crate::math::vector_at;
 use crate::model::Model;
+use crate::sigma::length_of_sigma_norm;
+use crate::simulate::{Sample, StepInfo};
 
 /// The metrics at one output time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,5 +134,243 @@ impl RunMetrics {
         self.min_obstacle_clearance = self.min_obstacle_clearance.min(m.min_obstacle_clearance);
         self.last = Some(*m);
         self.samples += 1;
+    }
+}
+
+/// The control figures at one time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlSample {
+    /// `Σ_i |u_i|²`.
+    pub sum_u2: f64,
+    /// `max_i |u_i|`.
+    pub max_u: f64,
+}
+
+impl<const D: usize> Model<D> {
+    /// `Σ_i |u_i|²` and `max_i |u_i|` at time `t`, state `y`; `u` (length
+    /// `N·D`) receives the controls.
+    pub fn control_sample(&self, t: f64, y: &[f64], u: &mut [f64]) -> ControlSample {
+        self.controls(t, y, u);
+        let mut c = ControlSample::default();
+        for ui in u.chunks_exact(D) {
+            let u2: f64 = ui.iter().map(|x| x * x).sum();
+            c.sum_u2 += u2;
+            c.max_u = c.max_u.max(u2.sqrt());
+        }
+        c
+    }
+
+    /// Per alliance `a`, the RMS deviation of the distances of its graph
+    /// neighbour pairs (active edges with both ends in `a`) from `d_a`:
+    /// `sqrt(mean (|x_i − x_j| − d_a)²)`, into `out` (one entry per alliance;
+    /// NaN for an alliance without such a pair).
+    pub fn formation_errors(&self, y: &[f64], out: &mut [f64]) {
+        let p = &self.law.pair;
+        let d_a = length_of_sigma_norm(p.r1, p.sigma);
+        let s = &self.structure;
+        for (a, (al, e)) in s.alliances().iter().zip(out.iter_mut()).enumerate() {
+            let (mut sum, mut pairs) = (0.0, 0usize);
+            for &i in &al.members {
+                let xi = vector_at::<D>(y, i);
+                for j in self.topology.neighbors(i) {
+                    if j > i && s.alliance_of(j) == a {
+                        let dev = (vector_at::<D>(y, j) - xi).norm() - d_a;
+                        sum += dev * dev;
+                        pairs += 1;
+                    }
+                }
+            }
+            *e = if pairs == 0 { f64::NAN } else { (sum / pairs as f64).sqrt() };
+        }
+    }
+}
+
+/// The settling time of one error: the first output time after which it
+/// stays below `tolerance` (strictly), up to the last sample seen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settling {
+    /// The tolerance.
+    pub tolerance: f64,
+    since: Option<f64>,
+}
+
+impl Settling {
+    /// A settling tracker with the given tolerance.
+    pub fn new(tolerance: f64) -> Self {
+        Self { tolerance, since: None }
+    }
+
+    /// Folds in the error `e` at time `t` (times in order).
+    pub fn add(&mut self, t: f64, e: f64) {
+        if e < self.tolerance {
+            self.since.get_or_insert(t);
+        } else {
+            self.since = None;
+        }
+    }
+
+    /// The settling time, `None` if the last error seen is not below the tolerance.
+    pub fn time(&self) -> Option<f64> {
+        self.since
+    }
+}
+
+/// Default tolerance of the settling times (velocity and AA position error).
+pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-2;
+
+/// Largest `N` for which [`Tracker`] uses the dense eigen-solver (Lanczos above).
+pub const TRACKER_DENSE_MAX: usize = 400;
+
+/// Largest `N` for which [`Tracker`] follows `λ_min(La(t))` at all: above
+/// it a proximity run would solve a large eigenproblem at every dwell
+/// instant (seconds each at 10⁵ agents); `skein analyze` gives the t0 value.
+pub const TRACKER_SPECTRUM_MAX: usize = 2000;
+
+/// The run metrics that need the controls, the graph or the history:
+/// feed it every output sample ([`Tracker::sample`]) and every accepted step
+/// ([`Tracker::step`]). Its buffers are allocated once, in [`Tracker::new`].
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    /// Settling of `max_i |v_i − v_l|`.
+    pub velocity: Settling,
+    /// Settling of the AA position error.
+    pub aa_position: Settling,
+    /// The controls at the last sample (flat `N·D`).
+    pub u: Vec<f64>,
+    /// The formation error per alliance at the last sample.
+    pub formation: Vec<f64>,
+    /// Control figures at the last sample.
+    pub control: ControlSample,
+    /// `∫ Σ|u_i|² dt` up to the last sample (trapezoid rule).
+    pub control_effort: f64,
+    /// `max_{t, i} |u_i|` over the samples.
+    pub max_u: f64,
+    /// `λ_min(La)` of the graph in effect (`None` above [`TRACKER_SPECTRUM_MAX`] agents).
+    pub lambda: Option<Eigenvalue>,
+    /// `λ_m = min_t λ_min(La(t))` over every graph in effect so far.
+    pub lambda_m: f64,
+    /// Times `λ_min(La)` was computed (one per distinct graph).
+    pub lambda_evaluations: u64,
+    seen_switches: Option<u64>,
+    last: Option<(f64, f64)>,
+}
+
+impl Tracker {
+    /// A tracker for `n` agents in `D` dimensions and `alliances` alliances.
+    pub fn new(n: usize, dim: usize, alliances: usize, velocity_tolerance: f64, position_tolerance: f64) -> Self {
+        Self {
+            velocity: Settling::new(velocity_tolerance),
+            aa_position: Settling::new(position_tolerance),
+            u: vec![0.0; n * dim],
+            formation: vec![f64::NAN; alliances],
+            control: ControlSample::default(),
+            control_effort: 0.0,
+            max_u: 0.0,
+            lambda: None,
+            lambda_m: f64::INFINITY,
+            lambda_evaluations: 0,
+            seen_switches: None,
+            last: None,
+        }
+    }
+
+    fn refresh_lambda<const D: usize>(&mut self, model: &Model<D>) {
+        let switches = model.topology.switches();
+        if self.seen_switches != Some(switches) && model.n() <= TRACKER_SPECTRUM_MAX {
+            let e = model.lambda_min_la(TRACKER_DENSE_MAX);
+            self.lambda_m = self.lambda_m.min(e.value);
+            self.lambda = Some(e);
+            self.lambda_evaluations += 1;
+            self.seen_switches = Some(switches);
+        }
+    }
+
+    /// Folds in an output sample; `m` is its [`Model::sample_metrics`].
+    pub fn sample<const D: usize>(&mut self, s: &Sample<'_, D>, m: &SampleMetrics) {
+        self.refresh_lambda(s.model);
+        self.control = s.model.control_sample(s.t, s.y, &mut self.u);
+        if let Some((t0, r0)) = self.last {
+            self.control_effort += 0.5 * (s.t - t0) * (r0 + self.control.sum_u2);
+        }
+        self.last = Some((s.t, self.control.sum_u2));
+        self.max_u = self.max_u.max(self.control.max_u);
+        s.model.formation_errors(s.y, &mut self.formation);
+        self.velocity.add(s.t, m.max_velocity_error);
+        self.aa_position.add(s.t, m.aa_position_error);
+    }
+
+    /// Folds in an accepted step: the graph that holds from its end on.
+    pub fn step<const D: usize>(&mut self, s: &StepInfo<'_, D>) {
+        self.refresh_lambda(s.model);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::leader::Leader;
+    use crate::math::Vector;
+    use crate::obstacle::Obstacles;
+    use crate::potential::LeaderPotentialKind;
+    use crate::structure::{Alliance, Structure};
+    use crate::test_models::formation::{lone_aa, paper_law};
+    use crate::topology::Topology;
+
+    #[test]
+    fn settling_time_is_the_start_of_the_last_stretch_below_tolerance() {
+        let mut s = Settling::new(1e-2);
+        for (t, e) in [(0.0, 0.5), (1.0, 0.005), (2.0, 0.02), (3.0, 0.001), (4.0, 0.002)] {
+            s.add(t, e);
+        }
+        assert_eq!(s.time(), Some(3.0));
+        s.add(5.0, 0.01); // not strictly below
+        assert_eq!(s.time(), None);
+    }
+
+    #[test]
+    fn control_of_a_lone_aa_by_hand() {
+        // Quadratic leader potential: u = k_l (x_l − x) − b (v − v_l) + u_l with
+        // x = (1, 0), v = 0, x_l = 0, v_l = (0, 2), u_l = (0.5, 0), k_l = b = 10:
+        // u = (−10, 0) + (0, 20) + (0.5, 0) = (−9.5, 20).
+        let (m, y0) = lone_aa::<2>(
+            Vector::<2>::new(1.0, 0.0),
+            Vector::<2>::zeros(),
+            Vector::<2>::new(0.0, 2.0),
+            Vector::<2>::new(0.5, 0.0),
+        );
+        let mut u = vec![0.0; 2];
+        let c = m.control_sample(0.0, &y0, &mut u);
+        assert_eq!(u, vec![-9.5, 20.0]);
+        assert_eq!(c.sum_u2, 9.5 * 9.5 + 400.0);
+        assert_eq!(c.max_u, (9.5f64 * 9.5 + 400.0).sqrt());
+    }
+
+    #[test]
+    fn formation_error_over_graph_neighbours_inside_each_alliance() {
+        // Alliance 0 = {0, 1, 2} on edges 0–1 (length 2) and 1–2 (length 1):
+        // deviations from d_a = 1 are 1 and 0, RMS sqrt(1/2). Edge 2–3 crosses
+        // alliances and is ignored; alliance 1 = {3} has no pair: NaN.
+        let structure = Structure::new(
+            4,
+            vec![
+                Alliance { aa: 0, members: vec![0, 1, 2], offset: Vector::<2>::zeros() },
+                Alliance { aa: 3, members: vec![3], offset: Vector::<2>::zeros() },
+            ],
+        )
+        .unwrap();
+        let m = Model {
+            law: paper_law(LeaderPotentialKind::Quadratic),
+            structure,
+            topology: Topology::fixed(4, &[[0, 1], [1, 2], [2, 3]]).unwrap(),
+            leader: Leader { x0: Vector::<2>::zeros(), v0: Vector::<2>::zeros(), u: Vector::<2>::zeros() },
+            obstacles: Obstacles::none(1.0),
+            neighbors: Default::default(),
+        };
+        let mut y = vec![0.0, 0.0, 2.0, 0.0, 2.0, 1.0, 5.0, 5.0];
+        y.extend([0.0; 8]);
+        let mut out = [0.0; 2];
+        m.formation_errors(&y, &mut out);
+        assert!((out[0] - 0.5f64.sqrt()).abs() < 1e-15, "{out:?}");
+        assert!(out[1].is_nan());
     }
 }

@@ -4,7 +4,9 @@ mod energy;
 mod gradient;
 mod lone_aa;
 mod scale;
+mod spectrum;
 mod switching;
+mod theorems;
 
 use std::ops::ControlFlow;
 
