@@ -22,7 +22,7 @@ use skein_core::obstacle::{Obstacle, ObstacleModel, Obstacles};
 use skein_core::potential::{DEFAULT_CAP_EPSILON, DEFAULT_H, LeaderPotential, LeaderPotentialKind, PairPotential};
 use skein_core::simulate::RunSettings;
 use skein_core::structure::{Alliance, Structure};
-use skein_core::topology::{Proximity, Topology};
+use skein_core::topology::{Crossings, Proximity, Topology};
 use skein_core::{Model, Vector};
 
 /// A whole scenario file.
@@ -320,6 +320,19 @@ pub struct TopologySection {
     /// Proximity: neighbours only inside the alliance (default false).
     #[serde(default)]
     pub within_alliance: bool,
+    /// Proximity: `locate` (default) or `step-end`, how r_s crossings switch the graph.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crossings: Option<CrossingsKey>,
+}
+
+/// Scenario spelling of [`Crossings`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CrossingsKey {
+    /// Located by root finding, the step redone to end on it.
+    Locate,
+    /// Switched at the end of the step.
+    StepEnd,
 }
 
 /// `[[alliances]]`.
@@ -612,13 +625,17 @@ impl Scenario {
             }
             TopologyModeKey::Proximity => {
                 let need = |v: Option<f64>, key: &str| v.with_context(|| format!("{key}: required in proximity mode"));
-                let prox = Proximity::new(
+                let mut prox = Proximity::new(
                     need(t.r_s, "topology.r_s")?,
                     need(t.r_nb, "topology.r_nb")?,
                     need(t.r_a, "topology.r_a")?,
                     need(t.dwell, "topology.dwell")?,
                     t.within_alliance,
                 )?;
+                prox.crossings = match t.crossings {
+                    None | Some(CrossingsKey::Locate) => Crossings::Locate,
+                    Some(CrossingsKey::StepEnd) => Crossings::StepEnd,
+                };
                 Topology::proximity(n, prox)
             }
         };

@@ -1065,6 +1065,7 @@ const TOPOLOGY: &[Field] = &[
     opt("r_a", POS),
     opt("dwell", POS),
     opt("within_alliance", Kind::Bool),
+    opt("crossings", Kind::Choice(&["locate", "step-end"])),
 ];
 
 const ALLIANCE: &[Field] = &[req("aa", Kind::Int), req("members", Kind::Ids), opt("offset", Kind::Vector)];

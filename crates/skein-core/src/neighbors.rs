@@ -250,14 +250,26 @@ pub fn pairs_within_into<const D: usize>(
 ) {
     grid.rebuild(x, n, cutoff);
     out.clear();
-    for i in 0..n {
-        let start = out.len();
+    let grid = &*grid;
+    let partners = |i: usize| {
+        let mut p: Vec<[u32; 2]> = Vec::new();
         grid.for_each_within(x, i, cutoff, |j, _| {
             if j > i {
-                out.push([i as u32, j as u32]);
+                p.push([i as u32, j as u32]);
             }
         });
-        out[start..].sort_unstable();
+        p.sort_unstable();
+        p
+    };
+    #[cfg(feature = "parallel")]
+    if n >= crate::model::PARALLEL_MIN_AGENTS {
+        use rayon::prelude::*;
+        // Order-preserving collect: the same list for any number of threads.
+        out.par_extend((0..n).into_par_iter().with_min_len(1024).flat_map_iter(partners));
+        return;
+    }
+    for i in 0..n {
+        out.extend(partners(i));
     }
 }
 

@@ -13,7 +13,8 @@
 //!   non-negative is located by the Illinois method on the dense output;
 //!   the step is then *redone* to end on the earliest crossing (so that no
 //!   stage uses values from beyond it), the edge is switched, and the
-//!   integrator restarts.
+//!   integrator restarts. With [`Crossings::StepEnd`] every crossed edge is
+//!   switched at the end of its step instead (large swarms, fixed steps).
 //!
 //! A collision (a pair at Euclidean distance `≤ d_safe`) is recorded at the
 //! end of the step where it starts; the capped barrier keeps the state
@@ -33,7 +34,7 @@ use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
 use crate::model::Model;
 use crate::neighbors::{CellGrid, pairs_within_into};
-use crate::topology::TopologyMode;
+use crate::topology::{Crossings, TopologyMode};
 
 /// End time and output grid of a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -278,13 +279,24 @@ fn locate_crossing<const D: usize>(
     if candidates.is_empty() {
         return None;
     }
+    if let TopologyMode::Proximity(p) = topo.mode
+        && p.crossings == Crossings::StepEnd
+    {
+        crossed.extend(candidates);
+        return Some(t1);
+    }
     // Earliest root over the candidates; ties within the tolerance switch together.
     let tol = 4.0 * f64::EPSILON * t1.abs().max(1.0);
     let mut roots = Vec::with_capacity(candidates.len());
     for &e in &candidates {
+        // Only the two agents' positions are interpolated, not the whole state.
+        let [i, j] = topo.edges()[e].map(|k| k as usize);
+        let (a, b) = buf.split_at_mut(D);
         let mut g = |t: f64| {
-            integrator.interpolate(t, buf);
-            topo.switching_value::<D>(e, &buf[..nd])
+            integrator.interpolate_range(t, i * D..(i + 1) * D, a);
+            integrator.interpolate_range(t, j * D..(j + 1) * D, &mut b[..D]);
+            let d2: f64 = a.iter().zip(&b[..D]).map(|(p, q)| (p - q) * (p - q)).sum();
+            topo.switching_value_at(e, d2)
         };
         let g0 = g(t0);
         // A pair already on the far side at the start sits on r_s to rounding

@@ -35,6 +35,23 @@ pub struct Proximity {
     pub dwell: f64,
     /// Sample neighbours only inside an agent's alliance.
     pub within_alliance: bool,
+    /// How `r_s` crossings switch the graph (default [`Crossings::Locate`]).
+    pub crossings: Crossings,
+}
+
+/// How the driver treats an edge whose pair crosses `r_s` inside a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Crossings {
+    /// Locate the earliest crossing by root finding on the dense output,
+    /// redo the step to end on it and switch there (MODEL.md §11; default).
+    /// Exact for the switched system, but every crossing ends a step: in a
+    /// swarm of 10⁶ agents there are more crossings than steps.
+    #[default]
+    Locate,
+    /// Switch every crossed edge at the end of the step it was seen in: an
+    /// error of one step in the switching time, the cost of a step kept,
+    /// for large swarms with a fixed-step method.
+    StepEnd,
 }
 
 impl Proximity {
@@ -56,7 +73,7 @@ impl Proximity {
         if dwell <= 0.0 {
             return Err(ModelError::OutOfRange { name: "topology.dwell", value: dwell, expected: "> 0" });
         }
-        Ok(Self { r_s, r_nb, r_a, dwell, within_alliance })
+        Ok(Self { r_s, r_nb, r_a, dwell, within_alliance, crossings: Crossings::Locate })
     }
 }
 
@@ -244,9 +261,14 @@ impl Topology {
     /// `|x_i − x_j|² − r_s²` for an active edge, its negative for an inactive one.
     #[inline]
     pub fn switching_value<const D: usize>(&self, e: usize, x: &[f64]) -> f64 {
-        let TopologyMode::Proximity(p) = self.mode else { return -1.0 };
         let [i, j] = self.edges[e];
-        let d2 = (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared();
+        self.switching_value_at(e, (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared())
+    }
+
+    /// [`Topology::switching_value`] of edge `e` from its squared length `d2`.
+    #[inline]
+    pub fn switching_value_at(&self, e: usize, d2: f64) -> f64 {
+        let TopologyMode::Proximity(p) = self.mode else { return -1.0 };
         let g = d2 - p.r_s * p.r_s;
         if self.active[e] { g } else { -g }
     }

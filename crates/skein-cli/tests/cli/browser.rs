@@ -103,10 +103,18 @@ fn viewer_loads_plays_and_moves_in_chromium() {
     let dom = dom_of(&chrome, &html, "t=0", 2000);
     assert_eq!(body_attr(&dom, "playing").as_deref(), Some("0"));
     assert_eq!(body_attr(&dom, "t").as_deref(), Some("0.0000"));
-    // Play: time advances.
-    let dom = dom_of(&chrome, &html, "play&speed=20", 4000);
-    assert_eq!(body_attr(&dom, "playing").as_deref(), Some("1"), "still playing");
-    let t: f64 = body_attr(&dom, "t").unwrap().parse().unwrap();
+    // Play: time advances. On a loaded machine Chromium may run few frames
+    // within a virtual-time budget, so the budget grows until it does.
+    let mut t = 0.0;
+    let mut dom = String::new();
+    for budget in [4000, 10_000, 25_000] {
+        dom = dom_of(&chrome, &html, "play&speed=20", budget);
+        assert_eq!(body_attr(&dom, "playing").as_deref(), Some("1"), "still playing");
+        t = body_attr(&dom, "t").unwrap().parse().unwrap();
+        if t > 0.1 {
+            break;
+        }
+    }
     assert!(t > 0.1, "play did not advance the time: t = {t}");
 
     // Two screenshots, before and while playing: the scene differs.
@@ -114,8 +122,16 @@ fn viewer_loads_plays_and_moves_in_chromium() {
     let (a, b) = (tmp.path().join("a.png"), tmp.path().join("b.png"));
     let url = |f: &str| format!("file://{}#{f}", html.display());
     browse(&chrome, &url("t=0"), &format!("--screenshot={}", a.display()), 2000);
-    browse(&chrome, &url("play&speed=20"), &format!("--screenshot={}", b.display()), 4000);
-    let ((wa, ha, pa), (wb, hb, pb)) = (load(&a), load(&b));
+    // The second screenshot while playing, with a larger budget if nothing moved yet.
+    let shot = |fragment: &str, budget: u32| {
+        browse(&chrome, &url(fragment), &format!("--screenshot={}", b.display()), budget);
+        load(&b)
+    };
+    let mut later = shot("play&speed=20", 4000);
+    if load(&a).2 == later.2 {
+        later = shot("play&speed=20", 25_000);
+    }
+    let ((wa, ha, pa), (wb, hb, pb)) = (load(&a), later);
     assert_eq!((wa, ha), (wb, hb));
     assert_eq!((wa, ha), (1400, 900));
     // Inside the scene canvas, above its bottom line (the printed time).

@@ -506,14 +506,13 @@ impl Integrator for Dopri5 {
     ///
     /// # Panics
     /// If `out` is shorter than the system.
-    fn interpolate(&self, t: f64, out: &mut [f64]) {
-        let n = self.n;
+    fn interpolate_range(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         if t == self.t || self.h_last == 0.0 {
-            out[..n].copy_from_slice(&self.y);
+            out.copy_from_slice(&self.y[range]);
             return;
         }
         if t == self.t_prev {
-            out[..n].copy_from_slice(&self.y_prev);
+            out.copy_from_slice(&self.y_prev[range]);
             return;
         }
         let h = self.h_last;
@@ -521,12 +520,12 @@ impl Integrator for Dopri5 {
         let th1 = 1.0 - th;
         let f1 = &self.f_prev;
         let f7 = &self.work.k[0];
-        for i in 0..n {
+        for (o, i) in out.iter_mut().zip(range) {
             let y0 = self.y_prev[i];
             let dy = self.y[i] - y0;
             let bspl = h * f1[i] - dy;
             let c4 = dy - h * f7[i] - bspl;
-            out[i] = y0 + th * (dy + th1 * (bspl + th * (c4 + th1 * self.dense[i])));
+            *o = y0 + th * (dy + th1 * (bspl + th * (c4 + th1 * self.dense[i])));
         }
     }
 

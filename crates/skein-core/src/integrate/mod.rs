@@ -111,7 +111,15 @@ pub trait Integrator {
     fn y(&self) -> &[f64];
 
     /// Writes the dense-output state at `t ∈ [t_prev, t]` into `out`.
-    fn interpolate(&self, t: f64, out: &mut [f64]);
+    fn interpolate(&self, t: f64, out: &mut [f64]) {
+        let n = self.y().len();
+        self.interpolate_range(t, 0..n, &mut out[..n]);
+    }
+
+    /// Writes the dense-output values of the components `range` at
+    /// `t ∈ [t_prev, t]` into `out` (of length `range.len()`): what event
+    /// location needs, without interpolating the whole state.
+    fn interpolate_range(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]);
 
     /// Work counters.
     fn stats(&self) -> Stats;

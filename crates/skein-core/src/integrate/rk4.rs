@@ -202,14 +202,13 @@ impl Integrator for Rk4 {
     ///
     /// # Panics
     /// If `out` is shorter than the system.
-    fn interpolate(&self, t: f64, out: &mut [f64]) {
-        let n = self.n;
+    fn interpolate_range(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         if t == self.t || self.h_last == 0.0 {
-            out[..n].copy_from_slice(&self.y);
+            out.copy_from_slice(&self.y[range]);
             return;
         }
         if t == self.t_prev {
-            out[..n].copy_from_slice(&self.y_prev);
+            out.copy_from_slice(&self.y_prev[range]);
             return;
         }
         let h = self.h_last;
@@ -219,8 +218,8 @@ impl Integrator for Rk4 {
         let b23 = h * (th2 - 2.0 / 3.0 * th3);
         let b4 = h * (-0.5 * th2 + 2.0 / 3.0 * th3);
         let [k1, k2, k3, k4] = &self.k;
-        for i in 0..n {
-            out[i] = self.y_prev[i] + b1 * k1[i] + b23 * (k2[i] + k3[i]) + b4 * k4[i];
+        for (o, i) in out.iter_mut().zip(range) {
+            *o = self.y_prev[i] + b1 * k1[i] + b23 * (k2[i] + k3[i]) + b4 * k4[i];
         }
     }
 

@@ -182,19 +182,18 @@ impl Integrator for SemiImplicitEuler {
     ///
     /// # Panics
     /// If `out` is shorter than the system.
-    fn interpolate(&self, t: f64, out: &mut [f64]) {
-        let n = self.n;
+    fn interpolate_range(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
         if t == self.t || self.t == self.t_prev {
-            out[..n].copy_from_slice(&self.y);
+            out.copy_from_slice(&self.y[range]);
             return;
         }
         if t == self.t_prev {
-            out[..n].copy_from_slice(&self.y_prev);
+            out.copy_from_slice(&self.y_prev[range]);
             return;
         }
         let th = (t - self.t_prev) / (self.t - self.t_prev);
-        for i in 0..n {
-            out[i] = self.y_prev[i] + th * (self.y[i] - self.y_prev[i]);
+        for (o, i) in out.iter_mut().zip(range) {
+            *o = self.y_prev[i] + th * (self.y[i] - self.y_prev[i]);
         }
     }
 

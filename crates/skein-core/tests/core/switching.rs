@@ -109,3 +109,21 @@ fn located_crossings_converge_at_the_tolerance() {
         assert!(err < bound, "rtol {rtol:e}: error {err:e}");
     }
 }
+
+/// With `Crossings::StepEnd` no crossing ends a step: a fixed-step run
+/// takes exactly `t_end / dt` steps, and the flags still agree with the
+/// geometry at every step end.
+#[test]
+fn step_end_crossings_keep_the_fixed_steps() {
+    let (mut m, y0) = spreading(5);
+    let TopologyMode::Proximity(mut p) = m.topology.mode else { unreachable!() };
+    p.crossings = skein_core::topology::Crossings::StepEnd;
+    m.topology.mode = TopologyMode::Proximity(p);
+    let mut log = StepLog { slack: 0.0, ..Default::default() };
+    let mut rk4 = Rk4::new(y0.len(), 0.005);
+    let r = simulate(&mut m, &mut rk4, &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut log);
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.stats.steps_accepted, 200);
+    assert_eq!(log.inconsistent, 0);
+    assert!(log.crossings >= 3, "{}", log.crossings);
+}
