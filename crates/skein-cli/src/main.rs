@@ -11,6 +11,23 @@ use skein_cli::run::{RunOptions, describe, run, stop_on_signals};
 use skein_cli::scenario::Scenario;
 use skein_cli::validate::{ValidateOptions, validate};
 
+/// `println!` to stdout that takes a closed pipe (`skein … | head`) as
+/// the reader being done rather than panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` likewise.
+macro_rules! out_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// UAV swarm formation control: virtual leader, active agents, alliances.
 #[derive(Parser)]
 #[command(name = "skein", version, about)]
@@ -162,7 +179,7 @@ fn peak_rss_kb() -> Option<u64> {
 
 fn report_plots(files: &[PathBuf]) {
     if let Some(dir) = files.first().and_then(|f| f.parent()) {
-        println!("  plots: {} files in {}", files.len(), dir.display());
+        out!("  plots: {} files in {}", files.len(), dir.display());
     }
 }
 
@@ -211,12 +228,12 @@ fn main() -> ExitCode {
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
             stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
             let summary = run(&s, &RunOptions { out: out.clone(), force, quiet })?;
-            println!("{}", describe(&summary, &out));
+            out!("{}", describe(&summary, &out));
             if plot {
                 report_plots(&skein_cli::plot::plot(&out)?);
             }
             if view {
-                println!("  viewer: {}", skein_cli::view::view(&out)?.display());
+                out!("  viewer: {}", skein_cli::view::view(&out)?.display());
             }
             if report_peak_rss && let Some(kb) = peak_rss_kb() {
                 eprintln!("peak RSS: {kb} kB");
@@ -231,7 +248,7 @@ fn main() -> ExitCode {
                 n *= 10;
             }
             let rows = skein_cli::bench::table(&sizes, agent_steps, all_pairs_max)?;
-            print!("{}", skein_cli::bench::format_table(&rows));
+            out_raw!("{}", skein_cli::bench::format_table(&rows));
             if let Some(dir) = json.parent() {
                 std::fs::create_dir_all(dir)?;
             }
@@ -249,9 +266,9 @@ fn main() -> ExitCode {
             };
             let a = analyze_scenario(&s)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&to_json(&a))?);
+                out!("{}", serde_json::to_string_pretty(&to_json(&a))?);
             } else {
-                print!("{}", report(&a));
+                out_raw!("{}", report(&a));
             }
             Ok(ExitCode::SUCCESS)
         })(),
@@ -261,7 +278,7 @@ fn main() -> ExitCode {
             Ok(match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed: None }) {
                 Ok(s) => {
                     let w = s.agent_count();
-                    println!("{origin}: valid ({w} agent{}, dim {})", plural(w), s.dim);
+                    out!("{origin}: valid ({w} agent{}, dim {})", plural(w), s.dim);
                     ExitCode::SUCCESS
                 }
                 Err(code) => code,
@@ -272,18 +289,18 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }),
         Command::View { outdir } => skein_cli::view::view(&outdir).map(|path| {
-            println!("viewer: {} (open it in a browser)", path.display());
+            out!("viewer: {} (open it in a browser)", path.display());
             ExitCode::SUCCESS
         }),
         Command::Presets => {
             for p in PRESETS {
-                println!("{:<16} {}", p.name, p.description);
+                out!("{:<16} {}", p.name, p.description);
             }
             Ok(ExitCode::SUCCESS)
         }
         Command::Preset { name } => match presets::find(&name) {
             Some(p) => {
-                print!("{}", p.toml);
+                out_raw!("{}", p.toml);
                 Ok(ExitCode::SUCCESS)
             }
             None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
