@@ -70,6 +70,23 @@ const PALETTE: [RGBColor; 9] = [
 
 type Draw = std::result::Result<(), Box<dyn std::error::Error>>;
 
+/// The legend of every figure: a white, framed box in the given corner.
+fn draw_legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>, position: SeriesLabelPosition, size: u32) -> Draw
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, size))
+        .draw()?;
+    Ok(())
+}
+
 fn register_fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
@@ -466,13 +483,7 @@ where
     }
 
     if legend {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 16))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 16)?;
     }
     Ok(())
 }
@@ -586,13 +597,7 @@ where
             .label("virtual leader")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], leader));
         if k == 0 {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 15))
-                .draw()?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
         }
     }
     Ok(())
@@ -684,13 +689,7 @@ where
             .label(label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 6, y), (x + 12, y), (x + 20, y)], style));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 16)?;
     Ok(())
 }
 
@@ -747,13 +746,7 @@ where
         };
         s.label(c.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 16)?;
     Ok(())
 }
 
@@ -828,13 +821,7 @@ where
         .draw_series(DashedLineSeries::new(vec![(t0, ctx.d_safe), (t1, ctx.d_safe)], 10, 6, style))?
         .label(format!("d_safe = {} m", ctx.d_safe))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], style));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 16)?;
     Ok(())
 }
 

@@ -140,3 +140,25 @@ pub fn random_formation<const D: usize>(
     v.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));
     (model, y0)
 }
+
+/// [`random_formation`] (8 agents, 2 alliances, proximity mode) pushed to
+/// spread out fast: outward velocities `12 (x_i − x̄)`, weak consensus
+/// `a = 2`, radii `r_s = 4, r_nb = 3, r_a = 1` and the given dwell time.
+/// With a dwell of 0.25 s sampled neighbours leave `r_s` between dwell
+/// instants; the switching and Theorem 2 tests run it.
+pub fn spreading_formation(seed: u64, dwell: f64) -> (Model<2>, Vec<f64>) {
+    let (mut m, mut y0) = random_formation::<2>(seed, 8, 2, true, false, LeaderPotentialKind::Quadratic);
+    let n = m.n();
+    let mut centre = [0.0; 2];
+    for i in 0..n {
+        centre[0] += y0[2 * i] / n as f64;
+        centre[1] += y0[2 * i + 1] / n as f64;
+    }
+    for i in 0..n {
+        y0[2 * (n + i)] = 12.0 * (y0[2 * i] - centre[0]);
+        y0[2 * (n + i) + 1] = 12.0 * (y0[2 * i + 1] - centre[1]);
+    }
+    m.law.a = 2.0;
+    m.topology = Topology::proximity(n, Proximity::new(4.0, 3.0, 1.0, dwell, false).expect("valid radii"));
+    (m, y0)
+}

@@ -5,10 +5,9 @@
 use std::ops::ControlFlow;
 
 use skein_core::integrate::{Dopri5, Dopri5Options, Rk4};
-use skein_core::potential::LeaderPotentialKind;
 use skein_core::simulate::{Observer, Outcome, RunSettings, Sample, StepInfo, simulate};
-use skein_core::test_models::formation::random_formation;
-use skein_core::topology::{Proximity, TopologyMode};
+use skein_core::test_models::formation::spreading_formation;
+use skein_core::topology::TopologyMode;
 
 #[derive(Default)]
 struct StepLog {
@@ -43,24 +42,9 @@ impl Observer<2> for StepLog {
     }
 }
 
-/// A swarm that spreads out fast enough, with a long enough dwell time
-/// (0.25 s), that sampled pairs leave r_s between dwell instants.
+/// The spreading swarm with a dwell of 0.25 s.
 fn spreading(seed: u64) -> (skein_core::Model<2>, Vec<f64>) {
-    let (mut m, mut y0) = random_formation::<2>(seed, 8, 2, true, false, LeaderPotentialKind::Quadratic);
-    let n = m.n();
-    // Strong outward velocities so that pairs separate past r_s quickly.
-    let mut centre = [0.0; 2];
-    for i in 0..n {
-        centre[0] += y0[2 * i] / n as f64;
-        centre[1] += y0[2 * i + 1] / n as f64;
-    }
-    for i in 0..n {
-        y0[2 * (n + i)] = 12.0 * (y0[2 * i] - centre[0]);
-        y0[2 * (n + i) + 1] = 12.0 * (y0[2 * i + 1] - centre[1]);
-    }
-    m.law.a = 2.0;
-    m.topology.mode = TopologyMode::Proximity(Proximity::new(4.0, 3.0, 1.0, 0.25, false).unwrap());
-    (m, y0)
+    spreading_formation(seed, 0.25)
 }
 
 #[test]

@@ -23,7 +23,7 @@ use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::metrics::{RunMetrics, Tracker};
 use skein_core::potential::{LeaderPotentialKind, PairPotential};
 use skein_core::simulate::{Observer, Outcome, RunSettings, Sample, StepInfo, simulate};
-use skein_core::test_models::formation::random_formation;
+use skein_core::test_models::formation::{random_formation, spreading_formation};
 use skein_core::topology::{Proximity, TopologyMode};
 
 /// Scenarios checked.
@@ -188,22 +188,7 @@ fn theorems_2_3_4_on_random_scenarios() {
 /// instants; with τ_d = 0.9 τ_d* from the same start, none does.
 #[test]
 fn theorem2_dwell_bound_prevents_the_rs_crossings_a_long_dwell_allows() {
-    let start = |dwell: f64| {
-        let (mut m, mut y0) = random_formation::<2>(5, 8, 2, true, false, LeaderPotentialKind::Quadratic);
-        let n = m.n();
-        let mut c = [0.0; 2];
-        for i in 0..n {
-            c[0] += y0[2 * i] / n as f64;
-            c[1] += y0[2 * i + 1] / n as f64;
-        }
-        for i in 0..n {
-            y0[2 * (n + i)] = 12.0 * (y0[2 * i] - c[0]);
-            y0[2 * (n + i) + 1] = 12.0 * (y0[2 * i + 1] - c[1]);
-        }
-        m.law.a = 2.0;
-        m.topology.mode = TopologyMode::Proximity(Proximity::new(4.0, 3.0, 1.0, dwell, false).unwrap());
-        (m, y0)
-    };
+    let start = |dwell: f64| spreading_formation(5, dwell);
     let run = |dwell: f64| {
         let (mut m, y0) = start(dwell);
         let check = analyze(&m, &y0).dwell.unwrap();
