@@ -26,6 +26,16 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("../presets/proximity-2x6.toml"),
     },
     Preset {
+        name: "hierarchy-12",
+        description: "the paper's Fig. 2 structure: 12 agents in 3 alliances of 4, AAs 1, 5, 9, 40 s",
+        toml: include_str!("../presets/hierarchy-12.toml"),
+    },
+    Preset {
+        name: "failover",
+        description: "hierarchy-12 where AA 1 fails at 15 s and a follower takes over, 40 s",
+        toml: include_str!("../presets/failover.toml"),
+    },
+    Preset {
         name: "swarm-10k",
         description: "10,000 agents in 100 alliances, proximity topology, semi-implicit Euler, 10 s",
         toml: include_str!("../presets/swarm-10k.toml"),

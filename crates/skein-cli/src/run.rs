@@ -37,6 +37,7 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::DENSE_MAX;
+use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simulate};
@@ -66,6 +67,34 @@ pub struct CollisionRecord {
     pub j: usize,
     /// Distance.
     pub distance: f64,
+}
+
+/// An agent failure as written to `summary.json` (ids 1-based).
+#[derive(Debug, Clone, Serialize)]
+pub struct FailureRecord {
+    /// Time.
+    pub t: f64,
+    /// Agent id.
+    pub agent: usize,
+    /// Its alliance (1-based) if it was that alliance's AA.
+    pub aa_of: Option<usize>,
+}
+
+/// An AA take-over as written to `summary.json` (ids 1-based).
+#[derive(Debug, Clone, Serialize)]
+pub struct TakeoverRecord {
+    /// Time of the election.
+    pub t: f64,
+    /// Alliance (1-based, file order).
+    pub alliance: usize,
+    /// The failed AA.
+    pub old_aa: usize,
+    /// The new AA (null: no member survives).
+    pub new_aa: Option<usize>,
+    /// From the failure to the first sample from which the velocity and AA
+    /// position errors stay below their tolerances (until the next failure;
+    /// null: not recovered by then).
+    pub recovery_time: Option<f64>,
 }
 
 /// `summary.json`.
@@ -129,8 +158,17 @@ pub struct Summary {
     pub aa_settle_tolerance: f64,
     /// First output time after which the AA position error stays below its tolerance (null: not settled).
     pub aa_position_settling_time: Option<f64>,
-    /// Per alliance, the RMS deviation of its graph-neighbour distances from `d_a` at the last sample.
+    /// Per alliance, `|x_AA − (x_l + c_a + p_AA)|` at the last sample (null: no AA left).
+    pub final_aa_position_errors: Vec<Option<f64>>,
+    /// Per alliance, the RMS formation error over its graph edges at the last
+    /// sample (lattice: distance deviation from `d_a`; shape: deviation from the slots).
     pub final_formation_error: Vec<Option<f64>>,
+    /// Agents that have not failed at the end.
+    pub agents_alive: usize,
+    /// Agent failures.
+    pub failures: Vec<FailureRecord>,
+    /// AA take-overs.
+    pub takeovers: Vec<TakeoverRecord>,
     /// Number of collisions.
     pub collision_count: usize,
     /// Collisions (ids 1-based).
@@ -277,7 +315,10 @@ impl<const D: usize> Observer<D> for Writer {
 
 /// The `reason` of a failed run: time, agent and cause.
 fn failure_reason(e: &SimError) -> String {
-    let SimError::Integrator { agent, quantity, source, .. } = e;
+    let (agent, quantity, source) = match e {
+        SimError::Integrator { agent, quantity, source, .. } => (agent, quantity, source),
+        SimError::Event { .. } => return e.to_string(),
+    };
     match source {
         IntegrateError::NonFinite { t, index } => format!(
             "at t = {t}: the {quantity} of agent {agent} became non-finite (NaN or infinite) in the step that starts there (state component {index}): the state diverged, or the gains are too large for this step size"
@@ -394,6 +435,34 @@ fn run_into<const D: usize>(
         .iter()
         .map(|c| CollisionRecord { t: c.t, i: c.i + 1, j: c.j + 1, distance: c.distance })
         .collect();
+    let failures: Vec<FailureRecord> = report
+        .records
+        .iter()
+        .filter_map(|r| match *r {
+            Record::Failure { t, agent, aa_of } => {
+                Some(FailureRecord { t, agent: agent + 1, aa_of: aa_of.map(|a| a + 1) })
+            }
+            _ => None,
+        })
+        .collect();
+    let takeovers: Vec<TakeoverRecord> = report
+        .records
+        .iter()
+        .filter_map(|r| match *r {
+            Record::Takeover { t, alliance, old, new } => {
+                let failed_at = failures.iter().rev().find(|f| f.agent == old + 1).map_or(t, |f| f.t);
+                let next = failures.iter().map(|f| f.t).find(|&tf| tf > failed_at).unwrap_or(f64::INFINITY);
+                Some(TakeoverRecord {
+                    t,
+                    alliance: alliance + 1,
+                    old_aa: old + 1,
+                    new_aa: new.map(|i| i + 1),
+                    recovery_time: tracker.recovery_time(failed_at, next),
+                })
+            }
+            _ => None,
+        })
+        .collect();
     let summary = Summary {
         status,
         reason,
@@ -422,7 +491,11 @@ fn run_into<const D: usize>(
         velocity_settling_time: tracker.velocity.time(),
         aa_settle_tolerance: tracker.aa_position.tolerance,
         aa_position_settling_time: tracker.aa_position.time(),
+        final_aa_position_errors: tracker.aa_errors.iter().map(|e| e.is_finite().then_some(*e)).collect(),
         final_formation_error: tracker.formation.iter().map(|e| e.is_finite().then_some(*e)).collect(),
+        agents_alive: model.structure.alive(),
+        failures,
+        takeovers,
         collision_count: collisions.len(),
         converged: status == "ok" && last.max_velocity_error < CONVERGED_VELOCITY_ERROR && collisions.is_empty(),
         collisions,

@@ -12,15 +12,19 @@
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use skein_core::control::{BetweenAlliances, ControlLaw};
+use skein_core::control::{BetweenAlliances, ControlLaw, DEFAULT_K_SHAPE, Limits};
+use skein_core::events::{Action, Event, Schedule};
 use skein_core::initial::{Uniform, spaced_points};
 use skein_core::integrate::{Dopri5, Dopri5Options, Integrator, Rk4, SemiImplicitEuler};
 use skein_core::leader::Leader;
 use skein_core::metrics::DEFAULT_SETTLE_TOLERANCE;
+use skein_core::model::Formation;
 use skein_core::model::{NeighborSearch, SearchMode};
 use skein_core::obstacle::{Obstacle, ObstacleModel, Obstacles};
 use skein_core::potential::{DEFAULT_CAP_EPSILON, DEFAULT_H, LeaderPotential, LeaderPotentialKind, PairPotential};
+use skein_core::shape::{DEFAULT_WEDGE_HALF_ANGLE, ShapeKind, SlotFrame, heading, min_slot_distance};
 use skein_core::simulate::RunSettings;
+use skein_core::structure::TakeoverRule;
 use skein_core::structure::{Alliance, Structure};
 use skein_core::topology::{Crossings, Proximity, Topology};
 use skein_core::{Model, Vector};
@@ -73,6 +77,197 @@ pub struct Scenario {
     /// Tolerances of the run metrics.
     #[serde(default, skip_serializing_if = "AnalysisSection::is_default")]
     pub analysis: AnalysisSection,
+    /// Shape gain, slots' frame, take-over rule.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formation: Option<FormationSection>,
+    /// Vehicle limits for every agent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<LimitsSection>,
+    /// Timed events: failures, formation and leader changes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<EventSection>,
+}
+
+/// `[formation]`: how shapes and take-overs behave.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FormationSection {
+    /// Gain `k_f` of the shape springs (default 10).
+    pub k_shape: f64,
+    /// `world` (default: the leader's initial heading) or `heading` (turning with it).
+    pub frame: FrameKey,
+    /// `nearest-anchor` (default) or `highest-degree`.
+    pub takeover: TakeoverKey,
+    /// Seconds from an AA's failure to the election (default 0).
+    pub takeover_delay: f64,
+}
+
+impl Default for FormationSection {
+    fn default() -> Self {
+        Self {
+            k_shape: DEFAULT_K_SHAPE,
+            frame: FrameKey::World,
+            takeover: TakeoverKey::NearestAnchor,
+            takeover_delay: 0.0,
+        }
+    }
+}
+
+/// Scenario spelling of [`SlotFrame`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameKey {
+    /// Fixed at the leader's initial heading.
+    World,
+    /// Turning with the leader's heading.
+    Heading,
+}
+
+/// Scenario spelling of [`TakeoverRule`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TakeoverKey {
+    /// The surviving member nearest the anchor.
+    NearestAnchor,
+    /// The surviving member with the most neighbours in the alliance.
+    HighestDegree,
+}
+
+/// `[limits]` (and the same keys in `[[agents]]`): vehicle limits.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSection {
+    /// Largest speed `v_max` (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+    /// Largest acceleration `u_max` (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration: Option<f64>,
+    /// Fraction β of `v_max` over which the outward control fades (default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_band: Option<f64>,
+}
+
+/// Scenario spelling of a [`ShapeKind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShapeKey {
+    /// φ_a between every pair (the paper's).
+    Lattice,
+    /// Abreast.
+    Line,
+    /// One behind another.
+    Column,
+    /// A V pointing forward.
+    Wedge,
+    /// A 45°-turned square lattice.
+    Diamond,
+    /// A regular polygon.
+    Circle,
+    /// The given `slots`.
+    Custom,
+}
+
+/// The shape keys shared by `[[alliances]]` and `[[events]]`.
+#[derive(Debug, Clone, Default)]
+struct ShapeSpec<'a> {
+    shape: Option<ShapeKey>,
+    spacing: Option<f64>,
+    wedge_angle: Option<f64>,
+    slots: Option<&'a Vec<Vec<f64>>>,
+}
+
+impl ShapeSpec<'_> {
+    /// The core shape, checked; `key` names the table in errors.
+    fn kind<const D: usize>(&self, key: &str) -> Result<ShapeKind<D>> {
+        let shape = self.shape.unwrap_or(ShapeKey::Lattice);
+        if self.slots.is_some() && shape != ShapeKey::Custom {
+            bail!("{key}.slots: only a custom shape takes slots (shape = \"custom\")");
+        }
+        if self.wedge_angle.is_some() && shape != ShapeKey::Wedge {
+            bail!("{key}.wedge_angle: only a wedge takes a wedge_angle (shape = \"wedge\")");
+        }
+        Ok(match shape {
+            ShapeKey::Lattice => ShapeKind::Lattice,
+            ShapeKey::Line => ShapeKind::Line,
+            ShapeKey::Column => ShapeKind::Column,
+            ShapeKey::Diamond => ShapeKind::Diamond,
+            ShapeKey::Circle => ShapeKind::Circle,
+            ShapeKey::Wedge => {
+                let deg = self.wedge_angle.unwrap_or(DEFAULT_WEDGE_HALF_ANGLE.to_degrees());
+                if !(deg.is_finite() && deg > 0.0 && deg < 90.0) {
+                    bail!("{key}.wedge_angle: expected degrees in (0, 90), found {deg}");
+                }
+                ShapeKind::Wedge { half_angle: deg.to_radians() }
+            }
+            ShapeKey::Custom => {
+                let Some(slots) = &self.slots else { bail!("{key}.slots: required for shape = \"custom\"") };
+                ShapeKind::Custom(
+                    slots
+                        .iter()
+                        .enumerate()
+                        .map(|(k, p)| vector::<D>(p, &format!("{key}.slots[{k}]")))
+                        .collect::<Result<_>>()?,
+                )
+            }
+        })
+    }
+
+    /// The spacing, checked, or `d_a`.
+    fn spacing(&self, key: &str, d_a: f64) -> Result<f64> {
+        match self.spacing {
+            Some(d) => positive(d, &format!("{key}.spacing")),
+            None => Ok(d_a),
+        }
+    }
+}
+
+/// `[[events]]`: at time `t`, any of these (applied in this order).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventSection {
+    /// Time (s), `0 ≤ t < sim.t_end`.
+    pub t: f64,
+    /// Agent ids that fail.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fail: Option<Vec<usize>>,
+    /// New lattice spacing `d_a` for every alliance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_a: Option<f64>,
+    /// The alliance (1-based, in file order) a shape or offset change is for
+    /// (default for a shape: every alliance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alliance: Option<usize>,
+    /// The shape (default `lattice`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeKey>,
+    /// Distance between neighbouring slots (default `d_a`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<f64>,
+    /// Half-angle of a wedge in degrees (default 45).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wedge_angle: Option<f64>,
+    /// Slots of a custom shape, one per member in member order, formation frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slots: Option<Vec<Vec<f64>>>,
+    /// New anchor offset `c_a` of `alliance`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset: Option<Vec<f64>>,
+    /// New leader motion from `t` on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<LeaderChangeSection>,
+}
+
+/// `[events.leader]`: the leader's motion from the event on, from where it is.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaderChangeSection {
+    /// New velocity (default: its current one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Vec<f64>>,
+    /// New constant acceleration (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acceleration: Option<Vec<f64>>,
 }
 
 /// `[analysis]`: tolerances of the settling times in `summary.json`.
@@ -346,6 +541,18 @@ pub struct AllianceSection {
     /// Anchor offset `c_a` from the leader (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub offset: Option<Vec<f64>>,
+    /// The shape (default `lattice`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeKey>,
+    /// Distance between neighbouring slots (default `d_a`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<f64>,
+    /// Half-angle of a wedge in degrees (default 45).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wedge_angle: Option<f64>,
+    /// Slots of a custom shape, one per member in member order, formation frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slots: Option<Vec<Vec<f64>>>,
 }
 
 /// `[[agents]]`.
@@ -359,6 +566,12 @@ pub struct AgentSection {
     /// Initial velocity (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub velocity: Option<Vec<f64>>,
+    /// This agent's largest speed (default: `[limits]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+    /// This agent's largest acceleration (default: `[limits]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration: Option<f64>,
 }
 
 /// `[swarm]`: random agents.
@@ -493,6 +706,13 @@ fn boxed<const D: usize>(b: &[Vec<f64>; 2], key: &str) -> Result<(Vector<D>, Vec
     Ok((lo, hi))
 }
 
+fn positive_or_zero(x: f64, key: &str) -> Result<f64> {
+    if !x.is_finite() || x < 0.0 {
+        bail!("{key}: expected a finite number >= 0, found {x}");
+    }
+    Ok(x)
+}
+
 fn positive(x: f64, key: &str) -> Result<f64> {
     if !x.is_finite() || x <= 0.0 {
         bail!("{key}: expected a finite number > 0, found {x}");
@@ -565,6 +785,7 @@ impl Scenario {
                 BetweenAlliancesKey::Repulsive => BetweenAlliances::Repulsive,
                 BetweenAlliancesKey::Full => BetweenAlliances::Full,
             },
+            k_shape: positive(self.formation.as_ref().map_or(DEFAULT_K_SHAPE, |f| f.k_shape), "formation.k_shape")?,
         };
 
         let InitialState { leader: x_l, positions, velocities } = self.initial_state::<D>()?;
@@ -607,7 +828,30 @@ impl Scenario {
             };
             alliances.push(Alliance { aa: index(al.aa, n, &format!("{key}.aa"))?, members, offset });
         }
-        let structure = Structure::new(n, alliances)?;
+        let mut structure = Structure::new(n, alliances)?;
+        for (a, al) in self.alliances.iter().enumerate() {
+            let key = format!("alliances[{a}]");
+            let spec = ShapeSpec {
+                shape: al.shape,
+                spacing: al.spacing,
+                wedge_angle: al.wedge_angle,
+                slots: al.slots.as_ref(),
+            };
+            let kind = spec.kind::<D>(&key)?;
+            let d = spec.spacing(&key, p.d_a)?;
+            let members = &structure.alliances()[a].members;
+            let slots = kind.slots(members, structure.alliances()[a].aa, d)?;
+            if let Some(slots) = &slots {
+                let closest = min_slot_distance(slots);
+                if closest < p.d_a * (1.0 - 1e-9) {
+                    bail!(
+                        "{key}: two slots are {closest} apart, closer than d_a = {}: the repulsion of φ_a would keep them off their slots (raise spacing)",
+                        p.d_a
+                    );
+                }
+            }
+            structure.set_slots(a, slots.as_deref())?;
+        }
 
         let t = &self.topology;
         let topology = match t.mode {
@@ -684,8 +928,127 @@ impl Scenario {
             NeighborSearchKey::Grid => SearchMode::Grid,
             NeighborSearchKey::AllPairs => SearchMode::AllPairs,
         });
-        let model = Model { law, structure, topology, leader, obstacles, neighbors };
+        let f = self.formation.clone().unwrap_or_default();
+        positive_or_zero(f.takeover_delay, "formation.takeover_delay")?;
+        let formation = Formation {
+            frame: match f.frame {
+                FrameKey::World => SlotFrame::World,
+                FrameKey::Heading => SlotFrame::Heading,
+            },
+            heading0: heading(&leader.v0),
+            takeover: match f.takeover {
+                TakeoverKey::NearestAnchor => TakeoverRule::NearestAnchor,
+                TakeoverKey::HighestDegree => TakeoverRule::HighestDegree,
+            },
+            takeover_delay: f.takeover_delay,
+        };
+        let limits = self.limits_of::<D>(&velocities)?;
+        let events = Schedule::new(self.events_of::<D>(n, structure.alliances().len())?);
+        let model = Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events };
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
+    }
+
+    /// Per-agent limits (empty when there are none), from `[limits]` and
+    /// the agents' own keys; every initial speed must be within its limit.
+    fn limits_of<const D: usize>(&self, velocities: &[Vector<D>]) -> Result<Vec<Limits>> {
+        let check = |l: &LimitsSection, base: Limits, key: &str| -> Result<Limits> {
+            let mut out = base;
+            if let Some(v) = l.max_speed {
+                out.max_speed = positive(v, &format!("{key}max_speed"))?;
+            }
+            if let Some(u) = l.max_acceleration {
+                out.max_acceleration = positive(u, &format!("{key}max_acceleration"))?;
+            }
+            if let Some(b) = l.speed_band {
+                if !(b.is_finite() && b > 0.0 && b <= 1.0) {
+                    bail!("{key}speed_band: expected a number in (0, 1], found {b}");
+                }
+                out.speed_band = b;
+            }
+            Ok(out)
+        };
+        let global = match &self.limits {
+            Some(l) => check(l, Limits::NONE, "limits.")?,
+            None => Limits::NONE,
+        };
+        let per_agent = self.agents.iter().any(|a| a.max_speed.is_some() || a.max_acceleration.is_some());
+        let limits = if per_agent {
+            self.agents
+                .iter()
+                .enumerate()
+                .map(|(k, a)| {
+                    let own = LimitsSection {
+                        max_speed: a.max_speed,
+                        max_acceleration: a.max_acceleration,
+                        speed_band: None,
+                    };
+                    check(&own, global, &format!("agents[{k}]."))
+                })
+                .collect::<Result<Vec<_>>>()?
+        } else if global.is_none() {
+            Vec::new()
+        } else {
+            vec![global]
+        };
+        for (i, v) in velocities.iter().enumerate() {
+            let l = if limits.len() > 1 { limits[i] } else { limits.first().copied().unwrap_or(Limits::NONE) };
+            if v.norm() > l.max_speed {
+                bail!("agent {}: initial speed {} exceeds its max_speed {}", i + 1, v.norm(), l.max_speed);
+            }
+        }
+        Ok(limits)
+    }
+
+    /// The core events of `[[events]]`, checked against `n` agents and
+    /// `alliances` alliances.
+    fn events_of<const D: usize>(&self, n: usize, alliances: usize) -> Result<Vec<Event<D>>> {
+        let mut out = Vec::new();
+        for (k, e) in self.events.iter().enumerate() {
+            let key = format!("events[{k}]");
+            if !(e.t.is_finite() && e.t >= 0.0 && e.t < self.sim.t_end) {
+                bail!("{key}.t: expected a time in [0, sim.t_end = {}), found {}", self.sim.t_end, e.t);
+            }
+            let alliance = match e.alliance {
+                Some(a) if a == 0 || a > alliances => {
+                    bail!("{key}.alliance: alliance {a} does not exist (alliances are 1..={alliances} in file order)")
+                }
+                a => a.map(|a| a - 1),
+            };
+            let push = |out: &mut Vec<Event<D>>, action| out.push(Event { t: e.t, action });
+            let before = out.len();
+            for (m, &id) in e.fail.iter().flatten().enumerate() {
+                push(&mut out, Action::Fail(index(id, n, &format!("{key}.fail[{m}]"))?));
+            }
+            if let Some(d) = e.d_a {
+                push(&mut out, Action::Spacing(positive(d, &format!("{key}.d_a"))?));
+            }
+            let spec =
+                ShapeSpec { shape: e.shape, spacing: e.spacing, wedge_angle: e.wedge_angle, slots: e.slots.as_ref() };
+            if e.shape.is_some() || e.slots.is_some() {
+                let spacing = e.spacing.map(|d| positive(d, &format!("{key}.spacing"))).transpose()?;
+                push(&mut out, Action::Shape { alliance, shape: spec.kind::<D>(&key)?, spacing });
+            } else if e.spacing.is_some() || e.wedge_angle.is_some() {
+                bail!("{key}: spacing and wedge_angle need a shape");
+            }
+            if let Some(o) = &e.offset {
+                let Some(a) = alliance else { bail!("{key}.offset: needs the alliance it is for (alliance = …)") };
+                push(&mut out, Action::Offset { alliance: a, offset: vector::<D>(o, &format!("{key}.offset"))? });
+            }
+            if let Some(l) = &e.leader {
+                let velocity =
+                    l.velocity.as_ref().map(|v| vector::<D>(v, &format!("{key}.leader.velocity"))).transpose()?;
+                let acceleration = l
+                    .acceleration
+                    .as_ref()
+                    .map(|v| vector::<D>(v, &format!("{key}.leader.acceleration")))
+                    .transpose()?;
+                push(&mut out, Action::Leader { velocity, acceleration });
+            }
+            if out.len() == before {
+                bail!("{key}: expected at least one of fail, d_a, shape, offset, leader");
+            }
+        }
+        Ok(out)
     }
 
     /// The leader's initial position and the agents' initial positions and

@@ -395,6 +395,14 @@ impl Ctx<'_> {
                     self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
                 }
             }
+            Kind::Vectors => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
+                }
+            }
             Kind::Ids => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
@@ -977,6 +985,8 @@ enum Kind {
     Vector,
     /// `[[min…], [max…]]`.
     Box,
+    /// An array of vectors of `dim` numbers each.
+    Vectors,
     /// Agent ids.
     Ids,
     /// `[[i, j], …]`.
@@ -1000,6 +1010,7 @@ impl Kind {
             Kind::Bool => "true or false".into(),
             Kind::Vector => format!("an array of {d} numbers"),
             Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
+            Kind::Vectors => format!("an array of arrays of {d} numbers"),
             Kind::Ids => "an array of agent ids".into(),
             Kind::Edges => "an array of edges [[i, j], …]".into(),
             Kind::Table(_) => "a table".into(),
@@ -1068,9 +1079,49 @@ const TOPOLOGY: &[Field] = &[
     opt("crossings", Kind::Choice(&["locate", "step-end"])),
 ];
 
-const ALLIANCE: &[Field] = &[req("aa", Kind::Int), req("members", Kind::Ids), opt("offset", Kind::Vector)];
+const SHAPES: &[&str] = &["lattice", "line", "column", "wedge", "diamond", "circle", "custom"];
 
-const AGENT: &[Field] = &[req("id", Kind::Int), req("position", Kind::Vector), opt("velocity", Kind::Vector)];
+const ALLIANCE: &[Field] = &[
+    req("aa", Kind::Int),
+    req("members", Kind::Ids),
+    opt("offset", Kind::Vector),
+    opt("shape", Kind::Choice(SHAPES)),
+    opt("spacing", POS),
+    opt("wedge_angle", POS),
+    opt("slots", Kind::Vectors),
+];
+
+const AGENT: &[Field] = &[
+    req("id", Kind::Int),
+    req("position", Kind::Vector),
+    opt("velocity", Kind::Vector),
+    opt("max_speed", POS),
+    opt("max_acceleration", POS),
+];
+
+const FORMATION: &[Field] = &[
+    opt("k_shape", POS),
+    opt("frame", Kind::Choice(&["world", "heading"])),
+    opt("takeover", Kind::Choice(&["nearest-anchor", "highest-degree"])),
+    opt("takeover_delay", Kind::Num(Bound::NonNegative)),
+];
+
+const LIMITS: &[Field] = &[opt("max_speed", POS), opt("max_acceleration", POS), opt("speed_band", POS)];
+
+const LEADER_CHANGE: &[Field] = &[opt("velocity", Kind::Vector), opt("acceleration", Kind::Vector)];
+
+const EVENT: &[Field] = &[
+    req("t", Kind::Num(Bound::NonNegative)),
+    opt("fail", Kind::Ids),
+    opt("d_a", POS),
+    opt("alliance", Kind::Int),
+    opt("shape", Kind::Choice(SHAPES)),
+    opt("spacing", POS),
+    opt("wedge_angle", POS),
+    opt("slots", Kind::Vectors),
+    opt("offset", Kind::Vector),
+    opt("leader", Kind::Table(LEADER_CHANGE)),
+];
 
 const SWARM: &[Field] = &[
     req("count", Kind::Int),
@@ -1106,6 +1157,9 @@ const SCENARIO: &[Field] = &[
     opt("obstacles", Kind::Tables(OBSTACLE)),
     opt("output", Kind::Table(OUTPUT)),
     opt("analysis", Kind::Table(ANALYSIS)),
+    opt("formation", Kind::Table(FORMATION)),
+    opt("limits", Kind::Table(LIMITS)),
+    opt("events", Kind::Tables(EVENT)),
 ];
 
 #[cfg(test)]

@@ -10,6 +10,25 @@
 //!       + u_l                                   leader feed-forward
 //! ```
 //!
+//! **Formation shapes** (a **\[choice\]** per alliance, [`crate::shape`]):
+//! an agent with a slot `p_i` replaces the attractive part of φ_a inside its
+//! alliance by a spring towards the desired displacement to each
+//! communication neighbour `j` of its alliance,
+//!
+//! ```text
+//! + Σ_{j ∈ C_i, same alliance}  k_f ( (x_j − x_i) − (p_j − p_i) )
+//! ```
+//!
+//! the force of the potential `½ k_f |x_j − x_i − (p_j − p_i)|²` per edge,
+//! while the repulsive part of φ_a (collision avoidance) keeps acting between
+//! every pair; an AA's leader term then pulls it to `x_l + c_a + p_i`.
+//!
+//! **Vehicle limits** (MODEL.md §3 with saturation): `|u_i| ≤ u_max` by
+//! scaling, and `|v_i| ≤ v_max` by removing the outward part `u·v̂` of the
+//! control, linearly over the band `[(1 − β) v_max, v_max]` and entirely at
+//! `v_max` and beyond, so that `d|v_i|/dt = u·v̂ ≤ 0` on the sphere
+//! `|v_i| = v_max`: the exact flow never exceeds it.
+//!
 //! with `d_ij = ‖x_j − x_i‖_σ`, `n_ij = σ_ε(x_j − x_i)`, `d_il`, `n_il` on the
 //! anchor error `x_l + c_a − x_i`. `P_i` is every other agent within the
 //! interaction range (physical sensing, independent of the graph); between
@@ -40,13 +59,87 @@ pub enum BetweenAlliances {
     Full,
 }
 
-/// Position and velocity of one agent.
+/// What one agent knows of itself: its state, its formation slot, its limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AgentState<const D: usize> {
     /// Position `x_i`.
     pub x: Vector<D>,
     /// Velocity `v_i`.
     pub v: Vector<D>,
+    /// Its slot `p_i` relative to the alliance's anchor, if its alliance
+    /// flies a shape (`None`: the paper's lattice).
+    pub slot: Option<Vector<D>>,
+    /// Its speed and acceleration limits.
+    pub limits: Limits,
+}
+
+impl<const D: usize> AgentState<D> {
+    /// An agent with no slot and no limits.
+    pub fn new(x: Vector<D>, v: Vector<D>) -> Self {
+        Self { x, v, slot: None, limits: Limits::NONE }
+    }
+}
+
+/// Speed and acceleration limits of a vehicle (infinite: none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// `v_max > 0`, the largest speed.
+    pub max_speed: f64,
+    /// `u_max > 0`, the largest acceleration `|u_i|`.
+    pub max_acceleration: f64,
+    /// `β ∈ (0, 1]`: the outward control fades out over `[(1 − β) v_max, v_max]`
+    /// (default [`DEFAULT_SPEED_BAND`]).
+    pub speed_band: f64,
+}
+
+/// Default `β` of [`Limits::speed_band`]: 0.05, the last 5 % below `v_max`.
+pub const DEFAULT_SPEED_BAND: f64 = 0.05;
+
+impl Limits {
+    /// No limits.
+    pub const NONE: Limits =
+        Limits { max_speed: f64::INFINITY, max_acceleration: f64::INFINITY, speed_band: DEFAULT_SPEED_BAND };
+
+    /// `u` saturated: scaled to `|u| ≤ u_max`, then its outward part along
+    /// `v` faded out near `v_max` (module docs).
+    #[inline]
+    pub fn saturate<const D: usize>(&self, v: &Vector<D>, mut u: Vector<D>) -> Vector<D> {
+        let u2 = u.norm_squared();
+        if u2 > self.max_acceleration * self.max_acceleration {
+            u *= self.max_acceleration / u2.sqrt();
+        }
+        if self.max_speed.is_finite() {
+            let speed = v.norm();
+            let start = (1.0 - self.speed_band) * self.max_speed;
+            if speed > start {
+                let dir = v / speed;
+                let outward = u.dot(&dir);
+                if outward > 0.0 {
+                    let keep = ((self.max_speed - speed) / (self.max_speed - start)).clamp(0.0, 1.0);
+                    u -= dir * (outward * (1.0 - keep));
+                }
+            }
+        }
+        u
+    }
+
+    /// Whether there is no limit.
+    pub fn is_none(&self) -> bool {
+        self.max_speed == f64::INFINITY && self.max_acceleration == f64::INFINITY
+    }
+}
+
+/// What a communication neighbour `j` sent: its state and, inside a shaped
+/// alliance, its slot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeighborMessage<const D: usize> {
+    /// Position `x_j`.
+    pub x: Vector<D>,
+    /// Velocity `v_j`.
+    pub v: Vector<D>,
+    /// Its slot `p_j` if it is in the receiver's alliance and that alliance
+    /// flies a shape.
+    pub slot: Option<Vector<D>>,
 }
 
 /// What the virtual leader tells an AA: its anchor `x_l + c_a` and `v_l`.
@@ -58,13 +151,15 @@ pub struct LeaderMessage<const D: usize> {
     pub v: Vector<D>,
 }
 
-/// Another agent as sensed: its position and whether it shares our alliance.
+/// Another agent as sensed: its position and whether the attractive part of
+/// φ_a acts towards it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sensed<const D: usize> {
     /// Position `x_j`.
     pub x: Vector<D>,
-    /// Whether `j` is in the same alliance as the sensing agent.
-    pub same_alliance: bool,
+    /// Whether the full φ_a acts (see [`ControlLaw::attracts`]); otherwise
+    /// only its repulsive part `min(φ_a', 0)`.
+    pub attract: bool,
 }
 
 /// The gains and potentials of eq. 13, shared by every agent.
@@ -80,13 +175,27 @@ pub struct ControlLaw {
     pub b: f64,
     /// What acts between alliances.
     pub between_alliances: BetweenAlliances,
+    /// Gain `k_f` of the shape springs (default 10, the pair gain `k` of the
+    /// paper's simulation).
+    pub k_shape: f64,
 }
 
+/// Default [`ControlLaw::k_shape`].
+pub const DEFAULT_K_SHAPE: f64 = 10.0;
+
 impl ControlLaw {
-    /// The pair term `φ_a'(d_ij) n_ij` of agent `i` at `x_i` from agent `j` at
-    /// `x_j` (zero beyond the range; repulsive only across alliances by default).
+    /// Whether the full φ_a (attraction included) acts between an agent and
+    /// another: inside an alliance that flies the lattice, or between any two
+    /// agents of different alliances with [`BetweenAlliances::Full`].
     #[inline(always)]
-    pub fn pair_force<const D: usize>(&self, x_i: &Vector<D>, x_j: &Vector<D>, same_alliance: bool) -> Vector<D> {
+    pub fn attracts(&self, same_alliance: bool, shaped: bool) -> bool {
+        if same_alliance { !shaped } else { self.between_alliances == BetweenAlliances::Full }
+    }
+
+    /// The pair term `φ_a'(d_ij) n_ij` of agent `i` at `x_i` from agent `j` at
+    /// `x_j` (zero beyond the range; only its repulsive part unless `attract`).
+    #[inline(always)]
+    pub fn pair_force<const D: usize>(&self, x_i: &Vector<D>, x_j: &Vector<D>, attract: bool) -> Vector<D> {
         let z = x_j - x_i;
         let z2 = z.norm_squared();
         let p = &self.pair;
@@ -96,11 +205,7 @@ impl ControlLaw {
         // One square root serves both the σ-norm and σ_ε(z) = z / s.
         let s = (1.0 + p.sigma * z2).sqrt();
         let d = z2 / (s + 1.0);
-        let phi = if same_alliance || self.between_alliances == BetweenAlliances::Full {
-            p.action(d)
-        } else {
-            p.action_repulsive(d)
-        };
+        let phi = if attract { p.action(d) } else { p.action_repulsive(d) };
         z * (phi / s)
     }
 
@@ -111,11 +216,10 @@ impl ControlLaw {
     fn pair_forces<const D: usize>(
         &self,
         z: &[[f64; D]; PAIR_CHUNK],
-        same: &[bool; PAIR_CHUNK],
+        attract: &[bool; PAIR_CHUNK],
         len: usize,
     ) -> Vector<D> {
         let p = &self.pair;
-        let full = self.between_alliances == BetweenAlliances::Full;
         let mut w = [0.0; PAIR_CHUNK];
         for k in 0..len {
             let z2: f64 = z[k].iter().map(|c| c * c).sum();
@@ -124,7 +228,7 @@ impl ControlLaw {
             let inv = 1.0 / (s * (s + 1.0));
             let d = z2 * (s * inv);
             let phi = p.action_branchless(d);
-            let phi = if same[k] || full { phi } else { phi.min(0.0) };
+            let phi = if attract[k] { phi } else { phi.min(0.0) };
             w[k] = phi * ((s + 1.0) * inv);
         }
         let mut f = Vector::<D>::zeros();
@@ -136,10 +240,11 @@ impl ControlLaw {
         f
     }
 
-    /// The control input `u_i` of eq. 13 for one agent.
+    /// The control input `u_i` of eq. 13 for one agent, with its shape
+    /// springs and saturated to its limits (module docs).
     ///
     /// `sensed`: every other agent it senses (positions; those beyond range
-    /// contribute nothing). `neighbor_velocities`: `v_j` for `j ∈ C_i`.
+    /// contribute nothing). `neighbors`: the messages of `j ∈ C_i`.
     /// `leader`: the leader's message, for an AA only. `u_l`: the leader's
     /// acceleration, fed forward by every agent.
     #[inline]
@@ -147,7 +252,7 @@ impl ControlLaw {
         &self,
         own: &AgentState<D>,
         sensed: impl IntoIterator<Item = Sensed<D>>,
-        neighbor_velocities: impl IntoIterator<Item = Vector<D>>,
+        neighbors: impl IntoIterator<Item = NeighborMessage<D>>,
         leader: Option<&LeaderMessage<D>>,
         u_l: &Vector<D>,
         obstacles: &Obstacles<D>,
@@ -157,7 +262,7 @@ impl ControlLaw {
         // loop over a chunk lets the processor overlap the pairs' square
         // roots, divisions and bump polynomials; the sum stays in order.
         let mut z = [[0.0; D]; PAIR_CHUNK];
-        let mut same = [false; PAIR_CHUNK];
+        let mut attract = [false; PAIR_CHUNK];
         let mut len = 0;
         let range2 = self.pair.range * self.pair.range;
         for s in sensed {
@@ -165,18 +270,21 @@ impl ControlLaw {
             // Only pairs within range stay in the chunk (beyond, φ_a' = 0);
             // written without a branch, as most candidates are out of range.
             z[len] = zk.into();
-            same[len] = s.same_alliance;
+            attract[len] = s.attract;
             len += (zk.norm_squared() < range2) as usize;
             if len == PAIR_CHUNK {
-                u += self.pair_forces(&z, &same, len);
+                u += self.pair_forces(&z, &attract, len);
                 len = 0;
             }
         }
         if len > 0 {
-            u += self.pair_forces(&z, &same, len);
+            u += self.pair_forces(&z, &attract, len);
         }
-        for v_j in neighbor_velocities {
-            u -= (own.v - v_j) * self.a;
+        for m in neighbors {
+            u -= (own.v - m.v) * self.a;
+            if let (Some(p_i), Some(p_j)) = (own.slot, m.slot) {
+                u += ((m.x - own.x) - (p_j - p_i)) * self.k_shape;
+            }
         }
         if let Some(m) = leader {
             u += self.leader.force(&(m.anchor - own.x));
@@ -185,7 +293,7 @@ impl ControlLaw {
         if !obstacles.list.is_empty() {
             u += obstacles.force(&own.x);
         }
-        u
+        if own.limits.is_none() { u } else { own.limits.saturate(&own.v, u) }
     }
 }
 
@@ -202,6 +310,7 @@ mod tests {
             a: 10.0,
             b: 10.0,
             between_alliances: between,
+            k_shape: DEFAULT_K_SHAPE,
         }
     }
 
@@ -210,13 +319,13 @@ mod tests {
         // One AA at the origin with v = (1, 0); one neighbour at (2, 0) with v = (0, 1);
         // the anchor at (0, 1), v_l = (1, 1), u_l = (0.5, 0).
         let l = law(BetweenAlliances::Repulsive);
-        let own = AgentState { x: Vector::<2>::zeros(), v: Vector::<2>::new(1.0, 0.0) };
-        let sensed = [Sensed { x: Vector::<2>::new(2.0, 0.0), same_alliance: true }];
+        let own = AgentState::new(Vector::<2>::zeros(), Vector::<2>::new(1.0, 0.0));
+        let sensed = [Sensed { x: Vector::<2>::new(2.0, 0.0), attract: true }];
         let msg = LeaderMessage { anchor: Vector::<2>::new(0.0, 1.0), v: Vector::<2>::new(1.0, 1.0) };
         let u = l.control(
             &own,
             sensed,
-            [Vector::<2>::new(0.0, 1.0)],
+            [NeighborMessage { x: Vector::<2>::new(2.0, 0.0), v: Vector::<2>::new(0.0, 1.0), slot: None }],
             Some(&msg),
             &Vector::<2>::new(0.5, 0.0),
             &Obstacles::none(1.0),
@@ -242,8 +351,49 @@ mod tests {
         assert_eq!(rep.pair_force(&x_i, &far, false), Vector::<2>::zeros());
         assert!(rep.pair_force(&x_i, &near, false)[0] < 0.0);
         assert_eq!(rep.pair_force(&x_i, &near, false), rep.pair_force(&x_i, &near, true));
-        assert!(law(BetweenAlliances::Full).pair_force(&x_i, &far, false)[0] > 0.0);
+        let full = law(BetweenAlliances::Full);
+        assert!(full.pair_force(&x_i, &far, full.attracts(false, false))[0] > 0.0);
+        // A shaped alliance keeps only the repulsive part inside.
+        assert!(!rep.attracts(true, true) && rep.attracts(true, false) && !rep.attracts(false, false));
         // Exactly zero at and beyond the range.
         assert_eq!(rep.pair_force(&x_i, &Vector::<2>::new(10.0, 0.0), true), Vector::<2>::zeros());
+    }
+
+    #[test]
+    fn shape_springs_pull_towards_the_desired_displacement() {
+        // Agent at the origin with slot (0, 0); neighbour at (2, 0) with slot
+        // (1, 1): the desired displacement is (1, 1), the error (1, −1).
+        let l = law(BetweenAlliances::Repulsive);
+        let mut own = AgentState::new(Vector::<2>::zeros(), Vector::<2>::zeros());
+        own.slot = Some(Vector::<2>::zeros());
+        let m = NeighborMessage {
+            x: Vector::<2>::new(2.0, 0.0),
+            v: Vector::<2>::zeros(),
+            slot: Some(Vector::<2>::new(1.0, 1.0)),
+        };
+        let u = l.control(&own, [] as [Sensed<2>; 0], [m], None, &Vector::<2>::zeros(), &Obstacles::none(1.0));
+        assert_eq!(u, Vector::<2>::new(10.0, -10.0));
+        // A neighbour outside the shape (no slot) adds only consensus.
+        let m = NeighborMessage { slot: None, ..m };
+        assert_eq!(l.control(&own, [] as [Sensed<2>; 0], [m], None, &Vector::<2>::zeros(), &Obstacles::none(1.0)), Vector::<2>::zeros());
+    }
+
+    #[test]
+    fn saturation_bounds_the_control_and_stops_outward_acceleration_at_max_speed() {
+        let lim = Limits { max_speed: 2.0, max_acceleration: 1.0, speed_band: 0.1 };
+        // |u| is scaled down to u_max, direction kept.
+        let u = lim.saturate(&Vector::<2>::zeros(), Vector::<2>::new(3.0, 4.0));
+        assert_relative_eq!(u, Vector::<2>::new(0.6, 0.8), epsilon = 1e-15);
+        // At v_max only the tangential part stays; inward is kept.
+        let v = Vector::<2>::new(2.0, 0.0);
+        assert_eq!(lim.saturate(&v, Vector::<2>::new(0.6, 0.8)), Vector::<2>::new(0.0, 0.8));
+        assert_eq!(lim.saturate(&v, Vector::<2>::new(-0.6, 0.8)), Vector::<2>::new(-0.6, 0.8));
+        // Half-way into the band, half of the outward part remains.
+        let v = Vector::<2>::new(1.9, 0.0);
+        assert_relative_eq!(lim.saturate(&v, Vector::<2>::new(0.6, 0.8))[0], 0.3, epsilon = 1e-12);
+        // Below the band nothing changes.
+        let v = Vector::<2>::new(1.7, 0.0);
+        assert_eq!(lim.saturate(&v, Vector::<2>::new(0.6, 0.8)), Vector::<2>::new(0.6, 0.8));
+        assert!(Limits::NONE.is_none());
     }
 }

@@ -7,8 +7,17 @@
 //! H   = ½ Σ_i |v_i − v_l|²            J   = V_a + V_l + H
 //! ```
 //!
-//! `ψ_ij = φ_a` inside an alliance (or with `between_alliances = "full"`), and
-//! the potential of the clipped force between alliances. With symmetric
+//! `ψ_ij = φ_a` inside a lattice alliance (or between alliances with
+//! `between_alliances = "full"`), and the potential of the clipped force
+//! otherwise (between alliances, and inside an alliance that flies a shape).
+//! A shaped alliance adds its springs ([`crate::shape`]) to `V_a`,
+//!
+//! ```text
+//! V_f = Σ_{edges i–j inside a shaped alliance} ½ k_f |x_j − x_i − (p_j − p_i)|²
+//! ```
+//!
+//! and its AA's `φ_l` is on the error to `x_l + c_a + p_AA`. Failed agents
+//! are out of every sum. With symmetric
 //! weights and no obstacles, `dJ/dt = −ṽᵀ (La ⊗ I) ṽ ≤ 0` along any solution,
 //! for any `u_l` and any dwell-time switching: J never increases.
 //!
@@ -34,19 +43,17 @@ pub struct Energy {
 }
 
 impl<const D: usize> Model<D> {
-    /// `ψ_ij` for a pair at squared Euclidean distance `z2`.
+    /// `ψ_ij` for a pair at squared Euclidean distance `z2`: φ_a if
+    /// `attract` ([`crate::control::ControlLaw::attracts`]), else the
+    /// potential of its repulsive part.
     #[inline]
-    pub fn pair_energy(&self, z2: f64, same_alliance: bool) -> f64 {
+    pub fn pair_energy(&self, z2: f64, attract: bool) -> f64 {
         let p = &self.law.pair;
         if z2 >= p.range * p.range {
             return 0.0;
         }
         let d = sigma_norm_of_squared(z2, p.sigma);
-        if same_alliance || self.law.between_alliances == BetweenAlliances::Full {
-            p.potential(d)
-        } else {
-            p.potential_repulsive(d)
-        }
+        if attract { p.potential(d) } else { p.potential_repulsive(d) }
     }
 
     /// `J(t)` and its parts at state `y`.
@@ -56,10 +63,24 @@ impl<const D: usize> Model<D> {
         let l = self.leader.state(t);
         let s = &self.structure;
         let mut v_a = 0.0;
-        self.for_each_pair_in_range(x, |i, j, z2| v_a += self.pair_energy(z2, s.alliance_of(i) == s.alliance_of(j)));
+        self.for_each_pair_in_range(x, |i, j, z2| {
+            if !s.is_failed(i) && !s.is_failed(j) {
+                let a = s.alliance_of(i);
+                v_a += self.pair_energy(z2, self.law.attracts(a == s.alliance_of(j), s.is_shaped(a)));
+            }
+        });
+        let frame = self.frame(&l);
+        for [i, j] in self.topology.active_edges().map(|e| e.map(|k| k as usize)) {
+            let a = s.alliance_of(i);
+            if a == s.alliance_of(j) && s.is_shaped(a) {
+                let (Some(p_i), Some(p_j)) = (self.world_slot(i, frame), self.world_slot(j, frame)) else { continue };
+                let e = vector_at::<D>(x, j) - vector_at::<D>(x, i) - (p_j - p_i);
+                v_a += 0.5 * self.law.k_shape * e.norm_squared();
+            }
+        }
         let mut v_l = 0.0;
         let mut h = 0.0;
-        for i in 0..n {
+        for i in (0..n).filter(|&i| !s.is_failed(i)) {
             if let Some(m) = self.leader_message(i, &l) {
                 v_l += self.law.leader.potential(&(m.anchor - vector_at::<D>(x, i)));
             }
@@ -68,16 +89,23 @@ impl<const D: usize> Model<D> {
         Energy { v_a, v_l, h, j: v_a + v_l + h }
     }
 
-    /// `V_min = Σ_pairs min_z ψ_ij(z)`: `φ_a(r_1)` per pair in one alliance
-    /// (every pair with `between_alliances = "full"`), 0 per pair across.
+    /// `V_min = Σ_pairs min_z ψ_ij(z)`: `φ_a(r_1)` per pair in one lattice
+    /// alliance (every pair across with `between_alliances = "full"`), 0 per
+    /// other pair (the springs of a shape are ≥ 0).
     pub fn energy_floor(&self) -> f64 {
         let s = &self.structure;
         let full = self.law.between_alliances == BetweenAlliances::Full;
-        let pairs: usize = if full {
-            s.len() * s.len().saturating_sub(1) / 2
-        } else {
-            s.alliances().iter().map(|a| a.members.len() * a.members.len().saturating_sub(1) / 2).sum()
+        let pairs_in = |a: usize| {
+            let m = s.alliances()[a].members.len();
+            m * m.saturating_sub(1) / 2
         };
+        let inside: usize = (0..s.alliances().len()).filter(|&a| !s.is_shaped(a)).map(pairs_in).sum();
+        let across = if full {
+            s.len() * s.len().saturating_sub(1) / 2 - (0..s.alliances().len()).map(pairs_in).sum::<usize>()
+        } else {
+            0
+        };
+        let pairs = inside + across;
         pairs as f64 * self.law.pair.potential_min()
     }
 }

@@ -4,8 +4,8 @@
 //! `metrics.csv`) and over the whole run:
 //!
 //! ```text
-//! max_velocity_error  = max_i |v_i − v_l|
-//! aa_position_error   = max over alliances of |x_AA − (x_l + c_a)|
+//! max_velocity_error  = max_i |v_i − v_l|                       (agents that have not failed)
+//! aa_position_error   = max over alliances of |x_AA − (x_l + c_a + p_AA)|   (p_AA = 0 in a lattice)
 //! min_pair_distance   = min_{i<j} |x_i − x_j|            (Euclidean)
 //! min_obstacle_clearance = min_{i, o} |x_i − c_o| − r_crit,o
 //! ```
@@ -17,7 +17,8 @@
 //! sum_u2            = Σ_i |u_i|²                    (u from Model::controls)
 //! max_u             = max_i |u_i|
 //! control_effort    = ∫_0^t Σ_i |u_i|² dt           (trapezoid rule on the output grid)
-//! formation_error_a = sqrt( mean over graph edges i–j inside alliance a of (|x_i − x_j| − d_a)² )
+//! formation_error_a = sqrt( mean over graph edges i–j inside alliance a of (|x_i − x_j| − d_a)² )   lattice
+//!                   = sqrt( mean over graph edges i–j inside alliance a of |x_j − x_i − (p_j − p_i)|² )  shape
 //! lambda_min_La     = λ_min(L + B) of the graph in effect (recomputed whenever it changes:
 //!                     each dwell re-sampling that changes it and each r_s crossing;
 //!                     up to TRACKER_SPECTRUM_MAX = 2000 agents)
@@ -49,6 +50,27 @@ pub struct SampleMetrics {
 }
 
 impl<const D: usize> Model<D> {
+    /// `|x_AA − (x_l + c_a + p_AA)|` of alliance `a` with the leader in state
+    /// `l` and the formation frame `frame`; `None` if it has no AA.
+    pub fn aa_error(&self, y: &[f64], a: usize, l: &crate::leader::LeaderState<D>, frame: (f64, f64)) -> Option<f64> {
+        let s = &self.structure;
+        if !s.is_led(a) {
+            return None;
+        }
+        let aa = s.alliances()[a].aa;
+        Some((self.position(y, aa) - self.anchor_of(aa, l, frame)).norm())
+    }
+
+    /// Per alliance, its AA's position error at time `t` ([`Model::aa_error`];
+    /// NaN for an alliance with no AA), into `out`.
+    pub fn aa_errors(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let l = self.leader.state(t);
+        let frame = self.frame(&l);
+        for (a, e) in out.iter_mut().enumerate() {
+            *e = self.aa_error(y, a, &l, frame).unwrap_or(f64::NAN);
+        }
+    }
+
     /// The metrics at time `t`, state `y`.
     pub fn sample_metrics(&self, t: f64, y: &[f64]) -> SampleMetrics {
         let n = self.n();
@@ -57,27 +79,29 @@ impl<const D: usize> Model<D> {
         let mut min_d2 = f64::INFINITY;
         let mut min_obstacle_clearance = f64::INFINITY;
         let x = &y[..n * D];
-        for i in 0..n {
+        for i in (0..n).filter(|&i| !self.structure.is_failed(i)) {
             let xi = vector_at::<D>(y, i);
             max_velocity_error = max_velocity_error.max((self.velocity(y, i) - l.v).norm());
             min_obstacle_clearance = min_obstacle_clearance.min(self.obstacles.clearance(&xi));
         }
-        self.for_each_pair_in_range(x, |_, _, d2| min_d2 = min_d2.min(d2));
+        let failed = |i: usize| self.structure.is_failed(i);
+        self.for_each_pair_in_range(x, |i, j, d2| {
+            if !failed(i) && !failed(j) {
+                min_d2 = min_d2.min(d2)
+            }
+        });
         if min_d2.is_infinite() {
             // No pair within range: the closest pair is farther; find it by all pairs.
-            for i in 0..n {
+            for i in (0..n).filter(|&i| !failed(i)) {
                 let xi = vector_at::<D>(y, i);
-                for j in i + 1..n {
+                for j in (i + 1..n).filter(|&j| !failed(j)) {
                     min_d2 = min_d2.min((vector_at::<D>(y, j) - xi).norm_squared());
                 }
             }
         }
-        let aa_position_error = self
-            .structure
-            .alliances()
-            .iter()
-            .map(|a| (self.position(y, a.aa) - (l.x + a.offset)).norm())
-            .fold(0.0, f64::max);
+        let frame = self.frame(&l);
+        let aa_position_error =
+            (0..self.structure.alliances().len()).filter_map(|a| self.aa_error(y, a, &l, frame)).fold(0.0, f64::max);
         SampleMetrics {
             t,
             energy: self.energy(t, y),
@@ -160,22 +184,29 @@ impl<const D: usize> Model<D> {
         c
     }
 
-    /// Per alliance `a`, the RMS deviation of the distances of its graph
-    /// neighbour pairs (active edges with both ends in `a`) from `d_a`:
-    /// `sqrt(mean (|x_i − x_j| − d_a)²)`, into `out` (one entry per alliance;
-    /// NaN for an alliance without such a pair).
-    pub fn formation_errors(&self, y: &[f64], out: &mut [f64]) {
+    /// Per alliance `a`, the RMS formation error over its graph neighbour
+    /// pairs (active edges with both ends in `a`): in a lattice the deviation
+    /// of their distances from `d_a`, `sqrt(mean (|x_i − x_j| − d_a)²)`; in a
+    /// shape the deviation from the slots' displacement, `sqrt(mean |x_j − x_i
+    /// − (p_j − p_i)|²)` at time `t`. Into `out` (one entry per alliance; NaN
+    /// for an alliance without such a pair).
+    pub fn formation_errors(&self, t: f64, y: &[f64], out: &mut [f64]) {
         let p = &self.law.pair;
         let d_a = length_of_sigma_norm(p.r1, p.sigma);
         let s = &self.structure;
+        let frame = self.frame(&self.leader.state(t));
         for (a, (al, e)) in s.alliances().iter().zip(out.iter_mut()).enumerate() {
             let (mut sum, mut pairs) = (0.0, 0usize);
             for &i in &al.members {
                 let xi = vector_at::<D>(y, i);
                 for j in self.topology.neighbors(i) {
                     if j > i && s.alliance_of(j) == a {
-                        let dev = (vector_at::<D>(y, j) - xi).norm() - d_a;
-                        sum += dev * dev;
+                        let dx = vector_at::<D>(y, j) - xi;
+                        let dev2 = match (self.world_slot(i, frame), self.world_slot(j, frame)) {
+                            (Some(p_i), Some(p_j)) => (dx - (p_j - p_i)).norm_squared(),
+                            _ => (dx.norm() - d_a).powi(2),
+                        };
+                        sum += dev2;
                         pairs += 1;
                     }
                 }
@@ -239,6 +270,11 @@ pub struct Tracker {
     pub u: Vec<f64>,
     /// The formation error per alliance at the last sample.
     pub formation: Vec<f64>,
+    /// The AA position error per alliance at the last sample (NaN: no AA).
+    pub aa_errors: Vec<f64>,
+    /// `(t, max_velocity_error, aa_position_error)` of every sample, for
+    /// [`Tracker::recovery_time`].
+    pub history: Vec<[f64; 3]>,
     /// Control figures at the last sample.
     pub control: ControlSample,
     /// `∫ Σ|u_i|² dt` up to the last sample (trapezoid rule).
@@ -263,6 +299,8 @@ impl Tracker {
             aa_position: Settling::new(position_tolerance),
             u: vec![0.0; n * dim],
             formation: vec![f64::NAN; alliances],
+            aa_errors: vec![f64::NAN; alliances],
+            history: Vec::new(),
             control: ControlSample::default(),
             control_effort: 0.0,
             max_u: 0.0,
@@ -294,9 +332,33 @@ impl Tracker {
         }
         self.last = Some((s.t, self.control.sum_u2));
         self.max_u = self.max_u.max(self.control.max_u);
-        s.model.formation_errors(s.y, &mut self.formation);
+        s.model.formation_errors(s.t, s.y, &mut self.formation);
+        s.model.aa_errors(s.t, s.y, &mut self.aa_errors);
+        self.history.push([s.t, m.max_velocity_error, m.aa_position_error]);
         self.velocity.add(s.t, m.max_velocity_error);
         self.aa_position.add(s.t, m.aa_position_error);
+    }
+
+    /// The recovery time after a disturbance at `t0` (a failure): from `t0`
+    /// to the first sample time `≥ t0` from which both the velocity and the
+    /// AA position errors stay below their tolerances up to `t1` (the next
+    /// disturbance, or infinity). `None` if they are not both below at the
+    /// last sample before `t1`.
+    pub fn recovery_time(&self, t0: f64, t1: f64) -> Option<f64> {
+        let mut since = None;
+        let mut seen = false;
+        for &[t, ev, ea] in self.history.iter().filter(|h| h[0] >= t0 && h[0] < t1) {
+            seen = true;
+            if ev < self.velocity.tolerance && ea < self.aa_position.tolerance {
+                since.get_or_insert(t);
+            } else {
+                since = None;
+            }
+        }
+        if !seen {
+            return None;
+        }
+        since.map(|t| t - t0)
     }
 
     /// Folds in an accepted step: the graph that holds from its end on.
@@ -365,11 +427,14 @@ mod tests {
             leader: Leader { x0: Vector::<2>::zeros(), v0: Vector::<2>::zeros(), u: Vector::<2>::zeros() },
             obstacles: Obstacles::none(1.0),
             neighbors: Default::default(),
+            formation: Default::default(),
+            limits: Vec::new(),
+            events: Default::default(),
         };
         let mut y = vec![0.0, 0.0, 2.0, 0.0, 2.0, 1.0, 5.0, 5.0];
         y.extend([0.0; 8]);
         let mut out = [0.0; 2];
-        m.formation_errors(&y, &mut out);
+        m.formation_errors(0.0, &y, &mut out);
         assert!((out[0] - 0.5f64.sqrt()).abs() < 1e-15, "{out:?}");
         assert!(out[1].is_nan());
     }

@@ -20,14 +20,19 @@
 
 use std::sync::Mutex;
 
-use crate::control::{AgentState, ControlLaw, LeaderMessage, Sensed};
+use crate::control::{AgentState, ControlLaw, LeaderMessage, Limits, NeighborMessage, Sensed};
+use crate::events::Schedule;
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
 use crate::neighbors::CellGrid;
 use crate::obstacle::Obstacles;
-use crate::structure::Structure;
+use crate::shape::{SlotFrame, heading, to_world};
+use crate::structure::{Structure, TakeoverRule};
 use crate::topology::Topology;
+
+/// Grid tag of a failed agent (no alliance has it): never sensed.
+const FAILED_TAG: u32 = u32::MAX;
 
 /// The whole model: law, hierarchy, graph, leader, obstacles.
 #[derive(Debug, Clone)]
@@ -44,6 +49,32 @@ pub struct Model<const D: usize> {
     pub obstacles: Obstacles<D>,
     /// How sensed agents are found.
     pub neighbors: NeighborSearch<D>,
+    /// Slots' frame, take-over rule and delay.
+    pub formation: Formation,
+    /// Vehicle limits: empty (none), one for every agent, or one per agent.
+    pub limits: Vec<Limits>,
+    /// Events (failures, formation and leader changes) the driver stops on.
+    pub events: Schedule<D>,
+}
+
+/// How shaped alliances and take-overs behave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Formation {
+    /// Whether slots turn with the leader's heading (default: fixed).
+    pub frame: SlotFrame,
+    /// `(cos θ_0, sin θ_0)` of the leader's initial heading, the frame of
+    /// [`SlotFrame::World`].
+    pub heading0: (f64, f64),
+    /// How an alliance that lost its AA elects a new one.
+    pub takeover: TakeoverRule,
+    /// Seconds from an AA's failure to the election (default 0: at once).
+    pub takeover_delay: f64,
+}
+
+impl Default for Formation {
+    fn default() -> Self {
+        Self { frame: SlotFrame::World, heading0: (1.0, 0.0), takeover: TakeoverRule::default(), takeover_delay: 0.0 }
+    }
 }
 
 /// How the agents within the interaction range are found.
@@ -122,15 +153,99 @@ impl<const D: usize> NeighborSearch<D> {
 }
 
 impl<const D: usize> Model<D> {
+    /// A model with the default search, no shapes' frame turning, no limits
+    /// and no events; the slots' world frame is the leader's initial heading.
+    pub fn new(
+        law: ControlLaw,
+        structure: Structure<D>,
+        topology: Topology,
+        leader: Leader<D>,
+        obstacles: Obstacles<D>,
+    ) -> Self {
+        let formation = Formation { heading0: heading(&leader.v0), ..Formation::default() };
+        Self {
+            law,
+            structure,
+            topology,
+            leader,
+            obstacles,
+            neighbors: NeighborSearch::default(),
+            formation,
+            limits: Vec::new(),
+            events: Schedule::default(),
+        }
+    }
+
     /// Number of agents `N`.
     pub fn n(&self) -> usize {
         self.structure.len()
     }
 
-    /// The leader's message to agent `i` if it is an AA: anchor `x_l + c_a`, `v_l`.
+    /// `(cos θ, sin θ)` of the formation frame when the leader is in state `l`.
+    #[inline]
+    pub fn frame(&self, l: &LeaderState<D>) -> (f64, f64) {
+        match self.formation.frame {
+            SlotFrame::World => self.formation.heading0,
+            SlotFrame::Heading => heading(&l.v),
+        }
+    }
+
+    /// Agent `i`'s slot in the world frame `(cos θ, sin θ)`, if its alliance flies a shape.
+    #[inline(always)]
+    pub fn world_slot(&self, i: usize, frame: (f64, f64)) -> Option<Vector<D>> {
+        self.structure.slot(i).map(|p| to_world(p, frame.0, frame.1))
+    }
+
+    /// The point agent `i` aims at if it is an AA: `x_l + c_a`, plus its
+    /// slot in a shaped alliance.
+    #[inline(always)]
+    pub fn anchor_of(&self, i: usize, l: &LeaderState<D>, frame: (f64, f64)) -> Vector<D> {
+        let anchor = l.x + self.structure.offset_of(i);
+        match self.world_slot(i, frame) {
+            Some(p) => anchor + p,
+            None => anchor,
+        }
+    }
+
+    /// The leader's message to agent `i` if it is an AA: its anchor
+    /// ([`Model::anchor_of`]) and `v_l`.
     #[inline(always)]
     pub fn leader_message(&self, i: usize, l: &LeaderState<D>) -> Option<LeaderMessage<D>> {
-        self.structure.is_aa(i).then(|| LeaderMessage { anchor: l.x + self.structure.offset_of(i), v: l.v })
+        self.structure.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, l, self.frame(l)), v: l.v })
+    }
+
+    /// The limits of agent `i`.
+    #[inline(always)]
+    pub fn limits_of(&self, i: usize) -> Limits {
+        match self.limits.len() {
+            0 => Limits::NONE,
+            1 => self.limits[0],
+            _ => self.limits[i],
+        }
+    }
+
+    /// What agent `i` knows of itself at state `(x, v)` in frame `frame`.
+    #[inline(always)]
+    fn own_state(&self, i: usize, x: &[f64], v: &[f64], frame: (f64, f64)) -> AgentState<D> {
+        AgentState {
+            x: vector_at::<D>(x, i),
+            v: vector_at::<D>(v, i),
+            slot: self.world_slot(i, frame),
+            limits: self.limits_of(i),
+        }
+    }
+
+    /// The message agent `j` sends to its neighbour `i` (its state, and its
+    /// slot if both fly the same shape).
+    #[inline(always)]
+    fn neighbor_message(&self, i: usize, j: usize, x: &[f64], v: &[f64], frame: (f64, f64)) -> NeighborMessage<D> {
+        let s = &self.structure;
+        let same_shape = s.alliance_of(j) == s.alliance_of(i) && s.is_shaped(s.alliance_of(i));
+        NeighborMessage {
+            x: vector_at::<D>(x, j),
+            v: vector_at::<D>(v, j),
+            slot: if same_shape { self.world_slot(j, frame) } else { None },
+        }
     }
 
     /// The control input `u_i(t)` of every agent at state `y`, into `u` (flat `N·D`).
@@ -138,28 +253,38 @@ impl<const D: usize> Model<D> {
         let n = self.n();
         let (x, v) = y.split_at(n * D);
         let l = self.leader.state(t);
+        let frame = self.frame(&l);
         let range = self.law.pair.range;
-        let tag = |i: usize| self.structure.alliance_of(i) as u32;
+        let s = &self.structure;
+        let tag = |i: usize| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 };
         self.neighbors.with_grid(x, n, range, tag, |grid| {
             let agent = |i: usize, u_i: &mut [f64]| {
-                let own = AgentState { x: vector_at::<D>(x, i), v: vector_at::<D>(v, i) };
-                let a_i = self.structure.alliance_of(i);
-                let sensed =
-                    |j: usize| Sensed { x: vector_at::<D>(x, j), same_alliance: self.structure.alliance_of(j) == a_i };
-                let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
-                let msg = self.leader_message(i, &l);
+                if s.is_failed(i) {
+                    u_i.fill(0.0);
+                    return;
+                }
+                let own = self.own_state(i, x, v, frame);
+                let a_i = s.alliance_of(i);
+                let shaped = s.is_shaped(a_i);
+                let sensed = |j: usize| Sensed {
+                    x: vector_at::<D>(x, j),
+                    attract: self.law.attracts(s.alliance_of(j) == a_i, shaped),
+                };
+                let neighbors = self.topology.neighbors(i).map(|j| self.neighbor_message(i, j, x, v, frame));
+                let msg = s.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, &l, frame), v: l.v });
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;
                         let sensed = g.sorted_candidates(&x[i * D..(i + 1) * D]).filter_map(|k| {
                             let (j, x_j, tag) = g.sorted(k);
-                            (j != i).then_some(Sensed { x: x_j, same_alliance: tag == a_tag })
+                            (j != i && tag != FAILED_TAG)
+                                .then_some(Sensed { x: x_j, attract: self.law.attracts(tag == a_tag, shaped) })
                         });
                         self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
                     }
                     None => self.law.control(
                         &own,
-                        (0..n).filter(|&j| j != i).map(sensed),
+                        (0..n).filter(|&j| j != i && !s.is_failed(j)).map(sensed),
                         neighbors,
                         msg.as_ref(),
                         &l.u,
@@ -270,11 +395,16 @@ impl<const D: usize> OdeSystem for Model<D> {
         2 * self.n() * D
     }
 
-    /// `ẏ = [v; u(t, x, v)]`.
+    /// `ẏ = [v; u(t, x, v)]`; a failed agent stays where it failed (`ẋ = 0`, `u = 0`).
     fn rhs(&self, t: f64, y: &[f64], dydt: &mut [f64]) {
         let nd = self.n() * D;
         let (dx, du) = dydt.split_at_mut(nd);
         dx.copy_from_slice(&y[nd..]);
+        if self.structure.alive() < self.n() {
+            for i in (0..self.n()).filter(|&i| self.structure.is_failed(i)) {
+                dx[i * D..(i + 1) * D].fill(0.0);
+            }
+        }
         self.controls(t, y, du);
     }
 }

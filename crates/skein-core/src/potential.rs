@@ -103,6 +103,16 @@ fn positive(name: &'static str, value: f64) -> Result<f64, ModelError> {
 }
 
 impl PairPotential {
+    /// The desired spacing `d_a` (Euclidean) of this potential.
+    pub fn spacing(&self) -> f64 {
+        crate::sigma::length_of_sigma_norm(self.r1, self.sigma)
+    }
+
+    /// The same potential with the desired spacing `d_a` (Euclidean) changed.
+    pub fn with_spacing(&self, d_a: f64) -> Result<Self, ModelError> {
+        Self::new(self.k, self.sigma, self.h, self.d_safe, d_a, self.range, self.cap_epsilon)
+    }
+
     /// Builds the potential from Euclidean lengths, converting them to σ-norm
     /// as the paper does (`r_1 = ‖d_a‖_σ`).
     ///

@@ -16,6 +16,10 @@
 //!   integrator restarts. With [`Crossings::StepEnd`] every crossed edge is
 //!   switched at the end of its step instead (large swarms, fixed steps).
 //!
+//! - **events** ([`crate::events`]: failures, formation and leader
+//!   changes): the step ends on the event time, the events due are applied
+//!   to the model and the state, the integrator restarts.
+//!
 //! A collision (a pair at Euclidean distance `≤ d_safe`) is recorded at the
 //! end of the step where it starts; the capped barrier keeps the state
 //! finite. A failing step (non-finite state, step size below its floor)
@@ -30,6 +34,7 @@
 
 use std::ops::ControlFlow;
 
+use crate::events::Record;
 use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
 use crate::model::Model;
@@ -137,6 +142,14 @@ pub enum SimError {
         /// The integrator's error.
         source: IntegrateError,
     },
+    /// An event could not be applied.
+    #[error("at t = {t}: event: {message}")]
+    Event {
+        /// Its time.
+        t: f64,
+        /// Why.
+        message: String,
+    },
 }
 
 /// How a run ended.
@@ -148,6 +161,12 @@ pub enum Outcome {
     Stopped,
     /// A step failed.
     Failed(SimError),
+}
+
+impl SimError {
+    fn event(t: f64, e: crate::error::ModelError) -> Self {
+        SimError::Event { t, message: e.to_string() }
+    }
 }
 
 /// What a run did.
@@ -163,6 +182,8 @@ pub struct RunReport {
     pub collisions: Vec<Collision>,
     /// Graph switches (dwell re-samplings that changed the graph, `r_s` crossings).
     pub graph_switches: u64,
+    /// What the events did (failures, take-overs, changes), in time order.
+    pub records: Vec<Record>,
 }
 
 /// Runs `model` from `y0` at `t = 0` to `settings.t_end`.
@@ -184,29 +205,43 @@ pub fn simulate<const D: usize>(
     model.resample_topology(y0);
     integrator.reset(model, 0.0, y0);
     check_collisions(model, &mut scratch, 0.0, y0, &mut collisions);
-    let report = |outcome, integrator: &dyn Integrator, model: &Model<D>, collisions| RunReport {
+    let mut records = Vec::new();
+    let report = |outcome, integrator: &dyn Integrator, model: &Model<D>, collisions, records| RunReport {
         outcome,
         t: integrator.t(),
         stats: integrator.stats(),
         collisions,
         graph_switches: model.topology.switches(),
+        records,
     };
-    if observer.sample(&Sample { index: 0, t: 0.0, y: y0, model }).is_break() {
-        return report(Outcome::Stopped, integrator, model, collisions);
+    // Events at t = 0 apply before the first sample.
+    if model.events.next_time() <= 0.0 {
+        buf.copy_from_slice(y0);
+        if let Err(e) = model.apply_due_events(0.0, &mut buf, &mut records) {
+            return report(Outcome::Failed(SimError::event(0.0, e)), integrator, model, collisions, records);
+        }
+        model.resample_topology(&buf);
+        integrator.reset(model, 0.0, &buf);
+    }
+    let y0 = integrator.y().to_vec();
+    if observer.sample(&Sample { index: 0, t: 0.0, y: &y0, model }).is_break() {
+        return report(Outcome::Stopped, integrator, model, collisions, records);
     }
     let mut k = 1;
     let mut crossed = Vec::new();
     while integrator.t() < t_end {
-        let t_stop = model.topology.next_dwell(integrator.t()).min(t_end);
+        let t_dwell = model.topology.next_dwell(integrator.t());
+        let t_event = model.events.next_time();
+        let t_stop = t_dwell.min(t_event).min(t_end);
         if let Err(e) = integrator.step(model, t_stop) {
-            return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions);
+            return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions, records);
         }
         let crossing = if proximity { locate_crossing(model, integrator, &mut buf, &mut crossed) } else { None };
         if let Some(t_cross) = crossing
             && t_cross < integrator.t()
             && let Err(e) = integrator.redo(model, t_cross)
         {
-            return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions);
+            return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions, records);
         }
         let switched = crossing.is_some();
         while k <= last && settings.output_time(k) <= integrator.t() {
@@ -218,7 +253,7 @@ pub fn simulate<const D: usize>(
                 &buf
             };
             if observer.sample(&Sample { index: k, t: tk, y, model }).is_break() {
-                return report(Outcome::Stopped, integrator, model, collisions);
+                return report(Outcome::Stopped, integrator, model, collisions, records);
             }
             k += 1;
         }
@@ -229,20 +264,26 @@ pub fn simulate<const D: usize>(
                 model.topology.toggle(e);
             }
         }
-        let dwell = proximity && t == t_stop && t < t_end;
-        if dwell {
-            model.resample_topology(integrator.y());
-        }
-        if switched || dwell {
+        let event = t == t_event && t < t_end;
+        let dwell = proximity && t == t_dwell && t < t_end;
+        if switched || dwell || event {
             buf.copy_from_slice(integrator.y());
+        }
+        if event && let Err(e) = model.apply_due_events(t, &mut buf, &mut records) {
+            return report(Outcome::Failed(SimError::event(t, e)), integrator, model, collisions, records);
+        }
+        if dwell {
+            model.resample_topology(&buf);
+        }
+        if switched || dwell || event {
             integrator.reset(model, t, &buf);
         }
         let info = StepInfo { t, y: integrator.y(), model, stats: integrator.stats() };
         if observer.step(&info).is_break() {
-            return report(Outcome::Stopped, integrator, model, collisions);
+            return report(Outcome::Stopped, integrator, model, collisions, records);
         }
     }
-    report(Outcome::Completed, integrator, model, collisions)
+    report(Outcome::Completed, integrator, model, collisions, records)
 }
 
 /// Maps a failing state component to its agent and quantity.

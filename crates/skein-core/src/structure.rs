@@ -9,6 +9,13 @@
 //!
 //! Agents are indexed `0..N` inside the core; files and output use ids
 //! `1..=N`, with id 0 the virtual leader.
+//!
+//! An agent can **fail** (it drops out: it is no longer sensed and sends
+//! nothing). When an AA fails, its alliance elects a new AA among its
+//! surviving members with what members know locally ([`TakeoverRule`], a
+//! **\[choice\]**): by default the member nearest the alliance's anchor
+//! (MODEL.md §1), ties to the lowest id. An alliance with no survivor has no
+//! AA; the others go on.
 
 use crate::error::ModelError;
 use crate::math::Vector;
@@ -22,6 +29,8 @@ pub enum Role {
     Aa,
     /// A follower: hears only its neighbours.
     Follower,
+    /// An agent that has failed (dropped out).
+    Failed,
 }
 
 impl Role {
@@ -31,6 +40,7 @@ impl Role {
             Role::Leader => "leader",
             Role::Aa => "aa",
             Role::Follower => "follower",
+            Role::Failed => "failed",
         }
     }
 }
@@ -46,13 +56,34 @@ pub struct Alliance<const D: usize> {
     pub offset: Vector<D>,
 }
 
-/// The hierarchy of `n` agents: alliances and, per agent, its alliance and role.
+/// How an alliance that lost its AA elects a new one (a **\[choice\]**).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TakeoverRule {
+    /// The surviving member nearest the alliance's anchor `x_l + c_a`
+    /// (MODEL.md §1, default); ties to the lowest id.
+    #[default]
+    NearestAnchor,
+    /// The surviving member with the most communication neighbours in its
+    /// alliance; ties to the one nearest the anchor, then the lowest id.
+    HighestDegree,
+}
+
+/// The hierarchy of `n` agents: alliances and, per agent, its alliance,
+/// role, slot and whether it has failed.
 #[derive(Debug, Clone)]
 pub struct Structure<const D: usize> {
     n: usize,
     alliances: Vec<Alliance<D>>,
     alliance_of: Vec<usize>,
     is_aa: Vec<bool>,
+    failed: Vec<bool>,
+    /// Per agent, its slot in the formation frame (zero in a lattice alliance).
+    slot: Vec<Vector<D>>,
+    /// Per alliance, whether it flies a shape.
+    shaped: Vec<bool>,
+    /// Per alliance, whether it has an AA (false once every member failed).
+    led: Vec<bool>,
+    failures: usize,
 }
 
 impl<const D: usize> Structure<D> {
@@ -90,7 +121,18 @@ impl<const D: usize> Structure<D> {
         if let Some(i) = alliance_of.iter().position(|&a| a == usize::MAX) {
             return Err(ModelError::Structure(format!("agent {} is in no alliance", i + 1)));
         }
-        Ok(Self { n, alliances, alliance_of, is_aa })
+        let count = alliances.len();
+        Ok(Self {
+            n,
+            alliances,
+            alliance_of,
+            is_aa,
+            failed: vec![false; n],
+            slot: vec![Vector::<D>::zeros(); n],
+            shaped: vec![false; count],
+            led: vec![true; count],
+            failures: 0,
+        })
     }
 
     /// Number of agents.
@@ -122,13 +164,124 @@ impl<const D: usize> Structure<D> {
 
     /// The role of agent `i`.
     pub fn role(&self, i: usize) -> Role {
-        if self.is_aa[i] { Role::Aa } else { Role::Follower }
+        if self.failed[i] {
+            Role::Failed
+        } else if self.is_aa[i] {
+            Role::Aa
+        } else {
+            Role::Follower
+        }
     }
 
     /// The anchor offset `c_a` of agent `i`'s alliance.
     #[inline(always)]
     pub fn offset_of(&self, i: usize) -> &Vector<D> {
         &self.alliances[self.alliance_of[i]].offset
+    }
+
+    /// Whether agent `i` has failed.
+    #[inline(always)]
+    pub fn is_failed(&self, i: usize) -> bool {
+        self.failed[i]
+    }
+
+    /// Number of agents that have not failed.
+    pub fn alive(&self) -> usize {
+        self.n - self.failures
+    }
+
+    /// Whether alliance `a` has an AA (it has lost it once every member failed).
+    pub fn is_led(&self, a: usize) -> bool {
+        self.led[a]
+    }
+
+    /// Marks agent `i` failed. Returns its alliance if it was that
+    /// alliance's AA (which then has none until [`Structure::set_aa`]).
+    pub fn fail(&mut self, i: usize) -> Option<usize> {
+        if self.failed[i] {
+            return None;
+        }
+        self.failed[i] = true;
+        self.failures += 1;
+        let a = self.alliance_of[i];
+        if self.is_aa[i] {
+            self.is_aa[i] = false;
+            self.led[a] = false;
+            Some(a)
+        } else {
+            None
+        }
+    }
+
+    /// Makes the surviving member `i` the AA of its alliance (the old AA, if
+    /// it survives, becomes a follower).
+    pub fn set_aa(&mut self, i: usize) {
+        let a = self.alliance_of[i];
+        let old = self.alliances[a].aa;
+        self.is_aa[old] = false;
+        self.alliances[a].aa = i;
+        self.is_aa[i] = true;
+        self.led[a] = true;
+    }
+
+    /// The member alliance `a` elects as its AA by `rule`, from the members'
+    /// positions `x` (flat), the anchor `x_l + c_a` and each member's number
+    /// of communication neighbours in the alliance; `None` if none survives.
+    pub fn elect(
+        &self,
+        a: usize,
+        rule: TakeoverRule,
+        x: &[f64],
+        anchor: &Vector<D>,
+        degree: impl Fn(usize) -> usize,
+    ) -> Option<usize> {
+        let dist2 = |i: usize| (crate::math::vector_at::<D>(x, i) - anchor).norm_squared();
+        let alive = self.alliances[a].members.iter().copied().filter(|&i| !self.failed[i]);
+        match rule {
+            TakeoverRule::NearestAnchor => alive.min_by(|&i, &j| dist2(i).total_cmp(&dist2(j)).then(i.cmp(&j))),
+            TakeoverRule::HighestDegree => {
+                alive.min_by(|&i, &j| degree(j).cmp(&degree(i)).then(dist2(i).total_cmp(&dist2(j))).then(i.cmp(&j)))
+            }
+        }
+    }
+
+    /// Whether alliance `a` flies a shape.
+    #[inline(always)]
+    pub fn is_shaped(&self, a: usize) -> bool {
+        self.shaped[a]
+    }
+
+    /// The slot of agent `i` in the formation frame, if its alliance flies a shape.
+    #[inline(always)]
+    pub fn slot(&self, i: usize) -> Option<&Vector<D>> {
+        self.shaped[self.alliance_of[i]].then(|| &self.slot[i])
+    }
+
+    /// Sets the slots of alliance `a` (in member order; `None`: the lattice).
+    pub fn set_slots(&mut self, a: usize, slots: Option<&[Vector<D>]>) -> Result<(), ModelError> {
+        match slots {
+            None => self.shaped[a] = false,
+            Some(p) => {
+                let members = &self.alliances[a].members;
+                if p.len() != members.len() {
+                    return Err(ModelError::Structure(format!(
+                        "alliances[{a}]: {} slots for {} members",
+                        p.len(),
+                        members.len()
+                    )));
+                }
+                for (&m, q) in members.iter().zip(p) {
+                    self.slot[m] = *q;
+                }
+                self.shaped[a] = true;
+            }
+        }
+        Ok(())
+    }
+
+    /// Sets the anchor offset `c_a` of alliance `a`.
+    pub fn set_offset(&mut self, a: usize, offset: Vector<D>) {
+        self.alliances[a].offset = offset;
     }
 }
 
@@ -164,5 +317,28 @@ mod tests {
                 .contains("not one of its members")
         );
         assert!(matches!(Structure::new(3, vec![al(0, &[0, 1, 7])]), Err(ModelError::UnknownAgent { id: 8, .. })));
+    }
+
+    #[test]
+    fn failed_aa_is_replaced_by_rule() {
+        let mut s = Structure::new(4, vec![al(0, &[0, 1, 2, 3])]).unwrap();
+        // Agents on a line; the anchor at x = 2.4: agent 2 is nearest.
+        let x = [0.0, 0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0];
+        let anchor = Vector::<2>::new(2.4, 0.0);
+        assert_eq!(s.fail(0), Some(0));
+        assert!(!s.is_aa(0) && !s.is_led(0) && s.is_failed(0));
+        assert_eq!(s.fail(0), None, "failing twice changes nothing");
+        assert_eq!(s.elect(0, TakeoverRule::NearestAnchor, &x, &anchor, |_| 0), Some(2));
+        // Highest degree: agent 1 has 3 neighbours, the others 1.
+        assert_eq!(s.elect(0, TakeoverRule::HighestDegree, &x, &anchor, |i| if i == 1 { 3 } else { 1 }), Some(1));
+        // A tie in degree falls back on the nearest.
+        assert_eq!(s.elect(0, TakeoverRule::HighestDegree, &x, &anchor, |_| 2), Some(2));
+        s.set_aa(2);
+        assert!(s.is_aa(2) && s.is_led(0) && s.role(2) == Role::Aa);
+        for i in 1..4 {
+            s.fail(i);
+        }
+        assert_eq!(s.elect(0, TakeoverRule::NearestAnchor, &x, &anchor, |_| 0), None);
+        assert_eq!(s.alive(), 0);
     }
 }

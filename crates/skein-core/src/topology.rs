@@ -99,6 +99,7 @@ pub struct Topology {
     switches: u64,
     crossings: u64,
     sampled: bool,
+    failed: Vec<bool>,
 }
 
 impl Topology {
@@ -136,6 +137,7 @@ impl Topology {
             switches: 0,
             crossings: 0,
             sampled: false,
+            failed: vec![false; n],
         };
         t.rebuild_adjacency();
         Ok(t)
@@ -153,6 +155,7 @@ impl Topology {
             switches: 0,
             crossings: 0,
             sampled: false,
+            failed: vec![false; n],
         };
         t.rebuild_adjacency();
         t
@@ -161,6 +164,10 @@ impl Topology {
     fn rebuild_adjacency(&mut self) {
         self.active.clear();
         self.active.resize(self.edges.len(), true);
+        self.rebuild_csr();
+    }
+
+    fn rebuild_csr(&mut self) {
         let mut degree = vec![0u32; self.n + 1];
         for &[i, j] in &self.edges {
             degree[i as usize + 1] += 1;
@@ -198,11 +205,49 @@ impl Topology {
         if p.within_alliance {
             self.edges.retain(|&[i, j]| same_alliance(i as usize, j as usize));
         }
+        let failed = &self.failed;
+        self.edges.retain(|&[i, j]| !failed[i as usize] && !failed[j as usize]);
         self.rebuild_adjacency();
         if self.sampled && before != self.edges {
             self.switches += 1;
         }
         self.sampled = true;
+    }
+
+    /// Removes agent `i` from the graph for good (it failed): its edges go,
+    /// the other edges keep their flags; re-samplings leave it out. Counts a
+    /// switch if it had an active edge.
+    pub fn fail(&mut self, i: usize) {
+        if self.failed[i] {
+            return;
+        }
+        self.failed[i] = true;
+        let had_active = self.neighbors(i).next().is_some();
+        let keep: Vec<bool> = self.edges.iter().map(|&[a, b]| a as usize != i && b as usize != i).collect();
+        let mut k = 0;
+        self.edges.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        let mut k = 0;
+        self.active.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        self.rebuild_csr();
+        if had_active {
+            self.switches += 1;
+        }
+    }
+
+    /// Whether agent `i` has been removed by [`Topology::fail`].
+    pub fn is_failed(&self, i: usize) -> bool {
+        self.failed[i]
+    }
+
+    /// Number of active communication neighbours of `i`.
+    pub fn degree(&self, i: usize) -> usize {
+        self.neighbors(i).count()
     }
 
     /// Switches edge `e` on or off (an `r_s` crossing) and counts the switch.

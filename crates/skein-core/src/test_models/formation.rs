@@ -29,6 +29,7 @@ pub fn paper_law(leader: LeaderPotentialKind) -> ControlLaw {
         a: 10.0,
         b: 10.0,
         between_alliances: BetweenAlliances::Repulsive,
+        k_shape: crate::control::DEFAULT_K_SHAPE,
     }
 }
 
@@ -45,6 +46,9 @@ pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l
         leader: Leader { x0: Vector::<D>::zeros(), v0: v_l, u: u_l },
         obstacles: Obstacles::none(1.0),
         neighbors: Default::default(),
+        formation: Default::default(),
+        limits: Vec::new(),
+        events: Default::default(),
     };
     let mut y0 = x0.as_slice().to_vec();
     y0.extend_from_slice(v0.as_slice());
@@ -134,6 +138,9 @@ pub fn random_formation<const D: usize>(
         },
         obstacles: Obstacles::none(1.0),
         neighbors: Default::default(),
+        formation: Default::default(),
+        limits: Vec::new(),
+        events: Default::default(),
     };
     let mut y0 = Vec::with_capacity(2 * n * D);
     x.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));
