@@ -17,6 +17,7 @@ use crate::math::Vector;
 use crate::model::Model;
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, LeaderPotentialKind, PairPotential};
+use crate::shape::{DEFAULT_WEDGE_HALF_ANGLE, ShapeKind};
 use crate::structure::{Alliance, Structure};
 use crate::topology::{Proximity, Topology};
 
@@ -168,4 +169,39 @@ pub fn spreading_formation(seed: u64, dwell: f64) -> (Model<2>, Vec<f64>) {
     m.law.a = 2.0;
     m.topology = Topology::proximity(n, Proximity::new(4.0, 3.0, 1.0, dwell, false).expect("valid radii"));
     (m, y0)
+}
+
+/// The shapes of [`ShapeKind`] other than the lattice, one per index
+/// (cyclic): line, column, wedge, diamond, circle, and a custom zig-zag.
+pub fn shape_number<const D: usize>(k: usize, members: usize) -> ShapeKind<D> {
+    match k % 6 {
+        0 => ShapeKind::Line,
+        1 => ShapeKind::Column,
+        2 => ShapeKind::Wedge { half_angle: DEFAULT_WEDGE_HALF_ANGLE },
+        3 => ShapeKind::Diamond,
+        4 => ShapeKind::Circle,
+        _ => ShapeKind::Custom(
+            (0..members)
+                .map(|m| {
+                    let mut p = Vector::<D>::zeros();
+                    p[0] = -1.2 * m as f64;
+                    p[1] = if m % 2 == 0 { 0.0 } else { 0.8 };
+                    p
+                })
+                .collect(),
+        ),
+    }
+}
+
+/// Gives alliance `a` of `model` the shape [`shape_number`]`(a + first)` at
+/// spacing 1.2 (above the test laws' `d_a = 1`).
+pub fn shape_alliances<const D: usize>(model: &mut Model<D>, first: usize) {
+    for a in 0..model.structure.alliances().len() {
+        let al = &model.structure.alliances()[a];
+        let slots = shape_number::<D>(a + first, al.members.len())
+            .slots(&al.members, al.aa, 1.2)
+            .expect("valid shapes")
+            .expect("not the lattice");
+        model.structure.set_slots(a, Some(&slots)).expect("one slot per member");
+    }
 }

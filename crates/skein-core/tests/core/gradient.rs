@@ -4,7 +4,7 @@
 use skein_core::Model;
 use skein_core::control::BetweenAlliances;
 use skein_core::potential::LeaderPotentialKind;
-use skein_core::test_models::formation::random_formation;
+use skein_core::test_models::formation::{random_formation, shape_alliances};
 
 fn check<const D: usize>(mut model: Model<D>, mut y: Vec<f64>) {
     let n = model.n();
@@ -49,6 +49,21 @@ fn potential_force_is_minus_energy_gradient_3d_and_full_between_alliances() {
         let (mut m, y) = random_formation::<3>(seed, 8, 2, true, false, LeaderPotentialKind::Sigma);
         check(m.clone(), y.clone());
         m.law.between_alliances = BetweenAlliances::Full;
+        check(m, y);
+    }
+}
+
+#[test]
+fn shape_springs_are_minus_the_gradient_of_their_potential() {
+    // Every shape (line, column, wedge, diamond, circle, custom), in 2-D and
+    // 3-D, fixed and proximity graphs, lattice alliances beside shaped ones.
+    for seed in 0..6 {
+        let (mut m, y) = random_formation::<2>(seed, 10, 3, seed % 2 == 1, false, LeaderPotentialKind::Quadratic);
+        shape_alliances(&mut m, seed as usize);
+        check(m, y);
+        let (mut m, y) = random_formation::<3>(seed, 8, 2, false, false, LeaderPotentialKind::Sigma);
+        shape_alliances(&mut m, seed as usize + 3);
+        m.structure.set_slots(1, None).unwrap();
         check(m, y);
     }
 }

@@ -2,6 +2,7 @@
 
 mod energy;
 mod gradient;
+mod hierarchy;
 mod lone_aa;
 mod scale;
 mod spectrum;
