@@ -840,12 +840,16 @@ impl Scenario {
             let kind = spec.kind::<D>(&key)?;
             let d = spec.spacing(&key, p.d_a)?;
             let members = &structure.alliances()[a].members;
-            let slots = kind.slots(members, structure.alliances()[a].aa, d)?;
+            let slots = kind.slots(members, structure.alliances()[a].aa, d).map_err(|e| {
+                let at = if al.slots.is_some() { "slots" } else { "shape" };
+                anyhow::anyhow!("{key}.{at}: {e}")
+            })?;
             if let Some(slots) = &slots {
                 let closest = min_slot_distance(slots);
                 if closest < p.d_a * (1.0 - 1e-9) {
+                    let at = if al.slots.is_some() { "slots" } else { "spacing" };
                     bail!(
-                        "{key}: two slots are {closest} apart, closer than d_a = {}: the repulsion of φ_a would keep them off their slots (raise spacing)",
+                        "{key}.{at}: two slots are {closest} apart, expected at least d_a = {} (closer slots fight the repulsion of φ_a)",
                         p.d_a
                     );
                 }
@@ -993,7 +997,11 @@ impl Scenario {
         for (i, v) in velocities.iter().enumerate() {
             let l = if limits.len() > 1 { limits[i] } else { limits.first().copied().unwrap_or(Limits::NONE) };
             if v.norm() > l.max_speed {
-                bail!("agent {}: initial speed {} exceeds its max_speed {}", i + 1, v.norm(), l.max_speed);
+                bail!(
+                    "agents[{i}].velocity: initial speed {}, expected at most its max_speed {}",
+                    v.norm(),
+                    l.max_speed
+                );
             }
         }
         Ok(limits)

@@ -375,7 +375,10 @@ mod tests {
         assert_eq!(u, Vector::<2>::new(10.0, -10.0));
         // A neighbour outside the shape (no slot) adds only consensus.
         let m = NeighborMessage { slot: None, ..m };
-        assert_eq!(l.control(&own, [] as [Sensed<2>; 0], [m], None, &Vector::<2>::zeros(), &Obstacles::none(1.0)), Vector::<2>::zeros());
+        assert_eq!(
+            l.control(&own, [] as [Sensed<2>; 0], [m], None, &Vector::<2>::zeros(), &Obstacles::none(1.0)),
+            Vector::<2>::zeros()
+        );
     }
 
     #[test]

@@ -257,6 +257,69 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
             "sim.output_dt",
             "pass --allow-large to run it anyway",
         ),
+        (
+            "unknown shape",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3, 4]\nshape = \"triangle\""),
+            "alliances[0].shape",
+            "expected one of",
+        ),
+        (
+            "slots without a custom shape",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3, 4]\nshape = \"line\"\nslots = [[0, 0]]"),
+            "alliances[0].slots",
+            "only a custom shape takes slots",
+        ),
+        (
+            "custom shape with too few slots",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3, 4]\nshape = \"custom\"\nslots = [[0, 0], [-2, 0]]"),
+            "alliances[0].slots",
+            "one slot per member",
+        ),
+        (
+            "slots closer than d_a",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3, 4]\nshape = \"column\"\nspacing = 0.5"),
+            "alliances[0].spacing",
+            "expected at least d_a = 1",
+        ),
+        (
+            "event after the end",
+            format!("{}[[events]]\nt = 9.0\nfail = [1]\n", base()),
+            "events[0].t",
+            "expected a time in [0, sim.t_end = 5)",
+        ),
+        (
+            "event on an unknown alliance",
+            format!("{}[[events]]\nt = 1.0\nalliance = 3\nshape = \"line\"\n", base()),
+            "events[0].alliance",
+            "alliance 3 does not exist",
+        ),
+        (
+            "event that does nothing",
+            format!("{}[[events]]\nt = 1.0\n", base()),
+            "events[0]",
+            "expected at least one of",
+        ),
+        (
+            "event failing an unknown agent",
+            format!("{}[[events]]\nt = 1.0\nfail = [9]\n", base()),
+            "events[0].fail[0]",
+            "agent 9 does not exist",
+        ),
+        (
+            "initial speed above the limit",
+            format!(
+                "{}[limits]\nmax_speed = 0.5\n",
+                edit("position = [0.0, 1.0]", "position = [0.0, 1.0]\nvelocity = [1.0, 0.0]")
+            ),
+            "agents[0].velocity",
+            "expected at most its max_speed 0.5",
+        ),
+        (
+            "negative take-over delay",
+            format!("{}[formation]\ntakeover_delay = -1.0\n", base()),
+            "formation.takeover_delay",
+            "expected a number ≥ 0",
+        ),
     ]
 }
 

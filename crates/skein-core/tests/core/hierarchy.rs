@@ -5,18 +5,17 @@ use skein_core::Vector;
 use skein_core::control::Limits;
 use skein_core::events::{Action, Event, Record, Schedule};
 use skein_core::integrate::OdeSystem;
+use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::leader::Leader;
 use skein_core::model::Model;
 use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
 use skein_core::shape::{SlotFrame, heading};
-use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, simulate};
-use std::ops::ControlFlow;
 use skein_core::structure::{Alliance, Structure, TakeoverRule};
 use skein_core::test_models::formation::{paper_law, random_formation, shape_alliances, shape_number};
 use skein_core::topology::{Proximity, Topology};
-
+use std::ops::ControlFlow;
 
 /// One alliance of `n` agents (agent 0 the AA) on a complete graph, the
 /// paper's gains with the quadratic leader potential, the leader at the
@@ -51,7 +50,8 @@ fn slot_error<const D: usize>(model: &Model<D>, t: f64, y: &[f64]) -> f64 {
     (0..model.n())
         .filter(|&i| !model.structure.is_failed(i))
         .map(|i| {
-            let target = l.x + model.structure.offset_of(i) + model.world_slot(i, frame).unwrap_or_else(Vector::<D>::zeros);
+            let target =
+                l.x + model.structure.offset_of(i) + model.world_slot(i, frame).unwrap_or_else(Vector::<D>::zeros);
             (model.position(y, i) - target).norm()
         })
         .fold(0.0, f64::max)
@@ -112,7 +112,9 @@ fn wedge_points_along_the_leader_heading() {
     for i in 1..5 {
         assert!(along(i) < along(0) - 0.5, "agent {i} is not behind the tip");
     }
-    let lateral = |i: usize| model.position(&end, i).dot(&Vector::<2>::new(-s, c)) - model.position(&end, 0).dot(&Vector::<2>::new(-s, c));
+    let lateral = |i: usize| {
+        model.position(&end, i).dot(&Vector::<2>::new(-s, c)) - model.position(&end, 0).dot(&Vector::<2>::new(-s, c))
+    };
     assert!((lateral(1) + lateral(2)).abs() < 1e-6, "first pair not symmetric: {} {}", lateral(1), lateral(2));
 }
 
