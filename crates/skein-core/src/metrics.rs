@@ -7,7 +7,7 @@
 //! max_velocity_error  = max_i |v_i − v_l|
 //! aa_position_error   = max over alliances of |x_AA − (x_l + c_a)|
 //! min_pair_distance   = min_{i<j} |x_i − x_j|            (Euclidean)
-//! min_obstacle_clearance = min_{i, o} |x_i − c_o| − r_crit,o
+//! min_obstacle_clearance = min_{i, o} |x_i − q_o(x_i)| − r_crit,o   (q_o: centre, or nearest point of a wall)
 //! ```
 //!
 //! and the energy `J` and its parts ([`crate::energy`]). [`Tracker`] adds
@@ -22,12 +22,15 @@
 //!                     each dwell re-sampling that changes it and each r_s crossing;
 //!                     up to TRACKER_SPECTRUM_MAX = 2000 agents)
 //! settling time     = the first output time after which the error stays below its tolerance
+//! obstacle collisions = agents reaching a critical ring (clearance ≤ 0), checked at every
+//!                     accepted step and output sample, once per contact
 //! ```
 
 use crate::analysis::Eigenvalue;
 use crate::energy::Energy;
 use crate::math::vector_at;
 use crate::model::Model;
+use crate::obstacle::ObstacleContacts;
 use crate::sigma::length_of_sigma_norm;
 use crate::simulate::{Sample, StepInfo};
 
@@ -251,6 +254,8 @@ pub struct Tracker {
     pub lambda_m: f64,
     /// Times `λ_min(La)` was computed (one per distinct graph).
     pub lambda_evaluations: u64,
+    /// Agents that reached an obstacle's critical ring.
+    pub obstacle_contacts: ObstacleContacts,
     seen_switches: Option<u64>,
     last: Option<(f64, f64)>,
 }
@@ -269,6 +274,7 @@ impl Tracker {
             lambda: None,
             lambda_m: f64::INFINITY,
             lambda_evaluations: 0,
+            obstacle_contacts: ObstacleContacts::default(),
             seen_switches: None,
             last: None,
         }
@@ -297,11 +303,16 @@ impl Tracker {
         s.model.formation_errors(s.y, &mut self.formation);
         self.velocity.add(s.t, m.max_velocity_error);
         self.aa_position.add(s.t, m.aa_position_error);
+        let n = s.model.n();
+        self.obstacle_contacts.check(&s.model.obstacles, s.t, &s.y[..n * D]);
     }
 
-    /// Folds in an accepted step: the graph that holds from its end on.
+    /// Folds in an accepted step: the graph that holds from its end on, and
+    /// the obstacle contacts at its end.
     pub fn step<const D: usize>(&mut self, s: &StepInfo<'_, D>) {
         self.refresh_lambda(s.model);
+        let n = s.model.n();
+        self.obstacle_contacts.check(&s.model.obstacles, s.t, &s.y[..n * D]);
     }
 }
 
@@ -362,7 +373,7 @@ mod tests {
             law: paper_law(LeaderPotentialKind::Quadratic),
             structure,
             topology: Topology::fixed(4, &[[0, 1], [1, 2], [2, 3]]).unwrap(),
-            leader: Leader { x0: Vector::<2>::zeros(), v0: Vector::<2>::zeros(), u: Vector::<2>::zeros() },
+            leader: Leader::constant(Vector::<2>::zeros(), Vector::<2>::zeros(), Vector::<2>::zeros()),
             obstacles: Obstacles::none(1.0),
             neighbors: Default::default(),
         };
