@@ -569,14 +569,14 @@ impl Scenario {
 
         let InitialState { leader: x_l, positions, velocities } = self.initial_state::<D>()?;
         let lead = &self.leader;
-        let leader = Leader {
-            x0: x_l,
-            v0: vector::<D>(&lead.velocity, "leader.velocity")?,
-            u: match &lead.acceleration {
+        let leader = Leader::constant(
+            x_l,
+            vector::<D>(&lead.velocity, "leader.velocity")?,
+            match &lead.acceleration {
                 Some(a) => vector::<D>(a, "leader.acceleration")?,
                 None => Vector::<D>::zeros(),
             },
-        };
+        );
 
         let n = positions.len();
 
@@ -662,7 +662,7 @@ impl Scenario {
                     o.detect
                 );
             }
-            obstacles.list.push(Obstacle { center, radius: o.radius, detect: o.detect, critical: o.critical });
+            obstacles.list.push(Obstacle::round(center, o.radius, o.detect, o.critical)?);
         }
 
         let mut y0 = Vec::with_capacity(2 * n * D);

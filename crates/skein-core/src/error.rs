@@ -45,4 +45,13 @@ pub enum ModelError {
     /// The structure (alliances, edges, AAs) is inconsistent.
     #[error("{0}")]
     Structure(String),
+    /// A leader mission that cannot be flown (waypoints too close for the
+    /// turn radius, a 180° turn, a circle of radius 0).
+    #[error("{message}")]
+    Mission {
+        /// The 0-based index of the waypoint at fault, if one is.
+        waypoint: Option<usize>,
+        /// What was found and what is expected.
+        message: String,
+    },
 }

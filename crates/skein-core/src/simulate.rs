@@ -197,7 +197,8 @@ pub fn simulate<const D: usize>(
     let mut k = 1;
     let mut crossed = Vec::new();
     while integrator.t() < t_end {
-        let t_stop = model.topology.next_dwell(integrator.t()).min(t_end);
+        let t_stop =
+            model.topology.next_dwell(integrator.t()).min(model.leader.next_breakpoint(integrator.t())).min(t_end);
         if let Err(e) = integrator.step(model, t_stop) {
             return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions);
         }

@@ -42,7 +42,7 @@ pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l
         law: paper_law(LeaderPotentialKind::Quadratic),
         structure,
         topology: Topology::fixed(1, &[]).expect("no edges"),
-        leader: Leader { x0: Vector::<D>::zeros(), v0: v_l, u: u_l },
+        leader: Leader::constant(Vector::<D>::zeros(), v_l, u_l),
         obstacles: Obstacles::none(1.0),
         neighbors: Default::default(),
     };
@@ -127,11 +127,11 @@ pub fn random_formation<const D: usize>(
         law,
         structure: Structure::new(n, groups).expect("round-robin alliances are valid"),
         topology,
-        leader: Leader {
-            x0: Vector::<D>::repeat(0.5 * side),
-            v0: Vector::<D>::from_fn(|k, _| if k == 0 { 1.0 } else { 0.5 }),
-            u: Vector::<D>::from_fn(|k, _| if k == 1 { 0.1 } else { 0.0 }),
-        },
+        leader: Leader::constant(
+            Vector::<D>::repeat(0.5 * side),
+            Vector::<D>::from_fn(|k, _| if k == 0 { 1.0 } else { 0.5 }),
+            Vector::<D>::from_fn(|k, _| if k == 1 { 0.1 } else { 0.0 }),
+        ),
         obstacles: Obstacles::none(1.0),
         neighbors: Default::default(),
     };

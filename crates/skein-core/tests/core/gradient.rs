@@ -11,8 +11,8 @@ fn check<const D: usize>(mut model: Model<D>, mut y: Vec<f64>) {
     let nd = n * D;
     // Zero velocities and a resting leader leave only the potential terms in u.
     y[nd..].iter_mut().for_each(|v| *v = 0.0);
-    model.leader.v0 = skein_core::Vector::<D>::zeros();
-    model.leader.u = skein_core::Vector::<D>::zeros();
+    let zero = skein_core::Vector::<D>::zeros();
+    model.leader = skein_core::leader::Leader::constant(model.leader.state(0.0).x, zero, zero);
     model.resample_topology(&y);
     let t = 0.0;
     let mut u = vec![0.0; nd];

@@ -3,6 +3,7 @@
 mod energy;
 mod gradient;
 mod lone_aa;
+mod missions;
 mod scale;
 mod spectrum;
 mod switching;
