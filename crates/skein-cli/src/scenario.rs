@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use skein_core::control::{BetweenAlliances, ControlLaw};
 use skein_core::initial::{Uniform, spaced_points};
 use skein_core::integrate::{Dopri5, Dopri5Options, Integrator, Rk4, SemiImplicitEuler};
-use skein_core::leader::Leader;
+use skein_core::leader::{Direction, Leader, Mission};
 use skein_core::metrics::DEFAULT_SETTLE_TOLERANCE;
 use skein_core::model::{NeighborSearch, SearchMode};
 use skein_core::obstacle::{Obstacle, ObstacleModel, Obstacles};
@@ -23,7 +23,7 @@ use skein_core::potential::{DEFAULT_CAP_EPSILON, DEFAULT_H, LeaderPotential, Lea
 use skein_core::simulate::RunSettings;
 use skein_core::structure::{Alliance, Structure};
 use skein_core::topology::{Crossings, Proximity, Topology};
-use skein_core::{Model, Vector};
+use skein_core::{Model, ModelError, Vector};
 
 /// A whole scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -269,21 +269,296 @@ impl Default for Gains {
     }
 }
 
-/// `[leader]`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// `[leader]`: the virtual leader's start and its mission
+/// ([`skein_core::leader`]). Which keys a mission takes:
+///
+/// - `constant` (default): `position` or `position_box`, `velocity`,
+///   optional `acceleration`;
+/// - `waypoints`: `waypoints` (the first is the start), `speed`,
+///   `max_acceleration`;
+/// - `circle`: `center`, `radius`, `speed`, optional `direction` and
+///   `start_angle` (the start is `center + radius (cos a, sin a)`);
+/// - `lemniscate`: `center` (the start, where the figure eight crosses
+///   itself), `size`, `period`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LeaderSection {
-    /// Initial position, or
+    /// `constant` (default) | `waypoints` | `circle` | `lemniscate`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<MissionKey>,
+    /// Initial position (constant mission), or
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position: Option<Vec<f64>>,
     /// a box `[[min…], [max…]]` to draw it from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub position_box: Option<[Vec<f64>; 2]>,
-    /// Initial velocity.
-    pub velocity: Vec<f64>,
-    /// Constant acceleration `u_l` (default 0).
+    /// Initial velocity (constant mission).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Vec<f64>>,
+    /// Constant acceleration `u_l` (constant mission; default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub acceleration: Option<Vec<f64>>,
+    /// Waypoints, the first one the start (waypoints mission).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waypoints: Option<Vec<Vec<f64>>>,
+    /// Cruise speed (waypoints, circle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+    /// Largest acceleration; the turns have radius `speed²/max_acceleration` (waypoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration: Option<f64>,
+    /// Centre (circle, lemniscate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<Vec<f64>>,
+    /// Radius (circle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// `counterclockwise` (default) | `clockwise`, seen from above (circle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<DirectionKey>,
+    /// Angle of the start on the circle, degrees counterclockwise from +x (circle; default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_angle: Option<f64>,
+    /// Half-width of the figure eight along x (lemniscate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<f64>,
+    /// Period of one figure eight, s (lemniscate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+}
+
+/// Scenario spelling of the leader's [`Mission`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MissionKey {
+    /// Constant acceleration.
+    Constant,
+    /// Waypoints at a cruise speed.
+    Waypoints,
+    /// A circle.
+    Circle,
+    /// Gerono's lemniscate.
+    Lemniscate,
+}
+
+impl MissionKey {
+    /// The name as in the file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MissionKey::Constant => "constant",
+            MissionKey::Waypoints => "waypoints",
+            MissionKey::Circle => "circle",
+            MissionKey::Lemniscate => "lemniscate",
+        }
+    }
+
+    /// The `[leader]` keys this mission takes besides `mission`, and which of them it needs.
+    pub fn keys(self) -> (&'static [&'static str], &'static [&'static str]) {
+        match self {
+            MissionKey::Constant => (&["position", "position_box", "velocity", "acceleration"], &["velocity"]),
+            MissionKey::Waypoints => {
+                (&["waypoints", "speed", "max_acceleration"], &["waypoints", "speed", "max_acceleration"])
+            }
+            MissionKey::Circle => {
+                (&["center", "radius", "speed", "direction", "start_angle"], &["center", "radius", "speed"])
+            }
+            MissionKey::Lemniscate => (&["center", "size", "period"], &["center", "size", "period"]),
+        }
+    }
+}
+
+/// Scenario spelling of [`Direction`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DirectionKey {
+    /// Counterclockwise, seen from above.
+    Counterclockwise,
+    /// Clockwise, seen from above.
+    Clockwise,
+}
+
+/// A problem with one key: its path and what was found and expected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyProblem {
+    /// Key path (`leader.speed`, `obstacles[2].normal`).
+    pub key: String,
+    /// What was found and what is expected.
+    pub message: String,
+}
+
+impl KeyProblem {
+    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { key: key.into(), message: message.into() }
+    }
+}
+
+impl std::fmt::Display for KeyProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.key, self.message)
+    }
+}
+
+impl std::error::Error for KeyProblem {}
+
+impl LeaderSection {
+    /// The mission (`constant` when not given).
+    pub fn mission_key(&self) -> MissionKey {
+        self.mission.unwrap_or(MissionKey::Constant)
+    }
+
+    /// The keys given, by name.
+    fn given(&self) -> Vec<&'static str> {
+        let keys: [(&str, bool); 13] = [
+            ("position", self.position.is_some()),
+            ("position_box", self.position_box.is_some()),
+            ("velocity", self.velocity.is_some()),
+            ("acceleration", self.acceleration.is_some()),
+            ("waypoints", self.waypoints.is_some()),
+            ("speed", self.speed.is_some()),
+            ("max_acceleration", self.max_acceleration.is_some()),
+            ("center", self.center.is_some()),
+            ("radius", self.radius.is_some()),
+            ("direction", self.direction.is_some()),
+            ("start_angle", self.start_angle.is_some()),
+            ("size", self.size.is_some()),
+            ("period", self.period.is_some()),
+        ];
+        keys.into_iter().filter(|(_, given)| *given).map(|(k, _)| k).collect()
+    }
+
+    /// Keys that the mission does not take, keys it needs and lacks, and
+    /// the start's position keys (exactly one of `position`, `position_box`
+    /// for a constant mission). Values are checked elsewhere.
+    pub fn problems(&self) -> Vec<KeyProblem> {
+        let mission = self.mission_key();
+        let (allowed, needed) = mission.keys();
+        let mut out = Vec::new();
+        let name = mission.as_str();
+        for key in self.given() {
+            if !allowed.contains(&key) {
+                out.push(KeyProblem::new(
+                    format!("leader.{key}"),
+                    format!(
+                        "found a key that mission = \"{name}\" does not use, expected only mission, {}",
+                        allowed.join(", ")
+                    ),
+                ));
+            }
+        }
+        let given = self.given();
+        for key in needed {
+            if !given.contains(key) {
+                out.push(KeyProblem::new(
+                    format!("leader.{key}"),
+                    format!("missing: mission = \"{name}\" needs leader.{key}"),
+                ));
+            }
+        }
+        if mission == MissionKey::Constant {
+            match (&self.position, &self.position_box) {
+                (Some(_), Some(_)) => out.push(KeyProblem::new(
+                    "leader.position_box",
+                    "found both leader.position and leader.position_box, expected exactly one",
+                )),
+                (None, None) => out.push(KeyProblem::new(
+                    "leader.position",
+                    "missing: expected leader.position or leader.position_box",
+                )),
+                _ => {}
+            }
+        }
+        if let Some(w) = &self.waypoints
+            && w.len() < 2
+        {
+            out.push(KeyProblem::new(
+                "leader.waypoints",
+                format!("found {} point(s), expected at least 2: the start and one more", w.len()),
+            ));
+        }
+        out
+    }
+
+    /// The leader's start `x_l(0)`: `position` (or a draw from
+    /// `position_box`) for a constant mission, the first waypoint, the
+    /// point of the circle at `start_angle`, the lemniscate's centre.
+    pub fn start<const D: usize>(&self, rng: &mut Uniform) -> Result<Vector<D>> {
+        if let Some(p) = self.problems().into_iter().next() {
+            return Err(p.into());
+        }
+        Ok(match self.mission_key() {
+            MissionKey::Constant => match (&self.position, &self.position_box) {
+                (Some(x), _) => vector::<D>(x, "leader.position")?,
+                (None, Some(b)) => {
+                    let (lo, hi) = boxed::<D>(b, "leader.position_box")?;
+                    rng.in_box(&lo, &hi)
+                }
+                (None, None) => unreachable!("checked by problems()"),
+            },
+            MissionKey::Waypoints => vector::<D>(&self.waypoints.as_ref().expect("checked")[0], "leader.waypoints[0]")?,
+            MissionKey::Circle => {
+                let c = vector::<D>(self.center.as_ref().expect("checked"), "leader.center")?;
+                let r = positive(self.radius.expect("checked"), "leader.radius")?;
+                let a = self.start_angle.unwrap_or(0.0);
+                if !a.is_finite() {
+                    bail!("leader.start_angle: expected a finite number, found {a}");
+                }
+                let (sin, cos) = a.to_radians().sin_cos();
+                let mut x = c;
+                x[0] += r * cos;
+                x[1] += r * sin;
+                x
+            }
+            MissionKey::Lemniscate => vector::<D>(self.center.as_ref().expect("checked"), "leader.center")?,
+        })
+    }
+
+    /// The leader flying its mission from `x0` (from [`LeaderSection::start`]).
+    /// An impossible waypoint path names the waypoint at fault.
+    pub fn leader<const D: usize>(&self, x0: Vector<D>) -> Result<Leader<D>> {
+        if let Some(p) = self.problems().into_iter().next() {
+            return Err(p.into());
+        }
+        let number = |v: Option<f64>, key: &str| positive(v.expect("checked by problems()"), key);
+        let mission = match self.mission_key() {
+            MissionKey::Constant => Mission::Constant {
+                velocity: Some(vector::<D>(self.velocity.as_ref().expect("checked"), "leader.velocity")?),
+                acceleration: match &self.acceleration {
+                    Some(a) => vector::<D>(a, "leader.acceleration")?,
+                    None => Vector::<D>::zeros(),
+                },
+            },
+            MissionKey::Waypoints => Mission::Waypoints {
+                points: self
+                    .waypoints
+                    .as_ref()
+                    .expect("checked")
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| vector::<D>(p, &format!("leader.waypoints[{k}]")))
+                    .collect::<Result<_>>()?,
+                speed: number(self.speed, "leader.speed")?,
+                max_acceleration: number(self.max_acceleration, "leader.max_acceleration")?,
+            },
+            MissionKey::Circle => Mission::Circle {
+                center: vector::<D>(self.center.as_ref().expect("checked"), "leader.center")?,
+                speed: number(self.speed, "leader.speed")?,
+                direction: match self.direction {
+                    None | Some(DirectionKey::Counterclockwise) => Direction::Counterclockwise,
+                    Some(DirectionKey::Clockwise) => Direction::Clockwise,
+                },
+            },
+            MissionKey::Lemniscate => Mission::Lemniscate {
+                size: number(self.size, "leader.size")?,
+                period: number(self.period, "leader.period")?,
+            },
+        };
+        Leader::new(x0, &mission).map_err(|e| match e {
+            ModelError::Mission { waypoint: Some(k), message } => {
+                KeyProblem::new(format!("leader.waypoints[{k}]"), message).into()
+            }
+            other => anyhow::anyhow!("leader: {other}"),
+        })
+    }
 }
 
 /// Scenario spelling of the topology mode.
@@ -383,19 +658,195 @@ pub struct SwarmSection {
     pub alliance_size: Option<usize>,
 }
 
-/// `[[obstacles]]`.
+/// `[[obstacles]]`: a point, a circle (2-D) or sphere (3-D) by `center`
+/// and `radius`, or a wall: a segment `from`–`to` (2-D) or a plane through
+/// `point` with `normal` (3-D). `detect` and `critical` are the rings, from
+/// the centre or from the wall.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSection {
-    /// Centre.
-    pub center: Vec<f64>,
-    /// Body radius (0 = point).
-    #[serde(default)]
-    pub radius: f64,
+    /// `point` | `circle` | `sphere` | `wall`; inferred when left out: a
+    /// wall from its keys, else a point (radius 0) or a circle/sphere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<ObstacleKindKey>,
+    /// Centre (point, circle, sphere).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<Vec<f64>>,
+    /// Body radius (circle, sphere; default 0 = point).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
     /// Detection radius (outer ring).
     pub detect: f64,
     /// Critical radius (inner ring).
     pub critical: f64,
+    /// One end of a 2-D wall.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from: Option<Vec<f64>>,
+    /// The other end of a 2-D wall.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<Vec<f64>>,
+    /// A point of a 3-D wall.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point: Option<Vec<f64>>,
+    /// The normal of a 3-D wall (any non-zero length).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<Vec<f64>>,
+}
+
+/// Scenario spelling of an obstacle's [`skein_core::obstacle::Shape`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObstacleKindKey {
+    /// A point (radius 0).
+    Point,
+    /// A circle (2-D).
+    Circle,
+    /// A sphere (3-D).
+    Sphere,
+    /// A wall: a segment (2-D) or a plane (3-D).
+    Wall,
+}
+
+impl ObstacleKindKey {
+    /// The name as in the file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ObstacleKindKey::Point => "point",
+            ObstacleKindKey::Circle => "circle",
+            ObstacleKindKey::Sphere => "sphere",
+            ObstacleKindKey::Wall => "wall",
+        }
+    }
+}
+
+impl ObstacleSection {
+    /// The kind, given or inferred (see [`ObstacleSection::kind`]).
+    pub fn resolved_kind(&self, dim: usize) -> ObstacleKindKey {
+        self.kind.unwrap_or_else(|| {
+            let wall = self.from.is_some() || self.to.is_some() || self.point.is_some() || self.normal.is_some();
+            match (wall, self.radius.unwrap_or(0.0) > 0.0, dim) {
+                (true, _, _) => ObstacleKindKey::Wall,
+                (false, false, _) => ObstacleKindKey::Point,
+                (false, true, 3) => ObstacleKindKey::Sphere,
+                (false, true, _) => ObstacleKindKey::Circle,
+            }
+        })
+    }
+
+    /// Whether this is a wall.
+    pub fn is_wall(&self, dim: usize) -> bool {
+        self.resolved_kind(dim) == ObstacleKindKey::Wall
+    }
+
+    /// Keys of obstacle `k` that its kind does not take or needs and lacks,
+    /// a kind in the wrong dimension, a zero-length wall or normal. The
+    /// rings are checked by the core (and, key by key, by the validator).
+    pub fn problems(&self, k: usize, dim: usize) -> Vec<KeyProblem> {
+        let kind = self.resolved_kind(dim);
+        let key = |name: &str| format!("obstacles[{k}].{name}");
+        let mut out = Vec::new();
+        let (allowed, needed): (&[&str], &[&str]) = match (kind, dim) {
+            (ObstacleKindKey::Point, _) => (&["center"], &["center"]),
+            (ObstacleKindKey::Circle | ObstacleKindKey::Sphere, _) => (&["center", "radius"], &["center"]),
+            (ObstacleKindKey::Wall, 3) => (&["point", "normal"], &["point", "normal"]),
+            (ObstacleKindKey::Wall, _) => (&["from", "to"], &["from", "to"]),
+        };
+        match (kind, dim) {
+            (ObstacleKindKey::Circle, 3) => out.push(KeyProblem::new(
+                key("kind"),
+                "found \"circle\" in a 3-D scenario, expected \"sphere\" (or \"point\", \"wall\")",
+            )),
+            (ObstacleKindKey::Sphere, 2) => out.push(KeyProblem::new(
+                key("kind"),
+                "found \"sphere\" in a 2-D scenario, expected \"circle\" (or \"point\", \"wall\")",
+            )),
+            _ => {}
+        }
+        let given = [
+            ("center", self.center.as_ref()),
+            ("from", self.from.as_ref()),
+            ("to", self.to.as_ref()),
+            ("point", self.point.as_ref()),
+            ("normal", self.normal.as_ref()),
+        ];
+        let what = match (kind, dim) {
+            (ObstacleKindKey::Wall, 3) => "a 3-D wall (a plane)".to_string(),
+            (ObstacleKindKey::Wall, _) => "a 2-D wall (a segment)".to_string(),
+            (kind, _) => format!("kind = \"{}\"", kind.as_str()),
+        };
+        let expected = format!("expected only {}, detect, critical", allowed.join(", "));
+        for (name, value) in given {
+            if value.is_some() && !allowed.contains(&name) {
+                let why = match name {
+                    "from" | "to" if dim == 3 => " (a segment wall is 2-D; a 3-D wall is a plane: point, normal)",
+                    "point" | "normal" if dim == 2 => " (a plane wall is 3-D; a 2-D wall is a segment: from, to)",
+                    _ => "",
+                };
+                out.push(KeyProblem::new(key(name), format!("found a key that {what} does not use{why}, {expected}")));
+            }
+        }
+        if let Some(r) = self.radius {
+            if kind == ObstacleKindKey::Wall {
+                out.push(KeyProblem::new(
+                    key("radius"),
+                    format!("found {r}, but a wall has no radius: its rings (detect, critical) are distances from the wall; {expected}"),
+                ));
+            } else if kind == ObstacleKindKey::Point && r != 0.0 {
+                out.push(KeyProblem::new(
+                    key("radius"),
+                    format!(
+                        "found {r} for kind = \"point\", expected 0 or no radius (a body of radius > 0 is kind = \"{}\")",
+                        if dim == 3 { "sphere" } else { "circle" }
+                    ),
+                ));
+            }
+        }
+        let present = |name: &str| given.iter().any(|(n, v)| *n == name && v.is_some());
+        for name in needed {
+            if !present(name) {
+                out.push(KeyProblem::new(key(name), format!("missing: {what} needs obstacles[{k}].{name}")));
+            }
+        }
+        let finite = |v: &Vec<f64>| v.len() == dim && v.iter().all(|x| x.is_finite());
+        if let (Some(a), Some(b)) = (&self.from, &self.to)
+            && finite(a)
+            && finite(b)
+            && a == b
+        {
+            out.push(KeyProblem::new(
+                key("to"),
+                format!("found the same point as obstacles[{k}].from, expected a wall segment of length > 0"),
+            ));
+        }
+        if let Some(n) = &self.normal
+            && finite(n)
+            && n.iter().all(|&x| x == 0.0)
+        {
+            out.push(KeyProblem::new(key("normal"), "found the zero vector, expected a normal of length > 0"));
+        }
+        out
+    }
+
+    /// The core obstacle `k` in `D` dimensions.
+    pub fn obstacle<const D: usize>(&self, k: usize) -> Result<Obstacle<D>> {
+        if let Some(p) = self.problems(k, D).into_iter().next() {
+            return Err(p.into());
+        }
+        let key = |name: &str| format!("obstacles[{k}].{name}");
+        let get = |v: &Option<Vec<f64>>, name: &str| -> Result<Vector<D>> {
+            vector::<D>(v.as_ref().expect("checked by problems()"), &key(name))
+        };
+        let o = match self.resolved_kind(D) {
+            ObstacleKindKey::Wall if D == 3 => {
+                Obstacle::plane(get(&self.point, "point")?, get(&self.normal, "normal")?, self.detect, self.critical)
+            }
+            ObstacleKindKey::Wall => {
+                Obstacle::segment(get(&self.from, "from")?, get(&self.to, "to")?, self.detect, self.critical)
+            }
+            _ => Obstacle::round(get(&self.center, "center")?, self.radius.unwrap_or(0.0), self.detect, self.critical),
+        };
+        o.map_err(|e| anyhow::anyhow!("obstacles[{k}]: {e}"))
+    }
 }
 
 /// Alliances from tiles of the box `[lo, hi]` holding about `size` agents
@@ -568,15 +1019,7 @@ impl Scenario {
         };
 
         let InitialState { leader: x_l, positions, velocities } = self.initial_state::<D>()?;
-        let lead = &self.leader;
-        let leader = Leader::constant(
-            x_l,
-            vector::<D>(&lead.velocity, "leader.velocity")?,
-            match &lead.acceleration {
-                Some(a) => vector::<D>(a, "leader.acceleration")?,
-                None => Vector::<D>::zeros(),
-            },
-        );
+        let leader = self.leader.leader::<D>(x_l)?;
 
         let n = positions.len();
 
@@ -652,17 +1095,7 @@ impl Scenario {
                 Some(PairPotential::new(obstacles.k, p.sigma, p.h, p.d_safe, p.d_a, p.range, p.collision_cap)?);
         }
         for (k, o) in self.obstacles.iter().enumerate() {
-            let key = format!("obstacles[{k}]");
-            let center = vector::<D>(&o.center, &format!("{key}.center"))?;
-            if !(o.radius >= 0.0 && o.radius <= o.critical && o.critical < o.detect && o.detect.is_finite()) {
-                bail!(
-                    "{key}: expected 0 <= radius <= critical < detect, found radius = {}, critical = {}, detect = {}",
-                    o.radius,
-                    o.critical,
-                    o.detect
-                );
-            }
-            obstacles.list.push(Obstacle::round(center, o.radius, o.detect, o.critical)?);
+            obstacles.list.push(o.obstacle::<D>(k)?);
         }
 
         let mut y0 = Vec::with_capacity(2 * n * D);
@@ -693,15 +1126,7 @@ impl Scenario {
     /// module docs. Checks the vectors and boxes on the way.
     pub fn initial_state<const D: usize>(&self) -> Result<InitialState<D>> {
         let mut rng = Uniform::new(self.seed);
-        let lead = &self.leader;
-        let leader = match (&lead.position, &lead.position_box) {
-            (Some(x), None) => vector::<D>(x, "leader.position")?,
-            (None, Some(b)) => {
-                let (lo, hi) = boxed::<D>(b, "leader.position_box")?;
-                rng.in_box(&lo, &hi)
-            }
-            _ => bail!("leader: expected exactly one of position or position_box"),
-        };
+        let leader = self.leader.start::<D>(&mut rng)?;
         let (positions, velocities) = self.initial_agents::<D>(&mut rng)?;
         if positions.is_empty() {
             bail!("agents: expected at least one agent");

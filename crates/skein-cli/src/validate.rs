@@ -19,9 +19,13 @@
 //!    order, `[[agents]]` xor `[swarm]`, boxes with `min ≤ max`, edges
 //!    (unknown agents, self-loops, duplicates), alliances (AA a member,
 //!    every agent in exactly one, at least one alliance), obstacle rings
-//!    `radius ≤ critical < detect`, the estimated output size; then the
-//!    initial state drawn from the seed: no two agents within `d_safe`, no
-//!    agent inside an obstacle's critical radius.
+//!    `radius ≤ critical < detect`, obstacle kinds and their keys (a circle
+//!    in 2-D, a sphere in 3-D, a wall by `from`/`to` in 2-D and by
+//!    `point`/`normal` in 3-D, no zero-length wall or zero normal, no radius
+//!    on a wall), the leader's mission and its keys (and whether its
+//!    waypoints leave room for the turns), the estimated output size; then
+//!    the initial state drawn from the seed: no two agents within `d_safe`,
+//!    no agent inside an obstacle's critical ring.
 //! 3. **The model**, only when nothing above failed: [`Scenario::build`]
 //!    (the one place that constructs the model; any error it still finds is
 //!    reported too) and the connectivity assumption at t0 (the paper's
@@ -158,7 +162,7 @@ impl Ctx<'_> {
     /// Leaves `key` out of the typed pass (its error is reported already).
     /// A bad array element takes its whole array with it; for the arrays
     /// whose absence is an error of its own (edges, agents, alliances,
-    /// obstacles) the typed pass is skipped instead, so that it does not
+    /// obstacles, waypoints) the typed pass is skipped instead, so that it does not
     /// report a missing array that is there.
     fn drop_key(&mut self, key: &str) {
         let mut k = key;
@@ -168,7 +172,7 @@ impl Ctx<'_> {
             k = &k[..open];
         }
         let name = k.rsplit('.').next().unwrap_or(k);
-        if k != key && matches!(name, "edges" | "agents" | "alliances" | "obstacles") {
+        if k != key && matches!(name, "edges" | "agents" | "alliances" | "obstacles" | "waypoints") {
             self.skip_typed = true;
         } else {
             self.dropped.push(k.to_string());
@@ -395,6 +399,14 @@ impl Ctx<'_> {
                     self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
                 }
             }
+            Kind::Points => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
+                }
+            }
             Kind::Ids => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
@@ -448,11 +460,12 @@ impl Ctx<'_> {
     fn check_scenario<const D: usize>(&mut self, s: &Scenario, opts: &ValidateOptions) {
         let before = self.out.len();
         self.check_sim_and_potential(s);
-        self.check_agents_and_leader(s);
+        self.check_agents(s);
+        self.check_leader::<D>(s);
         let n = s.agent_count();
         self.check_topology(s, n);
         self.check_alliances(s, n);
-        self.check_obstacles(s);
+        self.check_obstacles::<D>(s);
         let size_ok = self.check_size::<D>(s, n, opts);
         if size_ok && n <= MAX_AGENTS {
             // Errors of its own (vectors, boxes, ids) are reported above.
@@ -530,19 +543,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn check_agents_and_leader(&mut self, s: &Scenario) {
-        let lead = &s.leader;
-        match (&lead.position, &lead.position_box) {
-            (Some(_), Some(_)) => self.error(
-                "leader.position_box",
-                "found both leader.position and leader.position_box, expected exactly one".into(),
-            ),
-            (None, None) => {
-                self.error("leader.position", "missing: expected leader.position or leader.position_box".into())
-            }
-            (_, Some(b)) => self.check_box(b, "leader.position_box"),
-            _ => {}
-        }
+    fn check_agents(&mut self, s: &Scenario) {
         match (&s.swarm, s.agents.is_empty()) {
             (Some(_), false) => {
                 self.error("swarm", "found both [[agents]] and [swarm], expected exactly one of them".into())
@@ -720,20 +721,52 @@ impl Ctx<'_> {
         }
     }
 
-    fn check_obstacles(&mut self, s: &Scenario) {
+    fn check_obstacles<const D: usize>(&mut self, s: &Scenario) {
         for (k, o) in s.obstacles.iter().enumerate() {
             let key = format!("obstacles[{k}]");
+            for p in o.problems(k, D) {
+                self.error(&p.key, p.message);
+            }
             if o.critical.is_finite() && o.detect.is_finite() && o.critical >= o.detect {
                 self.error(
                     &format!("{key}.critical"),
                     format!("found {}, expected less than {key}.detect = {}", o.critical, o.detect),
                 );
             }
-            if o.radius.is_finite() && o.critical.is_finite() && o.radius > o.critical {
+            if let Some(r) = o.radius
+                && !o.is_wall(D)
+                && r.is_finite()
+                && o.critical.is_finite()
+                && r > o.critical
+            {
                 self.error(
                     &format!("{key}.critical"),
-                    format!("found {}, expected at least {key}.radius = {}", o.critical, o.radius),
+                    format!("found {}, expected at least {key}.radius = {r}", o.critical),
                 );
+            }
+        }
+    }
+
+    /// The mission's keys, then (when they are right) its geometry: an
+    /// impossible waypoint path is reported at the waypoint at fault.
+    fn check_leader<const D: usize>(&mut self, s: &Scenario) {
+        let lead = &s.leader;
+        let problems = lead.problems();
+        let ok = problems.is_empty();
+        for p in problems {
+            self.error(&p.key, p.message);
+        }
+        if let Some(b) = &lead.position_box {
+            self.check_box(b, "leader.position_box");
+        }
+        if !ok || lead.mission_key() == crate::scenario::MissionKey::Constant {
+            return;
+        }
+        let built = lead.start::<D>(&mut skein_core::initial::Uniform::new(s.seed)).and_then(|x0| lead.leader::<D>(x0));
+        if let Err(e) = built {
+            match e.downcast_ref::<crate::scenario::KeyProblem>() {
+                Some(p) => self.error(&p.key.clone(), p.message.clone()),
+                None => self.error("leader", format!("{e:#}")),
             }
         }
     }
@@ -799,16 +832,18 @@ impl Ctx<'_> {
         }
         let mut inside = 0;
         for (k, o) in s.obstacles.iter().enumerate() {
-            let Some(c) = vector::<D>(&o.center) else { continue };
+            // Its own errors are reported above.
+            let Ok(obstacle) = o.obstacle::<D>(k) else { continue };
             for (i, xi) in x.iter().enumerate() {
-                let d = (xi - c).norm();
+                let d = (obstacle.reference(xi) - xi).norm();
                 if d <= o.critical {
                     inside += 1;
                     if inside <= LIST_MAX {
+                        let from = if o.is_wall(D) { "the wall" } else { "the centre of" };
                         self.error(
                             &where_(i),
                             format!(
-                                "agent {} starts {d} from the centre of obstacles[{k}], expected more than its critical radius {}",
+                                "agent {} starts {d} from {from} obstacles[{k}], expected more than its critical radius {}",
                                 i + 1,
                                 o.critical
                             ),
@@ -862,10 +897,6 @@ fn remove_path(table: &mut toml::Table, path: &str) {
     } else {
         table.remove(head);
     }
-}
-
-fn vector<const D: usize>(v: &[f64]) -> Option<Vector<D>> {
-    (v.len() == D && v.iter().all(|x| x.is_finite())).then(|| Vector::<D>::from_column_slice(v))
 }
 
 fn join(path: &str, name: &str) -> String {
@@ -977,6 +1008,8 @@ enum Kind {
     Vector,
     /// `[[min…], [max…]]`.
     Box,
+    /// `[[…], [… ], …]`: points of `dim` numbers each.
+    Points,
     /// Agent ids.
     Ids,
     /// `[[i, j], …]`.
@@ -1000,6 +1033,7 @@ impl Kind {
             Kind::Bool => "true or false".into(),
             Kind::Vector => format!("an array of {d} numbers"),
             Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
+            Kind::Points => format!("an array of points, each an array of {d} numbers"),
             Kind::Ids => "an array of agent ids".into(),
             Kind::Edges => "an array of edges [[i, j], …]".into(),
             Kind::Table(_) => "a table".into(),
@@ -1051,10 +1085,20 @@ const GAINS: &[Field] =
     &[opt("a", POS), opt("b", POS), opt("k_l", POS), opt("leader_potential", Kind::Choice(&["sigma", "quadratic"]))];
 
 const LEADER: &[Field] = &[
+    opt("mission", Kind::Choice(&["constant", "waypoints", "circle", "lemniscate"])),
     opt("position", Kind::Vector),
     opt("position_box", Kind::Box),
-    req("velocity", Kind::Vector),
+    opt("velocity", Kind::Vector),
     opt("acceleration", Kind::Vector),
+    opt("waypoints", Kind::Points),
+    opt("speed", POS),
+    opt("max_acceleration", POS),
+    opt("center", Kind::Vector),
+    opt("radius", POS),
+    opt("direction", Kind::Choice(&["counterclockwise", "clockwise"])),
+    opt("start_angle", Kind::Num(Bound::Any)),
+    opt("size", POS),
+    opt("period", POS),
 ];
 
 const TOPOLOGY: &[Field] = &[
@@ -1085,10 +1129,15 @@ const OUTPUT: &[Field] = &[opt("trajectory", Kind::Bool), opt("trajectory_agents
 const ANALYSIS: &[Field] = &[opt("settle_tolerance", POS), opt("aa_settle_tolerance", POS)];
 
 const OBSTACLE: &[Field] = &[
-    req("center", Kind::Vector),
+    opt("kind", Kind::Choice(&["point", "circle", "sphere", "wall"])),
+    opt("center", Kind::Vector),
     opt("radius", Kind::Num(Bound::NonNegative)),
     req("detect", POS),
     req("critical", Kind::Num(Bound::NonNegative)),
+    opt("from", Kind::Vector),
+    opt("to", Kind::Vector),
+    opt("point", Kind::Vector),
+    opt("normal", Kind::Vector),
 ];
 
 const SCENARIO: &[Field] = &[
