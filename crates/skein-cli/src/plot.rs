@@ -274,6 +274,112 @@ fn circle(cx: f64, cy: f64, r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Points of the outline of all points within `r` of the segment `p`–`q`
+/// (a stadium: two half circles joined by parallel lines; closed).
+fn stadium(p: (f64, f64), q: (f64, f64), r: f64) -> Vec<(f64, f64)> {
+    let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+    let len = dx.hypot(dy);
+    if len == 0.0 {
+        return circle(p.0, p.1, r);
+    }
+    // The normal's angle; from it, half a turn round q (through the segment's
+    // direction), then half a turn round p.
+    let a0 = (dx / len).atan2(-dy / len);
+    let arc = |(cx, cy): (f64, f64), from: f64| {
+        (0..=48).map(move |k| {
+            let a = from - k as f64 / 48.0 * std::f64::consts::PI;
+            (cx + r * a.cos(), cy + r * a.sin())
+        })
+    };
+    let mut pts: Vec<(f64, f64)> = arc(q, a0).chain(arc(p, a0 - std::f64::consts::PI)).collect();
+    pts.push(pts[0]);
+    pts
+}
+
+/// The part of the line through `p` with direction `d` inside the box
+/// `[x0, x1] × [y0, y1]` (Liang–Barsky), if any.
+fn clipped_line(p: (f64, f64), d: (f64, f64), [x0, x1, y0, y1]: [f64; 4]) -> Option<Vec<(f64, f64)>> {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (pk, dk, a, b) in [(p.0, d.0, x0, x1), (p.1, d.1, y0, y1)] {
+        if dk == 0.0 {
+            if pk < a || pk > b {
+                return None;
+            }
+        } else {
+            let (s, t) = ((a - pk) / dk, (b - pk) / dk);
+            lo = lo.max(s.min(t));
+            hi = hi.min(s.max(t));
+        }
+    }
+    (lo < hi).then(|| vec![(p.0 + lo * d.0, p.1 + lo * d.1), (p.0 + hi * d.0, p.1 + hi * d.1)])
+}
+
+/// What marks an obstacle's body in a view.
+enum Body {
+    /// A point obstacle.
+    Point((f64, f64)),
+    /// A round body's outline.
+    Disc(Vec<(f64, f64)>),
+    /// A wall: a segment, or a plane seen edge-on.
+    Wall(Vec<(f64, f64)>),
+}
+
+/// An obstacle as drawn in the view of axes `a`, `b`: its body and its
+/// critical and detection rings (one closed outline, or two lines beside a
+/// plane seen edge-on).
+struct Drawn {
+    body: Body,
+    critical: Vec<Vec<(f64, f64)>>,
+    detect: Vec<Vec<(f64, f64)>>,
+}
+
+/// `o` in the view of axes `a`, `b` of a `dim`-D run, the view box
+/// `[x0, x1, y0, y1]`; `None` for a plane wall that is not edge-on in this
+/// view (it would cover all of it).
+fn drawn_obstacle(o: &ObstacleSection, dim: usize, a: usize, b: usize, view: [f64; 4]) -> Option<Drawn> {
+    let at = |v: &Option<Vec<f64>>| v.as_ref().filter(|v| v.len() == dim).map(|v| (v[a], v[b]));
+    if !o.is_wall(dim) {
+        let c = at(&o.center)?;
+        let r = o.radius.unwrap_or(0.0);
+        let body = if r > 0.0 { Body::Disc(circle(c.0, c.1, r)) } else { Body::Point(c) };
+        return Some(Drawn {
+            body,
+            critical: vec![circle(c.0, c.1, o.critical)],
+            detect: vec![circle(c.0, c.1, o.detect)],
+        });
+    }
+    if let (Some(p), Some(q)) = (at(&o.from), at(&o.to)) {
+        return Some(Drawn {
+            body: Body::Wall(vec![p, q]),
+            critical: vec![stadium(p, q, o.critical)],
+            detect: vec![stadium(p, q, o.detect)],
+        });
+    }
+    // A plane n·x = n·p, edge-on when its normal has no component along the hidden axis.
+    let (point, normal) = (o.point.as_ref()?, o.normal.as_ref()?);
+    let len = normal.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let hidden = (0..dim).find(|&k| k != a && k != b)?;
+    if !(len > 0.0) || normal[hidden].abs() > 1e-9 * len {
+        return None;
+    }
+    let n = (normal[a] / len, normal[b] / len);
+    let p = (point[a], point[b]);
+    let d = (-n.1, n.0);
+    let line = |off: f64| clipped_line((p.0 + off * n.0, p.1 + off * n.1), d, view);
+    let pair = |r: f64| [line(r), line(-r)].into_iter().flatten().collect::<Vec<_>>();
+    Some(Drawn { body: Body::Wall(line(0.0)?), critical: pair(o.critical), detect: pair(o.detect) })
+}
+
+/// The points that must be in view to show `o` (none for a plane).
+fn obstacle_extent(o: &ObstacleSection, dim: usize, a: usize, b: usize) -> Vec<(f64, f64)> {
+    let mut pts = Vec::new();
+    for v in [&o.center, &o.from, &o.to].into_iter().flatten().filter(|v| v.len() == dim) {
+        pts.push((v[a] - o.detect, v[b] - o.detect));
+        pts.push((v[a] + o.detect, v[b] + o.detect));
+    }
+    pts
+}
+
 /// The points of a path at least 2 px apart (and its last point): wide
 /// lines through many sub-pixel segments render ragged.
 fn thin(points: impl Iterator<Item = (f64, f64)>, to_px: impl Fn(&(f64, f64)) -> (i32, i32)) -> Vec<(f64, f64)> {
@@ -331,8 +437,7 @@ where
         grow(p(ctx.last(), i));
     }
     for o in &ctx.obstacles {
-        grow((o.center[a] - o.detect, o.center[b] - o.detect));
-        grow((o.center[a] + o.detect, o.center[b] + o.detect));
+        obstacle_extent(o, d.dim, a, b).into_iter().for_each(&mut grow);
     }
     let (mut x0, mut x1) = padded(x0, x1);
     let (mut y0, mut y1) = padded(y0, y1);
@@ -364,28 +469,43 @@ where
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
 
-    for (k, o) in ctx.obstacles.iter().enumerate() {
-        let (cx, cy) = (o.center[a], o.center[b]);
-        if o.radius > 0.0 {
-            let s = chart.draw_series(std::iter::once(Polygon::new(
-                circle(cx, cy, o.radius),
-                RGBColor(90, 90, 90).mix(0.6).filled(),
-            )))?;
-            if k == 0 {
-                s.label("obstacle").legend(|(x, y)| {
-                    Rectangle::new([(x, y - 6), (x + 20, y + 6)], RGBColor(90, 90, 90).mix(0.6).filled())
-                });
+    let (mut body_legend, mut ring_legend) = (true, true);
+    for o in &ctx.obstacles {
+        let Some(drawn) = drawn_obstacle(o, d.dim, a, b, [x0, x1, y0, y1]) else { continue };
+        let grey = RGBColor(90, 90, 90);
+        match drawn.body {
+            Body::Disc(outline) => {
+                let s = chart.draw_series(std::iter::once(Polygon::new(outline, grey.mix(0.6).filled())))?;
+                if std::mem::take(&mut body_legend) {
+                    s.label("obstacle")
+                        .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], grey.mix(0.6).filled()));
+                }
             }
-        } else {
-            chart.draw_series(std::iter::once(Cross::new((cx, cy), 6, RGBColor(60, 60, 60).stroke_width(2))))?;
+            Body::Wall(line) => {
+                let s = chart.draw_series(LineSeries::new(line, grey.stroke_width(4)))?;
+                if std::mem::take(&mut body_legend) {
+                    s.label("obstacle")
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(4)));
+                }
+            }
+            Body::Point(c) => {
+                chart.draw_series(std::iter::once(Cross::new(c, 6, RGBColor(60, 60, 60).stroke_width(2))))?;
+            }
         }
-        let s = chart.draw_series(LineSeries::new(circle(cx, cy, o.critical), RING.stroke_width(2)))?;
-        if k == 0 {
-            s.label("critical ring").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RING.stroke_width(2)));
+        let first = std::mem::take(&mut ring_legend);
+        for (k, ring) in drawn.critical.into_iter().enumerate() {
+            let s = chart.draw_series(LineSeries::new(ring, RING.stroke_width(2)))?;
+            if first && k == 0 {
+                s.label("critical ring")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RING.stroke_width(2)));
+            }
         }
-        let s = chart.draw_series(DashedLineSeries::new(circle(cx, cy, o.detect), 8, 6, RING.stroke_width(1)))?;
-        if k == 0 {
-            s.label("detection ring").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], RING.stroke_width(1)));
+        for (k, ring) in drawn.detect.into_iter().enumerate() {
+            let s = chart.draw_series(DashedLineSeries::new(ring, 8, 6, RING.stroke_width(1)))?;
+            if first && k == 0 {
+                s.label("detection ring")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], RING.stroke_width(1)));
+            }
         }
     }
 
@@ -808,7 +928,7 @@ where
         let style = RING.stroke_width(2);
         chart
             .draw_series(LineSeries::new(points(c), style))?
-            .label("min obstacle clearance |x_i − c_o| − r_crit")
+            .label("min obstacle clearance |x_i − q_o| − r_crit")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         let style = AA.stroke_width(2);
         chart

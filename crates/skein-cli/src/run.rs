@@ -68,6 +68,21 @@ pub struct CollisionRecord {
     pub distance: f64,
 }
 
+/// An obstacle collision as written to `summary.json`: an agent that
+/// reached an obstacle's critical ring (checked at every accepted step and
+/// output sample; recorded once per contact).
+#[derive(Debug, Clone, Serialize)]
+pub struct ObstacleCollisionRecord {
+    /// Time.
+    pub t: f64,
+    /// Agent id (1-based).
+    pub agent: usize,
+    /// The obstacle's index `k` in the scenario's `obstacles[k]` (0-based, as in key paths).
+    pub obstacle: usize,
+    /// Its clearance `|x − q| − r_crit ≤ 0` then.
+    pub clearance: f64,
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -135,6 +150,10 @@ pub struct Summary {
     pub collision_count: usize,
     /// Collisions (ids 1-based).
     pub collisions: Vec<CollisionRecord>,
+    /// Number of obstacle collisions (agents reaching a critical ring).
+    pub obstacle_collision_count: usize,
+    /// Obstacle collisions, in the order they began.
+    pub obstacle_collisions: Vec<ObstacleCollisionRecord>,
     /// Graph switches.
     pub graph_switches: u64,
     /// Accepted steps.
@@ -145,7 +164,7 @@ pub struct Summary {
     pub rhs_evaluations: u64,
     /// Wall time of the run (s).
     pub wall_time_s: f64,
-    /// Final velocity error below 1e-2 and no collision.
+    /// Final velocity error below 1e-2, no collision and no obstacle collision.
     pub converged: bool,
 }
 
@@ -394,6 +413,12 @@ fn run_into<const D: usize>(
         .iter()
         .map(|c| CollisionRecord { t: c.t, i: c.i + 1, j: c.j + 1, distance: c.distance })
         .collect();
+    let obstacle_collisions: Vec<ObstacleCollisionRecord> = tracker
+        .obstacle_contacts
+        .contacts
+        .iter()
+        .map(|c| ObstacleCollisionRecord { t: c.t, agent: c.agent + 1, obstacle: c.obstacle, clearance: c.clearance })
+        .collect();
     let summary = Summary {
         status,
         reason,
@@ -424,8 +449,13 @@ fn run_into<const D: usize>(
         aa_position_settling_time: tracker.aa_position.time(),
         final_formation_error: tracker.formation.iter().map(|e| e.is_finite().then_some(*e)).collect(),
         collision_count: collisions.len(),
-        converged: status == "ok" && last.max_velocity_error < CONVERGED_VELOCITY_ERROR && collisions.is_empty(),
+        converged: status == "ok"
+            && last.max_velocity_error < CONVERGED_VELOCITY_ERROR
+            && collisions.is_empty()
+            && obstacle_collisions.is_empty(),
         collisions,
+        obstacle_collision_count: obstacle_collisions.len(),
+        obstacle_collisions,
         graph_switches: report.graph_switches,
         steps_accepted: report.stats.steps_accepted,
         steps_rejected: report.stats.steps_rejected,
@@ -488,7 +518,7 @@ pub fn describe(s: &Summary, out: &Path) -> String {
     };
     let roles = if s.agents == 1 { "agent" } else { "agents" };
     format!(
-        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e})\n  output: {out}",
+        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e}){obs}\n  output: {out}",
         name = s.name,
         n = s.agents,
         t = s.t_reached,
@@ -504,6 +534,10 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         j0 = s.energy_initial,
         j1 = s.energy_final,
         ji = s.energy_max_increase,
+        obs = match s.min_obstacle_clearance {
+            Some(c) => format!("\n  min obstacle clearance {c:.4}, obstacle collisions {}", s.obstacle_collision_count),
+            None => String::new(),
+        },
         out = out.display(),
     )
 }

@@ -145,7 +145,20 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
     let obstacles: Vec<serde_json::Value> = s
         .obstacles
         .iter()
-        .map(|o| json!({ "center": o.center, "radius": o.radius, "detect": o.detect, "critical": o.critical }))
+        .map(|o| {
+            let mut v = json!({ "detect": o.detect, "critical": o.critical });
+            if o.is_wall(s.dim) {
+                for (key, value) in [("from", &o.from), ("to", &o.to), ("point", &o.point), ("normal", &o.normal)] {
+                    if let Some(x) = value {
+                        v[key] = json!(x);
+                    }
+                }
+            } else {
+                v["center"] = json!(o.center);
+                v["radius"] = json!(o.radius.unwrap_or(0.0));
+            }
+            v
+        })
         .collect();
     let mut metrics = serde_json::Map::new();
     for (name, col) in d.metric_names.iter().zip(&d.metrics).skip(1) {
@@ -156,6 +169,13 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
         for c in list {
             let mut label = String::new();
             let _ = write!(label, "collision: agents {} and {} at distance {}", c["i"], c["j"], c["distance"]);
+            events.push(json!({ "t": c["t"], "kind": "collision", "label": label }));
+        }
+    }
+    if let Some(list) = d.summary.get("obstacle_collisions").and_then(|c| c.as_array()) {
+        for c in list {
+            let mut label = String::new();
+            let _ = write!(label, "obstacle collision: agent {} at obstacles[{}]", c["agent"], c["obstacle"]);
             events.push(json!({ "t": c["t"], "kind": "collision", "label": label }));
         }
     }
