@@ -26,6 +26,16 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("../presets/proximity-2x6.toml"),
     },
     Preset {
+        name: "paper-fig7",
+        description: "the paper's Fig. 7: 4 UAVs past 3 point obstacles behind the leader, range 20, 50 s",
+        toml: include_str!("../presets/paper-fig7.toml"),
+    },
+    Preset {
+        name: "hierarchy-3d",
+        description: "3-D: three alliances of four stacked in altitude, a waypoint mission, a sphere in the path, 60 s",
+        toml: include_str!("../presets/hierarchy-3d.toml"),
+    },
+    Preset {
         name: "swarm-10k",
         description: "10,000 agents in 100 alliances, proximity topology, semi-implicit Euler, 10 s",
         toml: include_str!("../presets/swarm-10k.toml"),
