@@ -359,7 +359,7 @@ fn drawn_obstacle(o: &ObstacleSection, dim: usize, a: usize, b: usize, view: [f6
     let (point, normal) = (o.point.as_ref()?, o.normal.as_ref()?);
     let len = normal.iter().map(|x| x * x).sum::<f64>().sqrt();
     let hidden = (0..dim).find(|&k| k != a && k != b)?;
-    if !(len > 0.0) || normal[hidden].abs() > 1e-9 * len {
+    if len.is_nan() || len == 0.0 || normal[hidden].abs() > 1e-9 * len {
         return None;
     }
     let n = (normal[a] / len, normal[b] / len);

@@ -237,7 +237,7 @@ fn compile<const D: usize>(
             }
             let radial = x_s - c;
             let r = radial.norm();
-            if !(r > 1e-9 * (1.0 + c.norm())) {
+            if r <= 1e-9 * (1.0 + c.norm()) {
                 return Err(mission_error(
                     None,
                     format!(
@@ -302,6 +302,12 @@ fn waypoint_pieces<const D: usize>(
         len.push(l);
     }
     let r = v * v / a_max;
+    if !(r > 0.0 && r.is_finite()) {
+        return Err(mission_error(
+            None,
+            format!("the turn radius speed²/max_acceleration = {r} is not a positive finite number"),
+        ));
+    }
     // Turn angle θ and tangent length T = R tan(θ/2) at each interior point.
     let mut turn = vec![0.0; path.len()];
     let mut tangent = vec![0.0; path.len()];

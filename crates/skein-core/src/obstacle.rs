@@ -130,7 +130,7 @@ impl<const D: usize> Obstacle<D> {
         check_point(&b, "wall to")?;
         check_rings(0.0, critical, detect)?;
         let length = (b - a).norm();
-        if !(length > 0.0) {
+        if length == 0.0 {
             return Err(ModelError::OutOfRange { name: "wall length |to − from|", value: length, expected: "> 0" });
         }
         Ok(Self { shape: Shape::Segment { a, b }, detect, critical })
@@ -143,7 +143,7 @@ impl<const D: usize> Obstacle<D> {
         check_point(&normal, "wall normal")?;
         check_rings(0.0, critical, detect)?;
         let length = normal.norm();
-        if !(length > 0.0) {
+        if length == 0.0 {
             return Err(ModelError::OutOfRange { name: "wall normal length", value: length, expected: "> 0" });
         }
         Ok(Self { shape: Shape::Plane { point, normal: normal / length }, detect, critical })
@@ -306,7 +306,7 @@ impl ObstacleContacts {
             for (k, o) in obstacles.list.iter().enumerate() {
                 let c = o.clearance(&xi);
                 // A NaN position is past every ring too: it cannot be cleared.
-                if !(c > 0.0) {
+                if c <= 0.0 || c.is_nan() {
                     self.scratch.push((i, k));
                     if self.inside.binary_search(&(i, k)).is_err() {
                         self.contacts.push(ObstacleContact { t, agent: i, obstacle: k, clearance: c });

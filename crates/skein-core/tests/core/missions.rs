@@ -40,8 +40,11 @@ fn climb() -> Mission<3> {
     }
 }
 
+/// Leaders by name.
+type Named<const D: usize> = Vec<(&'static str, Leader<D>)>;
+
 /// Every mission, in 2-D and 3-D, as built leaders.
-fn leaders() -> (Vec<(&'static str, Leader<2>)>, Vec<(&'static str, Leader<3>)>) {
+fn leaders() -> (Named<2>, Named<3>) {
     let two = vec![
         (
             "constant",
@@ -299,11 +302,11 @@ fn a_formation_follows_a_circle_and_its_velocity_error_settles() {
     assert_eq!(report.outcome, skein_core::simulate::Outcome::Completed);
     assert!(report.collisions.is_empty());
     let metrics = m.sample_metrics(t_end, &y.y);
-    // One lap (62.8 s): measured velocity error 3.3e-9, AA error 4.5e-10.
+    // One lap (62.8 s): measured velocity error 4.0e-12, AA error 1.1e-13.
     assert!(metrics.max_velocity_error < 1e-6, "velocity error {:e}", metrics.max_velocity_error);
     assert!(metrics.aa_position_error < 1e-6, "AA error {:e}", metrics.aa_position_error);
-    // And the error had settled long before: below 1e-3 over the last half lap.
-    assert!(y.max_late_velocity_error < 1e-3, "{:e}", y.max_late_velocity_error);
+    // And it had settled long before: measured at most 5.8e-10 over the last half lap.
+    assert!(y.max_late_velocity_error < 1e-6, "{:e}", y.max_late_velocity_error);
 }
 
 #[derive(Default)]
