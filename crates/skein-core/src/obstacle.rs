@@ -395,6 +395,15 @@ mod tests {
         // Just inside the detection ring it is tiny.
         let f = obs.force(&Vector::<2>::new(0.0, 1.9999));
         assert!(f[1] > 0.0 && f[1] < 1e-2, "{f}");
+        // The literal reading is φ_a on the distance to the wall: repulsive
+        // nearer than d_a = 1, attractive beyond it (its known flaw, MODEL.md §8).
+        let literal = obstacles(obs.list.clone(), ObstacleModel::Literal);
+        let p = literal.literal.as_ref().unwrap();
+        let f = literal.force(&Vector::<2>::new(0.0, 0.5));
+        assert_relative_eq!(f[1], -p.action(1.25f64.sqrt() - 1.0) * 0.5 / 1.25f64.sqrt(), max_relative = 1e-14);
+        assert!(f[1] > 0.0);
+        assert!(literal.force(&Vector::<2>::new(0.0, 1.5))[1] < 0.0);
+        assert_eq!(literal.force(&Vector::<2>::new(0.0, 2.0)), Vector::<2>::zeros());
     }
 
     /// Central differences of the potential, step `h`.
