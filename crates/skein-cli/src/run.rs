@@ -97,6 +97,21 @@ pub struct TakeoverRecord {
     pub recovery_time: Option<f64>,
 }
 
+/// An obstacle collision as written to `summary.json`: an agent that
+/// reached an obstacle's critical ring (checked at every accepted step and
+/// output sample; recorded once per contact).
+#[derive(Debug, Clone, Serialize)]
+pub struct ObstacleCollisionRecord {
+    /// Time.
+    pub t: f64,
+    /// Agent id (1-based).
+    pub agent: usize,
+    /// The obstacle's index `k` in the scenario's `obstacles[k]` (0-based, as in key paths).
+    pub obstacle: usize,
+    /// Its clearance `|x − q| − r_crit ≤ 0` then.
+    pub clearance: f64,
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -173,6 +188,10 @@ pub struct Summary {
     pub collision_count: usize,
     /// Collisions (ids 1-based).
     pub collisions: Vec<CollisionRecord>,
+    /// Number of obstacle collisions (agents reaching a critical ring).
+    pub obstacle_collision_count: usize,
+    /// Obstacle collisions, in the order they began.
+    pub obstacle_collisions: Vec<ObstacleCollisionRecord>,
     /// Graph switches.
     pub graph_switches: u64,
     /// Accepted steps.
@@ -183,7 +202,7 @@ pub struct Summary {
     pub rhs_evaluations: u64,
     /// Wall time of the run (s).
     pub wall_time_s: f64,
-    /// Final velocity error below 1e-2 and no collision.
+    /// Final velocity error below 1e-2, no collision and no obstacle collision.
     pub converged: bool,
 }
 
@@ -463,6 +482,12 @@ fn run_into<const D: usize>(
             _ => None,
         })
         .collect();
+    let obstacle_collisions: Vec<ObstacleCollisionRecord> = tracker
+        .obstacle_contacts
+        .contacts
+        .iter()
+        .map(|c| ObstacleCollisionRecord { t: c.t, agent: c.agent + 1, obstacle: c.obstacle, clearance: c.clearance })
+        .collect();
     let summary = Summary {
         status,
         reason,
@@ -497,8 +522,13 @@ fn run_into<const D: usize>(
         failures,
         takeovers,
         collision_count: collisions.len(),
-        converged: status == "ok" && last.max_velocity_error < CONVERGED_VELOCITY_ERROR && collisions.is_empty(),
+        converged: status == "ok"
+            && last.max_velocity_error < CONVERGED_VELOCITY_ERROR
+            && collisions.is_empty()
+            && obstacle_collisions.is_empty(),
         collisions,
+        obstacle_collision_count: obstacle_collisions.len(),
+        obstacle_collisions,
         graph_switches: report.graph_switches,
         steps_accepted: report.stats.steps_accepted,
         steps_rejected: report.stats.steps_rejected,
@@ -561,7 +591,7 @@ pub fn describe(s: &Summary, out: &Path) -> String {
     };
     let roles = if s.agents == 1 { "agent" } else { "agents" };
     format!(
-        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e})\n  output: {out}",
+        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e}){obs}\n  output: {out}",
         name = s.name,
         n = s.agents,
         t = s.t_reached,
@@ -577,6 +607,10 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         j0 = s.energy_initial,
         j1 = s.energy_final,
         ji = s.energy_max_increase,
+        obs = match s.min_obstacle_clearance {
+            Some(c) => format!("\n  min obstacle clearance {c:.4}, obstacle collisions {}", s.obstacle_collision_count),
+            None => String::new(),
+        },
         out = out.display(),
     )
 }

@@ -18,7 +18,7 @@
 //!   its position there.
 
 use crate::error::ModelError;
-use crate::leader::Leader;
+use crate::leader::Mission;
 use crate::math::Vector;
 use crate::model::Model;
 use crate::shape::ShapeKind;
@@ -47,14 +47,8 @@ pub enum Action<const D: usize> {
         /// The new `c_a`.
         offset: Vector<D>,
     },
-    /// The leader goes on from its current position with this velocity
-    /// (default: its current one) and constant acceleration (default 0).
-    Leader {
-        /// New `v_l`.
-        velocity: Option<Vector<D>>,
-        /// New constant `u_l`.
-        acceleration: Option<Vector<D>>,
-    },
+    /// The leader flies this mission from its current position on.
+    Leader(Mission<D>),
     /// Alliance `0` elects a new AA (scheduled by a failure).
     Elect(usize),
 }
@@ -224,14 +218,8 @@ impl<const D: usize> Model<D> {
                 self.structure.set_offset(*alliance, *offset);
                 records.push(Record::Change { t });
             }
-            Action::Leader { velocity, acceleration } => {
-                let now = self.leader.state(t);
-                let v = velocity.unwrap_or(now.v);
-                let u = acceleration.unwrap_or_else(Vector::<D>::zeros);
-                // The constant-acceleration motion through (x_l(t), v) at t.
-                let v0 = v - u * t;
-                let x0 = now.x - v0 * t - u * (0.5 * t * t);
-                self.leader = Leader { x0, v0, u };
+            Action::Leader(mission) => {
+                self.leader.change(t, mission)?;
                 records.push(Record::Change { t });
             }
         }

@@ -162,7 +162,7 @@ impl<const D: usize> Model<D> {
         leader: Leader<D>,
         obstacles: Obstacles<D>,
     ) -> Self {
-        let formation = Formation { heading0: heading(&leader.v0), ..Formation::default() };
+        let formation = Formation { heading0: heading(&leader.state(0.0).v), ..Formation::default() };
         Self {
             law,
             structure,

@@ -232,7 +232,8 @@ pub fn simulate<const D: usize>(
     while integrator.t() < t_end {
         let t_dwell = model.topology.next_dwell(integrator.t());
         let t_event = model.events.next_time();
-        let t_stop = t_dwell.min(t_event).min(t_end);
+        let t_break = model.leader.next_breakpoint(integrator.t());
+        let t_stop = t_dwell.min(t_event).min(t_break).min(t_end);
         if let Err(e) = integrator.step(model, t_stop) {
             return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions, records);
         }
@@ -266,7 +267,10 @@ pub fn simulate<const D: usize>(
         }
         let event = t == t_event && t < t_end;
         let dwell = proximity && t == t_dwell && t < t_end;
-        if switched || dwell || event {
+        // On a breakpoint of the leader's motion u_l jumps: restart there so
+        // that the next step does not reuse the last stage of this one.
+        let breakpoint = t == t_break && t < t_end;
+        if switched || dwell || event || breakpoint {
             buf.copy_from_slice(integrator.y());
         }
         if event && let Err(e) = model.apply_due_events(t, &mut buf, &mut records) {
@@ -275,7 +279,7 @@ pub fn simulate<const D: usize>(
         if dwell {
             model.resample_topology(&buf);
         }
-        if switched || dwell || event {
+        if switched || dwell || event || breakpoint {
             integrator.reset(model, t, &buf);
         }
         let info = StepInfo { t, y: integrator.y(), model, stats: integrator.stats() };

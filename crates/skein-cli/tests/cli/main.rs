@@ -6,6 +6,7 @@ mod command;
 mod faults;
 mod fuzz;
 mod hierarchy;
+mod missions;
 mod pictures;
 mod presets;
 mod validate;

@@ -6,7 +6,7 @@ use skein_core::control::Limits;
 use skein_core::events::{Action, Event, Record, Schedule};
 use skein_core::integrate::OdeSystem;
 use skein_core::integrate::{Dopri5, Dopri5Options};
-use skein_core::leader::Leader;
+use skein_core::leader::{Leader, Mission};
 use skein_core::model::Model;
 use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
@@ -24,7 +24,7 @@ fn alliance<const D: usize>(n: usize, v_l: Vector<D>) -> (Model<D>, Vec<f64>) {
     let members: Vec<usize> = (0..n).collect();
     let structure = Structure::new(n, vec![Alliance { aa: 0, members, offset: Vector::<D>::zeros() }]).unwrap();
     let edges: Vec<[usize; 2]> = (0..n).flat_map(|i| (i + 1..n).map(move |j| [i, j])).collect();
-    let leader = Leader { x0: Vector::<D>::zeros(), v0: v_l, u: Vector::<D>::zeros() };
+    let leader = Leader::constant(Vector::<D>::zeros(), v_l, Vector::<D>::zeros());
     let model = Model::new(
         paper_law(LeaderPotentialKind::Quadratic),
         structure,
@@ -148,7 +148,7 @@ fn turning_slots_follow_the_heading() {
     let mut result = Vec::new();
     for frame in [SlotFrame::Heading, SlotFrame::World] {
         let (mut model, y0) = alliance::<2>(4, Vector::<2>::new(1.0, 0.0));
-        model.leader.u = Vector::<2>::new(0.0, 0.05);
+        model.leader = Leader::constant(Vector::<2>::zeros(), Vector::<2>::new(1.0, 0.0), Vector::<2>::new(0.0, 0.05));
         model.formation.frame = frame;
         let al = &model.structure.alliances()[0];
         let slots = skein_core::shape::ShapeKind::<2>::Column.slots(&al.members, al.aa, 1.2).unwrap();
@@ -249,7 +249,13 @@ fn formation_and_leader_events_take_effect_at_their_time() {
     let (mut model, y0) = alliance::<2>(2, Vector::<2>::new(1.0, 0.0));
     model.events = Schedule::new(vec![
         Event { t: 10.0, action: Action::Spacing(2.0) },
-        Event { t: 20.0, action: Action::Leader { velocity: Some(Vector::<2>::new(0.0, 1.0)), acceleration: None } },
+        Event {
+            t: 20.0,
+            action: Action::Leader(Mission::Constant {
+                velocity: Some(Vector::<2>::new(0.0, 1.0)),
+                acceleration: Vector::<2>::zeros(),
+            }),
+        },
         Event { t: 20.0, action: Action::Offset { alliance: 0, offset: Vector::<2>::new(-3.0, 0.0) } },
     ]);
     let before = model.leader.state(20.0).x;

@@ -4,6 +4,7 @@ mod energy;
 mod gradient;
 mod hierarchy;
 mod lone_aa;
+mod missions;
 mod scale;
 mod spectrum;
 mod switching;
