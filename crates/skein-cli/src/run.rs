@@ -39,7 +39,7 @@ use skein_core::Model;
 use skein_core::analysis::DENSE_MAX;
 use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{RunMetrics, Tracker};
-use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simulate};
+use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
 
 use crate::progress::{Progress, Tee};
 use crate::scenario::Scenario;
@@ -175,7 +175,7 @@ pub fn stop_on_signals() -> std::io::Result<()> {
     Ok(())
 }
 
-fn stop_requested() -> bool {
+pub(crate) fn stop_requested() -> bool {
     STOP.get().is_some_and(|f| f.load(Ordering::Relaxed))
 }
 
@@ -338,13 +338,7 @@ fn run_into<const D: usize>(
         agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
         metrics: create("metrics.csv")?,
         run: RunMetrics::default(),
-        tracker: Tracker::new(
-            model.n(),
-            D,
-            model.structure.alliances().len(),
-            scenario.analysis.settle_tolerance,
-            scenario.analysis.aa_settle_tolerance,
-        ),
+        tracker: new_tracker(scenario, &model),
         obstacles: !model.obstacles.list.is_empty(),
         error: None,
         interrupted: false,
@@ -377,9 +371,110 @@ fn run_into<const D: usize>(
     }
     writer.metrics.flush()?;
 
-    let interrupted = writer.interrupted;
-    let run = writer.run;
-    let tracker = &writer.tracker;
+    let summary = summarize(
+        scenario,
+        &model,
+        integrator.name(),
+        settings,
+        &report,
+        &writer.run,
+        &writer.tracker,
+        writer.interrupted,
+        lambda,
+        wall_time_s,
+    );
+    let json = serde_json::to_string_pretty(&summary)?;
+    fs::write(dir.join("summary.json"), json + "\n").context("writing summary.json")?;
+    Ok(summary)
+}
+
+/// Runs `scenario` and returns its summary, writing nothing: the same
+/// computation as [`run`] (same model, integrator and metrics, so the same
+/// summary to the bit but for `wall_time_s`) without the trajectory,
+/// `metrics.csv` or progress bar. `skein sweep` runs each of its points so.
+pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
+    match scenario.dim {
+        2 => run_summary_dim::<2>(scenario),
+        3 => run_summary_dim::<3>(scenario),
+        d => bail!("dim: expected 2 or 3, found {d}"),
+    }
+}
+
+fn run_summary_dim<const D: usize>(scenario: &Scenario) -> Result<Summary> {
+    let crate::scenario::Built { mut model, y0, mut integrator, settings } = scenario.build::<D>()?;
+    let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
+    let lambda = initial_lambda_min(&mut model, &y0);
+    let start = Instant::now();
+    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut fold);
+    let wall_time_s = start.elapsed().as_secs_f64();
+    let Fold { run, tracker, interrupted } = fold;
+    Ok(summarize(
+        scenario,
+        &model,
+        integrator.name(),
+        settings,
+        &report,
+        &run,
+        &tracker,
+        interrupted,
+        lambda,
+        wall_time_s,
+    ))
+}
+
+/// The observer of [`run_summary`]: the run metrics of [`Writer`], nothing written.
+struct Fold {
+    run: RunMetrics,
+    tracker: Tracker,
+    interrupted: bool,
+}
+
+impl Fold {
+    fn check_stop(&mut self) -> ControlFlow<()> {
+        self.interrupted = stop_requested();
+        if self.interrupted { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+    }
+}
+
+impl<const D: usize> Observer<D> for Fold {
+    fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
+        let sm = s.model.sample_metrics(s.t, s.y);
+        self.run.add(&sm);
+        self.tracker.sample(s, &sm);
+        self.check_stop()
+    }
+
+    fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
+        self.tracker.step(s);
+        self.check_stop()
+    }
+}
+
+/// The run-metrics tracker of a scenario's model.
+fn new_tracker<const D: usize>(scenario: &Scenario, model: &Model<D>) -> Tracker {
+    Tracker::new(
+        model.n(),
+        D,
+        model.structure.alliances().len(),
+        scenario.analysis.settle_tolerance,
+        scenario.analysis.aa_settle_tolerance,
+    )
+}
+
+/// The summary of a finished simulation: `run` and `tracker` folded over
+/// its samples and steps, `lambda` the initial `λ_min(La)`.
+fn summarize<const D: usize>(
+    scenario: &Scenario,
+    model: &Model<D>,
+    integrator: &'static str,
+    settings: RunSettings,
+    report: &RunReport,
+    run: &RunMetrics,
+    tracker: &Tracker,
+    interrupted: bool,
+    lambda: Option<f64>,
+    wall_time_s: f64,
+) -> Summary {
     let last = run.last.expect("the initial sample is always written");
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),
@@ -394,7 +489,7 @@ fn run_into<const D: usize>(
         .iter()
         .map(|c| CollisionRecord { t: c.t, i: c.i + 1, j: c.j + 1, distance: c.distance })
         .collect();
-    let summary = Summary {
+    Summary {
         status,
         reason,
         name: scenario.name.clone(),
@@ -403,7 +498,7 @@ fn run_into<const D: usize>(
         seed: scenario.seed,
         dim: D,
         agents: model.n(),
-        integrator: integrator.name(),
+        integrator,
         t_end: settings.t_end,
         t_reached: report.t,
         final_max_velocity_error: last.max_velocity_error,
@@ -431,10 +526,7 @@ fn run_into<const D: usize>(
         steps_rejected: report.stats.steps_rejected,
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
-    };
-    let json = serde_json::to_string_pretty(&summary)?;
-    fs::write(dir.join("summary.json"), json + "\n").context("writing summary.json")?;
-    Ok(summary)
+    }
 }
 
 /// `λ_min(La)` at t = 0 on the graph the run starts with (null above
@@ -449,7 +541,7 @@ fn initial_lambda_min<const D: usize>(model: &mut Model<D>, y0: &[f64]) -> Optio
 }
 
 /// A fresh temporary folder beside `target`.
-fn staging_dir(target: &Path) -> Result<PathBuf> {
+pub(crate) fn staging_dir(target: &Path) -> Result<PathBuf> {
     let parent = match target.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
@@ -465,7 +557,7 @@ fn staging_dir(target: &Path) -> Result<PathBuf> {
 }
 
 /// Moves a finished staging folder onto `target`, replacing what was there.
-fn publish(staging: &Path, target: &Path) -> Result<()> {
+pub(crate) fn publish(staging: &Path, target: &Path) -> Result<()> {
     if target.exists() {
         let old = staging.with_extension("old");
         fs::rename(target, &old).with_context(|| format!("moving aside {}", target.display()))?;
