@@ -1,7 +1,7 @@
 //! # skein (CLI)
 //!
 //! The `skein` command on top of `skein-core`: scenario files, presets, runs
-//! and their output files, plots (`plot`), the animated viewer (`view`) and
+//! and their output files, parameter sweeps (`sweep`), plots (`plot`), the animated viewer (`view`) and
 //! the progress bar (`progress`). The binary (`src/main.rs`) only parses
 //! arguments.
 #![warn(missing_docs)]
@@ -14,5 +14,6 @@ pub mod progress;
 pub mod run;
 pub mod rundata;
 pub mod scenario;
+pub mod sweep;
 pub mod validate;
 pub mod view;

@@ -77,6 +77,32 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run a scenario over a list of values of one key (and seeds), in parallel; one summary row per run.
+    Sweep {
+        /// Scenario file (TOML, format v1).
+        scenario: Option<PathBuf>,
+        /// Sweep a built-in preset instead of a file (default: paper-fig4).
+        #[arg(long, conflicts_with = "scenario")]
+        preset: Option<String>,
+        /// Scenario key, a dotted path: gains.a, potential.d_a, seed, alliances.0.offset.
+        #[arg(long)]
+        param: String,
+        /// Values: a comma-separated list of TOML values (0,0.05,0.1) or start:stop:step.
+        #[arg(long, allow_hyphen_values = true)]
+        values: String,
+        /// Seeds: A..B (B left out), A..=B or a list; default: the scenario's seed.
+        #[arg(long)]
+        seeds: Option<String>,
+        /// Output folder (default: `out/<name>-sweep/`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing output folder.
+        #[arg(long)]
+        force: bool,
+        /// Print sweep.json instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG).
     Plot {
         /// Output folder of `skein run`.
@@ -239,6 +265,11 @@ fn main() -> ExitCode {
                 eprintln!("peak RSS: {kb} kB");
             }
             Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+        })(),
+        Command::Sweep { scenario, preset, param, values, seeds, out, force, json } => (|| {
+            let (text, origin) = load(scenario, preset)?;
+            let opts = skein_cli::sweep::SweepOptions { param, values, seeds, out, force, json };
+            skein_cli::sweep::sweep(&text, &origin, &opts)
         })(),
         Command::Bench { max_n, agent_steps, all_pairs_max, json } => (|| {
             let mut sizes = Vec::new();

@@ -288,17 +288,9 @@ impl Ctx<'_> {
             match fields.iter().find(|f| f.name == name) {
                 Some(f) => self.check_value(v.get_ref(), &f.kind, &key, dim),
                 None => {
-                    let names: Vec<&str> = fields.iter().map(|f| f.name).collect();
-                    let hint = suggest(name, &names).map(|s| format!("; did you mean `{s}`?")).unwrap_or_default();
                     let pos = Some(self.line_col(k.span().start));
                     self.drop_key(&key);
-                    let within = if path.is_empty() { "at the top level".to_string() } else { format!("in [{path}]") };
-                    self.push(
-                        Severity::Error,
-                        &key,
-                        pos,
-                        format!("found an unknown key `{name}`, expected one of {} {within}{hint}", names.join(", ")),
-                    );
+                    self.push(Severity::Error, &key, pos, unknown_key(name, fields, path));
                 }
             }
         }
@@ -823,6 +815,121 @@ impl Ctx<'_> {
     }
 }
 
+/// "found an unknown key `name`, expected one of … in [path]; did you mean …?"
+fn unknown_key(name: &str, fields: &[Field], path: &str) -> String {
+    let names: Vec<&str> = fields.iter().map(|f| f.name).collect();
+    let hint = suggest(name, &names).map(|s| format!("; did you mean `{s}`?")).unwrap_or_default();
+    let within = if path.is_empty() { "at the top level".to_string() } else { format!("in [{path}]") };
+    format!("found an unknown key `{name}`, expected one of {} {within}{hint}", names.join(", "))
+}
+
+// ---- key paths (`skein sweep --param`) ---------------------------------------
+
+/// One step of a key path: a key of a table or an index into an array.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PathSegment {
+    /// A key of a table.
+    Key(String),
+    /// An element of an array (0-based).
+    Index(usize),
+}
+
+/// Parses a key path: keys separated by dots, an array index as a number
+/// (`alliances.0.offset`) or in brackets as the diagnostics write it
+/// (`alliances[0].offset`).
+pub fn parse_key_path(path: &str) -> Result<Vec<PathSegment>, String> {
+    let dotted = path.replace('[', ".").replace(']', "");
+    if path.trim().is_empty() {
+        return Err("found an empty key path, expected a key such as gains.a".into());
+    }
+    dotted
+        .split('.')
+        .map(|part| match part {
+            "" => Err(format!("found an empty key in {path:?}, expected keys separated by single dots")),
+            p if p.bytes().all(|b| b.is_ascii_digit()) => {
+                p.parse().map(PathSegment::Index).map_err(|_| format!("found the index {p} in {path:?}, too large"))
+            }
+            p => Ok(PathSegment::Key(p.to_string())),
+        })
+        .collect()
+}
+
+/// A key path as the diagnostics write it: `alliances[0].offset`.
+pub fn display_key_path(path: &[PathSegment]) -> String {
+    let mut s = String::new();
+    for seg in path {
+        match seg {
+            PathSegment::Key(k) if s.is_empty() => s.push_str(k),
+            PathSegment::Key(k) => {
+                s.push('.');
+                s.push_str(k);
+            }
+            PathSegment::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+/// Where a key path stands in the schema.
+#[derive(Clone, Copy)]
+enum Node {
+    Table(&'static [Field]),
+    Tables(&'static [Field]),
+    Leaf(&'static Kind),
+}
+
+/// Checks a key path against the scenario schema of the validator: every
+/// key must be one the file format knows at that place (a missing optional
+/// key is fine), every index must be into an array. The value it will hold
+/// is checked later, by [`validate`] on the edited scenario.
+pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
+    const NUMBER: Kind = Kind::Num(Bound::Any);
+    const INT: Kind = Kind::Int;
+    const VECTOR: Kind = Kind::Vector;
+    const IDS: Kind = Kind::Ids;
+    let node = |kind: &'static Kind| match kind {
+        Kind::Table(f) => Node::Table(f),
+        Kind::Tables(f) => Node::Tables(f),
+        k => Node::Leaf(k),
+    };
+    let mut at = Node::Table(SCENARIO);
+    for (k, seg) in path.iter().enumerate() {
+        let here = display_key_path(&path[..k]);
+        at = match (at, seg) {
+            (Node::Table(fields), PathSegment::Key(name)) => match fields.iter().find(|f| f.name == name) {
+                Some(f) => node(&f.kind),
+                None => return Err(unknown_key(name, fields, &here)),
+            },
+            (Node::Tables(fields), PathSegment::Index(_)) => Node::Table(fields),
+            (Node::Leaf(Kind::Vector), PathSegment::Index(_)) => Node::Leaf(&NUMBER),
+            (Node::Leaf(Kind::Box), PathSegment::Index(_)) => Node::Leaf(&VECTOR),
+            (Node::Leaf(Kind::Ids), PathSegment::Index(_)) => Node::Leaf(&INT),
+            (Node::Leaf(Kind::Edges), PathSegment::Index(_)) => Node::Leaf(&IDS),
+            (at, seg) => {
+                let holds = match at {
+                    Node::Table(_) => "a table".to_string(),
+                    Node::Tables(_) => "an array of tables".to_string(),
+                    Node::Leaf(kind) => kind.expected(None),
+                };
+                let found = match seg {
+                    PathSegment::Key(name) => format!("the key `{name}`"),
+                    PathSegment::Index(i) => format!("the index {i}"),
+                };
+                if k == 0 {
+                    return Err(format!("found {found} at the top level, expected a key"));
+                }
+                let expected = match at {
+                    Node::Table(_) => "a key of it",
+                    Node::Tables(_) => "an index into it",
+                    Node::Leaf(_) => "the path to end there",
+                };
+                return Err(format!("found {found} after `{here}`, which holds {holds}, expected {expected}"));
+            }
+        };
+    }
+    Ok(())
+}
+
 /// The pairs `(i, j, d)`, `i < j`, of points at distance `d ≤ r`, sorted,
 /// by the core's cell grid (exact duplicates when `r = 0`).
 fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f64)> {
@@ -1153,6 +1260,46 @@ mod tests {
         assert_eq!(t, want);
         remove_path(&mut t, "v[1]");
         assert_eq!(t, toml::from_str::<toml::Table>("a = 1\n[s]\ny = 2\n").unwrap());
+    }
+
+    #[test]
+    fn key_paths_follow_the_schema() {
+        let check = |p: &str| check_key_path(&parse_key_path(p).unwrap());
+        for good in [
+            "gains.a",
+            "potential.d_a",
+            "seed",
+            "topology.dwell",
+            "alliances.0.offset",
+            "alliances[0].offset.1",
+            "analysis.settle_tolerance",
+            "swarm.position_box.1.0",
+            "topology.edges.2.1",
+        ] {
+            assert_eq!(check(good), Ok(()), "{good}");
+        }
+        assert_eq!(
+            check("gains.aa").unwrap_err(),
+            "found an unknown key `aa`, expected one of a, b, k_l, leader_potential in [gains]; did you mean `a`?"
+        );
+        assert!(check("sede").unwrap_err().contains("at the top level; did you mean `seed`?"));
+        assert!(check("alliances[1].ofset").unwrap_err().contains("in [alliances[1]]; did you mean `offset`?"));
+        assert_eq!(
+            check("gains.a.b").unwrap_err(),
+            "found the key `b` after `gains.a`, which holds a number > 0, expected the path to end there"
+        );
+        assert_eq!(
+            check("gains.0").unwrap_err(),
+            "found the index 0 after `gains`, which holds a table, expected a key of it"
+        );
+        assert_eq!(
+            check("alliances.aa").unwrap_err(),
+            "found the key `aa` after `alliances`, which holds an array of tables, expected an index into it"
+        );
+        assert_eq!(check("0").unwrap_err(), "found the index 0 at the top level, expected a key");
+        assert!(parse_key_path("gains..a").unwrap_err().contains("empty key"));
+        assert!(parse_key_path(" ").unwrap_err().contains("empty key path"));
+        assert_eq!(display_key_path(&parse_key_path("alliances.0.offset").unwrap()), "alliances[0].offset");
     }
 
     #[test]
