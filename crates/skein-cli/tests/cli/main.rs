@@ -7,6 +7,7 @@ mod faults;
 mod fuzz;
 mod pictures;
 mod presets;
+mod sweep;
 mod validate;
 
 use std::ops::ControlFlow;
