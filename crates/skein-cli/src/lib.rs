@@ -1,9 +1,9 @@
 //! # skein (CLI)
 //!
 //! The `skein` command on top of `skein-core`: scenario files, presets, runs
-//! and their output files, parameter sweeps (`sweep`), plots (`plot`), the animated viewer (`view`) and
-//! the progress bar (`progress`). The binary (`src/main.rs`) only parses
-//! arguments.
+//! and their output files, parameter sweeps (`sweep`), plots (`plot`), the
+//! animated viewer (`view`) and the progress bar (`progress`). The binary
+//! (`src/main.rs`) only parses arguments.
 #![warn(missing_docs)]
 
 pub mod analyze;
