@@ -48,6 +48,7 @@
 use std::collections::BTreeMap;
 use std::fs::{self, File};
 use std::io::{BufWriter, IsTerminal, Write};
+use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -458,7 +459,7 @@ fn plan(
     values: &[toml::Value],
     seeds: Option<&[u64]>,
 ) -> Result<(Vec<Point>, Vec<Diagnostic>)> {
-    let base: toml::Table = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {}", e.message()))?;
+    let base: toml::Table = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
     let key = display_key_path(path);
     let mut points = Vec::with_capacity(values.len() * seeds.map_or(1, <[u64]>::len));
     let mut diagnostics = Vec::new();
@@ -518,10 +519,13 @@ fn run_points(points: &[Point], threads: usize, mut done: impl FnMut(usize, Opti
                         return Ok(());
                     }
                     let p = &points[k];
-                    let row = match pool.install(|| run_summary(&p.scenario)) {
-                        Ok(s) if s.status == "interrupted" => None,
-                        Ok(s) => Some(Row::new(p.value.clone(), s.seed, &s)),
-                        Err(e) => Some(Row::error(p.value.clone(), p.scenario.seed, format!("{e:#}"))),
+                    // A panic would be a bug of skein's; it still ends one run, not the sweep.
+                    let ran = std::panic::catch_unwind(AssertUnwindSafe(|| pool.install(|| run_summary(&p.scenario))));
+                    let row = match ran {
+                        Ok(Ok(s)) if s.status == "interrupted" => None,
+                        Ok(Ok(s)) => Some(Row::new(p.value.clone(), s.seed, &s)),
+                        Ok(Err(e)) => Some(Row::error(p.value.clone(), p.scenario.seed, format!("{e:#}"))),
+                        Err(_) => Some(Row::error(p.value.clone(), p.scenario.seed, "skein panicked (a bug)".into())),
                     };
                     if tx.send((k, row)).is_err() {
                         return Ok(());

@@ -394,3 +394,14 @@ fn sigint_keeps_the_finished_rows() {
     assert!(!partial.parent().unwrap().exists(), "the temporary folder was left behind");
     assert!(String::from_utf8_lossy(&o.stdout).contains("INTERRUPTED"), "{}", text(&o));
 }
+
+#[test]
+fn a_syntax_error_in_the_file_gives_its_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("broken.toml"), fig4(&[("k_l = 10.0", "k_l = = 10.0")])).unwrap();
+    let o = skein(&["sweep", "broken.toml", "--param", "gains.a", "--values", "5", "--out", "o"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let line = fig4(&[]).lines().position(|l| l.starts_with("k_l = ")).unwrap() + 1;
+    assert!(text(&o).contains(&format!("broken.toml: TOML parse error at line {line}")), "{}", text(&o));
+    assert!(!tmp.path().join("o").exists());
+}
