@@ -9,6 +9,7 @@ mod hierarchy;
 mod missions;
 mod pictures;
 mod presets;
+mod sweep;
 mod validate;
 
 use std::ops::ControlFlow;
