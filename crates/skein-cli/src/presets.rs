@@ -46,6 +46,11 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("../presets/hierarchy-3d.toml"),
     },
     Preset {
+        name: "corridor",
+        description: "a diamond of four narrows to a column between two walls and widens again, 70 s",
+        toml: include_str!("../presets/corridor.toml"),
+    },
+    Preset {
         name: "swarm-10k",
         description: "10,000 agents in 100 alliances, proximity topology, semi-implicit Euler, 10 s",
         toml: include_str!("../presets/swarm-10k.toml"),

@@ -151,3 +151,54 @@ fn a_shaped_alliance_flies_its_shape_and_changes_it_at_an_event() {
         assert!((x(i)[1] - x(0)[1]).abs() < 1e-2 && x(i)[0] < x(0)[0] - 1.0, "agent {} not behind the AA", i + 1);
     }
 }
+
+#[test]
+fn corridor_narrows_to_a_column_between_the_walls_and_widens_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["run", "--preset", "corridor", "--out", "o"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let s = summary(&tmp.path().join("o"));
+    assert_eq!(s["status"], "ok");
+    assert_eq!(s["obstacle_collision_count"], 0);
+    assert_eq!(s["collision_count"], 0);
+    // The lane is |y| < 0.4 (walls at ±1.4, detection rings 1.0 from them):
+    // no agent even enters a detection ring, so the clearance to the
+    // critical rings stays 1.1 m.
+    let clearance = s["min_obstacle_clearance"].as_f64().unwrap();
+    assert!(clearance > 1.0, "min clearance {clearance}");
+    let metrics = fs::read_to_string(tmp.path().join("o/metrics.csv")).unwrap();
+    let mut rows = metrics.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (t_col, f_col) = (col("t"), col("formation_error_1"));
+    let formation_at = |t: f64| -> f64 {
+        let row = metrics
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .min_by(|a, b| {
+                let d = |r: &Vec<&str>| (r[t_col].parse::<f64>().unwrap() - t).abs();
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        row[f_col].parse().unwrap()
+    };
+    // The diamond before the first change, the column before the walls
+    // begin (x = 20, t ≈ 22 for the AA), the diamond again at the end.
+    for t in [9.95, 21.0, 49.95, 70.0] {
+        assert!(formation_at(t) < 1e-2, "formation error {} at {t} s", formation_at(t));
+    }
+    assert!(s["final_max_velocity_error"].as_f64().unwrap() < 1e-2);
+    // In the corridor every agent flies the middle of the lane.
+    let traj = fs::read_to_string(tmp.path().join("o/trajectory.csv")).unwrap();
+    let widest = traj
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|r| r[1] != "0")
+        .map(|r| (r[3].parse::<f64>().unwrap(), r[4].parse::<f64>().unwrap()))
+        .filter(|(x, _)| (19.0..41.0).contains(x))
+        .map(|(_, y)| y.abs())
+        .fold(0.0, f64::max);
+    assert!(widest < 0.4, "an agent flew {widest} m off the corridor's axis");
+}
