@@ -15,5 +15,6 @@ pub mod run;
 pub mod rundata;
 pub mod scenario;
 pub mod sweep;
+pub mod sweepplot;
 pub mod validate;
 pub mod view;

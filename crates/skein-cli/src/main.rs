@@ -103,9 +103,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG).
+    /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG); a sweep folder gives plots/sweep.*.
     Plot {
-        /// Output folder of `skein run`.
+        /// Output folder of `skein run` or `skein sweep`.
         outdir: PathBuf,
     },
     /// Write OUTDIR/view.html, a self-contained animated viewer of a run.

@@ -49,7 +49,7 @@ pub const PLOT_FRAMES: usize = 2000;
 pub const FIGURES: [&str; 6] = ["trajectories", "positions", "velocities", "energy", "errors", "distances"];
 
 /// Font family name under which DejaVu Sans is registered.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 const LEADER: RGBColor = RGBColor(0, 0, 0);
 const AA: RGBColor = RGBColor(214, 39, 40);
@@ -87,7 +87,7 @@ where
     Ok(())
 }
 
-fn register_fonts() {
+pub(crate) fn register_fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded font is a valid TrueType file; failing here is a build defect.
@@ -186,6 +186,9 @@ fn proximity_edges<const D: usize>(d: &RunData) -> Result<Vec<[usize; 2]>> {
 /// Writes every figure of the run in `dir` into `dir/plots/`; returns the
 /// files written (PNG then SVG of each figure).
 pub fn plot(dir: &Path) -> Result<Vec<PathBuf>> {
+    if dir.join("sweep.json").is_file() {
+        return crate::sweepplot::plot_sweep(dir);
+    }
     register_fonts();
     let ctx = Ctx::new(RunData::read(dir, PLOT_FRAMES)?)?;
     let out = dir.join("plots");

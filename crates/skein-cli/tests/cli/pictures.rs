@@ -308,3 +308,37 @@ fn no_progress_bar_when_stderr_is_not_a_terminal() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(o.stderr.is_empty(), "stderr: {}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn a_sweep_folder_plots_its_curves() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(
+        &[
+            "sweep",
+            "--preset",
+            "paper-fig4",
+            "--param",
+            "gains.a",
+            "--values",
+            "2,5,10",
+            "--seeds",
+            "7..9",
+            "--out",
+            "sw",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = skein(&["plot", "sw"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let png = tmp.path().join("sw/plots/sweep.png");
+    let (w, h, inked, colours) = png_stats(&png);
+    assert_eq!((w, h), skein_cli::sweepplot::SWEEP_FIGURE);
+    assert!(inked > 0.02 && colours > 3, "a blank figure: {inked} inked, {colours} colours");
+    let svg = fs::read_to_string(tmp.path().join("sw/plots/sweep.svg")).unwrap();
+    for label in ["sweep over gains.a", "final AA position error", "min pair distance over the run"] {
+        assert!(svg.contains(label), "no {label:?} in the SVG");
+    }
+    // Six runs, three values: six dots per panel.
+    assert!(svg.matches("<circle").count() >= 24, "{} dots", svg.matches("<circle").count());
+}
