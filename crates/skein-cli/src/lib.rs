@@ -14,5 +14,6 @@ pub mod progress;
 pub mod run;
 pub mod rundata;
 pub mod scenario;
+pub mod table;
 pub mod validate;
 pub mod view;

@@ -8,6 +8,10 @@
 //!   (plus `min_obstacle_clearance` when there are obstacles), then
 //!   `lambda_min_La,graph_switches,control_effort,sum_u2,max_u,formation_error_1,…`
 //!   (one formation error per alliance; [`skein_core::metrics::Tracker`]);
+//! - with `[output] format = "parquet"` `trajectory.parquet` and
+//!   `metrics.parquet` instead, with `"both"` both; same columns, typed
+//!   (`id` and `graph_switches` integers, `role` a string, the rest `f64`),
+//!   written in row groups ([`crate::table`]);
 //! - `summary.json`: the run's figures and `status` (`ok` | `failed` |
 //!   `interrupted`, with a `reason` when not `ok`), the skein version, the
 //!   scenario's SHA-256 and the seed;
@@ -25,8 +29,7 @@
 //! are flushed) — so an existing result is never half-overwritten;
 //! replacing one needs `force`.
 
-use std::fs::{self, File};
-use std::io::{BufWriter, Write};
+use std::fs;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,6 +46,7 @@ use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simula
 
 use crate::progress::{Progress, Tee};
 use crate::scenario::Scenario;
+use crate::table::{Column, Table};
 
 /// Where and how to write a run.
 #[derive(Debug, Clone)]
@@ -181,10 +185,10 @@ fn stop_requested() -> bool {
 
 /// Streams trajectory and metrics rows, folds the run metrics.
 struct Writer {
-    trajectory: Option<BufWriter<File>>,
+    trajectory: Option<Table>,
     /// Agents written to the trajectory (the first ones).
     agents: usize,
-    metrics: BufWriter<File>,
+    metrics: Table,
     run: RunMetrics,
     tracker: Tracker,
     obstacles: bool,
@@ -209,52 +213,51 @@ impl Writer {
         let n = m.n();
         if let Some(w) = &mut self.trajectory {
             let l = m.leader.state(s.t);
-            write!(w, "{},0,leader", s.t)?;
+            w.float(s.t)?;
+            w.int(0)?;
+            w.text("leader")?;
             for k in 0..D {
-                write!(w, ",{}", l.x[k])?;
+                w.float(l.x[k])?;
             }
             for k in 0..D {
-                write!(w, ",{}", l.v[k])?;
+                w.float(l.v[k])?;
             }
-            writeln!(w)?;
+            w.end_row()?;
             for i in 0..self.agents {
-                write!(w, "{},{},{}", s.t, i + 1, m.structure.role(i).as_str())?;
+                w.float(s.t)?;
+                w.int(i as i64 + 1)?;
+                w.text(m.structure.role(i).as_str())?;
                 for k in 0..D {
-                    write!(w, ",{}", s.y[i * D + k])?;
+                    w.float(s.y[i * D + k])?;
                 }
                 for k in 0..D {
-                    write!(w, ",{}", s.y[(n + i) * D + k])?;
+                    w.float(s.y[(n + i) * D + k])?;
                 }
-                writeln!(w)?;
+                w.end_row()?;
             }
         }
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
         let e = sm.energy;
-        write!(
-            self.metrics,
-            "{},{},{},{},{},{},{},{}",
-            s.t, e.j, e.v_a, e.v_l, e.h, sm.max_velocity_error, sm.aa_position_error, sm.min_pair_distance
-        )?;
+        let w = &mut self.metrics;
+        for v in [s.t, e.j, e.v_a, e.v_l, e.h, sm.max_velocity_error, sm.aa_position_error, sm.min_pair_distance] {
+            w.float(v)?;
+        }
         if self.obstacles {
-            write!(self.metrics, ",{}", sm.min_obstacle_clearance)?;
+            w.float(sm.min_obstacle_clearance)?;
         }
         let tr = &mut self.tracker;
         tr.sample(s, &sm);
-        let lambda = tr.lambda.map_or(f64::NAN, |e| e.value);
-        write!(
-            self.metrics,
-            ",{},{},{},{},{}",
-            lambda,
-            m.topology.switches(),
-            tr.control_effort,
-            tr.control.sum_u2,
-            tr.control.max_u
-        )?;
-        for e in &tr.formation {
-            write!(self.metrics, ",{e}")?;
+        w.float(tr.lambda.map_or(f64::NAN, |e| e.value))?;
+        // A count of switches, far below 2⁶³.
+        w.int(m.topology.switches() as i64)?;
+        for v in [tr.control_effort, tr.control.sum_u2, tr.control.max_u] {
+            w.float(v)?;
         }
-        writeln!(self.metrics)
+        for e in &tr.formation {
+            w.float(*e)?;
+        }
+        w.end_row()
     }
 }
 
@@ -288,8 +291,30 @@ fn failure_reason(e: &SimError) -> String {
     }
 }
 
-fn trajectory_header(dim: usize) -> &'static str {
-    if dim == 2 { "t,id,role,x,y,vx,vy" } else { "t,id,role,x,y,z,vx,vy,vz" }
+/// `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`).
+fn trajectory_columns(dim: usize) -> Vec<Column> {
+    let axes = &["x", "y", "z"][..dim];
+    let mut columns = vec![Column::float("t"), Column::int("id"), Column::text("role")];
+    columns.extend(axes.iter().map(|a| Column::float(*a)));
+    columns.extend(axes.iter().map(|a| Column::float(format!("v{a}"))));
+    columns
+}
+
+/// `t,J,…,min_pair_distance[,min_obstacle_clearance],lambda_min_La,graph_switches,…,formation_error_A`.
+fn metrics_columns(obstacles: bool, alliances: usize) -> Vec<Column> {
+    let mut columns: Vec<Column> =
+        ["t", "J", "V_a", "V_l", "H", "max_velocity_error", "aa_position_error", "min_pair_distance"]
+            .into_iter()
+            .map(Column::float)
+            .collect();
+    if obstacles {
+        columns.push(Column::float("min_obstacle_clearance"));
+    }
+    columns.push(Column::float("lambda_min_La"));
+    columns.push(Column::int("graph_switches"));
+    columns.extend(["control_effort", "sum_u2", "max_u"].into_iter().map(Column::float));
+    columns.extend((1..=alliances).map(|a| Column::float(format!("formation_error_{a}"))));
+    columns
 }
 
 /// Runs `scenario` and writes its output folder; returns the summary.
@@ -328,58 +353,46 @@ fn run_into<const D: usize>(
 ) -> Result<Summary> {
     let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
     fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
-    let create = |name: &str| -> Result<BufWriter<File>> {
-        let path = dir.join(name);
-        Ok(BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?))
-    };
     let out = &scenario.output;
-    let mut writer = Writer {
-        trajectory: if out.trajectory { Some(create("trajectory.csv")?) } else { None },
+    let obstacles = !model.obstacles.list.is_empty();
+    let alliances = model.structure.alliances().len();
+    let table = |stem: &str, columns| Table::create(dir, stem, columns, out.format, out.row_group_rows);
+    let writer = Writer {
+        trajectory: if out.trajectory { Some(table("trajectory", trajectory_columns(D))?) } else { None },
         agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
-        metrics: create("metrics.csv")?,
+        metrics: table("metrics", metrics_columns(obstacles, alliances))?,
         run: RunMetrics::default(),
         tracker: Tracker::new(
             model.n(),
             D,
-            model.structure.alliances().len(),
+            alliances,
             scenario.analysis.settle_tolerance,
             scenario.analysis.aa_settle_tolerance,
         ),
-        obstacles: !model.obstacles.list.is_empty(),
+        obstacles,
         error: None,
         interrupted: false,
     };
-    if let Some(w) = &mut writer.trajectory {
-        writeln!(w, "{}", trajectory_header(D))?;
-    }
-    write!(writer.metrics, "t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance")?;
-    if writer.obstacles {
-        write!(writer.metrics, ",min_obstacle_clearance")?;
-    }
-    write!(writer.metrics, ",lambda_min_La,graph_switches,control_effort,sum_u2,max_u")?;
-    for a in 1..=model.structure.alliances().len() {
-        write!(writer.metrics, ",formation_error_{a}")?;
-    }
-    writeln!(writer.metrics)?;
 
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
     let mut observers = Tee(writer, Progress::new(settings.t_end, quiet));
     let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut observers);
     let wall_time_s = start.elapsed().as_secs_f64();
-    let Tee(mut writer, progress) = observers;
+    let Tee(writer, progress) = observers;
     progress.finish();
-    if let Some(e) = writer.error.take() {
-        return Err(e).context("writing the trajectory");
+    let Writer { trajectory, metrics, run, tracker, error, interrupted, .. } = writer;
+    if let Some(e) = error {
+        return Err(e).context("writing the trajectory and metrics");
     }
-    if let Some(w) = &mut writer.trajectory {
-        w.flush()?;
+    // Completed, failed or interrupted alike: the rows so far, and the
+    // Parquet footers, so that what is published is complete.
+    if let Some(w) = trajectory {
+        w.finish().context("writing the trajectory")?;
     }
-    writer.metrics.flush()?;
+    metrics.finish().context("writing the metrics")?;
 
-    let interrupted = writer.interrupted;
-    let run = writer.run;
-    let tracker = &writer.tracker;
+    let tracker = &tracker;
     let last = run.last.expect("the initial sample is always written");
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),

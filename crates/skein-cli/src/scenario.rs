@@ -101,16 +101,52 @@ impl AnalysisSection {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
-    /// Write `trajectory.csv` (default true); metrics and summary are always written.
+    /// Write the trajectory table (default true); metrics and summary are always written.
     pub trajectory: bool,
-    /// Only the leader and agents `1..=trajectory_agents` in `trajectory.csv` (default: all).
+    /// Only the leader and agents `1..=trajectory_agents` in the trajectory (default: all).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory_agents: Option<usize>,
+    /// File format of the trajectory and metrics tables (default `csv`).
+    pub format: OutputFormat,
+    /// Rows per Parquet row group (default
+    /// [`crate::table::DEFAULT_ROW_GROUP_ROWS`] = 65 536): the most rows a
+    /// Parquet table holds in memory.
+    pub row_group_rows: usize,
 }
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { trajectory: true, trajectory_agents: None }
+        Self {
+            trajectory: true,
+            trajectory_agents: None,
+            format: OutputFormat::default(),
+            row_group_rows: crate::table::DEFAULT_ROW_GROUP_ROWS,
+        }
+    }
+}
+
+/// `[output] format`: which files hold the trajectory and metrics tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputFormat {
+    /// `trajectory.csv`, `metrics.csv` (default).
+    #[default]
+    Csv,
+    /// `trajectory.parquet`, `metrics.parquet`.
+    Parquet,
+    /// Both, with the same rows.
+    Both,
+}
+
+impl OutputFormat {
+    /// Whether CSV files are written.
+    pub fn csv(self) -> bool {
+        matches!(self, OutputFormat::Csv | OutputFormat::Both)
+    }
+
+    /// Whether Parquet files are written.
+    pub fn parquet(self) -> bool {
+        matches!(self, OutputFormat::Parquet | OutputFormat::Both)
     }
 }
 
@@ -547,6 +583,9 @@ impl Scenario {
             bail!("sim.output_dt: expected at most sim.t_end = {}, found {}", sim.t_end, sim.output_dt);
         }
         positive(self.analysis.settle_tolerance, "analysis.settle_tolerance")?;
+        if self.output.row_group_rows == 0 {
+            bail!("output.row_group_rows: expected a whole number ≥ 1, found 0");
+        }
         positive(self.analysis.aa_settle_tolerance, "analysis.aa_settle_tolerance")?;
         let pair = PairPotential::new(p.k, p.sigma, p.h, p.d_safe, p.d_a, p.range, p.collision_cap)?;
         let kind = match g.leader_potential {

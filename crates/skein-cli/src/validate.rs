@@ -453,6 +453,7 @@ impl Ctx<'_> {
         self.check_topology(s, n);
         self.check_alliances(s, n);
         self.check_obstacles(s);
+        self.check_output(s);
         let size_ok = self.check_size::<D>(s, n, opts);
         if size_ok && n <= MAX_AGENTS {
             // Errors of its own (vectors, boxes, ids) are reported above.
@@ -527,6 +528,12 @@ impl Ctx<'_> {
                     ),
                 );
             }
+        }
+    }
+
+    fn check_output(&mut self, s: &Scenario) {
+        if s.output.row_group_rows == 0 {
+            self.error("output.row_group_rows", "found 0, expected a whole number ≥ 1".into());
         }
     }
 
@@ -1080,7 +1087,12 @@ const SWARM: &[Field] = &[
     opt("alliance_size", Kind::Int),
 ];
 
-const OUTPUT: &[Field] = &[opt("trajectory", Kind::Bool), opt("trajectory_agents", Kind::Int)];
+const OUTPUT: &[Field] = &[
+    opt("trajectory", Kind::Bool),
+    opt("trajectory_agents", Kind::Int),
+    opt("format", Kind::Choice(&["csv", "parquet", "both"])),
+    opt("row_group_rows", Kind::Int),
+];
 
 const ANALYSIS: &[Field] = &[opt("settle_tolerance", POS), opt("aa_settle_tolerance", POS)];
 
