@@ -253,6 +253,7 @@ impl ParquetTable {
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
             .set_max_row_group_row_count(Some(row_group_rows))
+            .set_statistics_enabled(parquet::file::properties::EnabledStatistics::Chunk)
             .build();
         let writer = ArrowWriter::try_new(file, Arc::clone(&schema), Some(props))?;
         let capacity = row_group_rows.min(BUILDER_CAPACITY);

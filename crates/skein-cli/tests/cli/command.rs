@@ -110,7 +110,7 @@ fn presets_are_listed_and_printed() {
     assert!(text(&o).contains("skein presets"));
 }
 
-const THREE_D: &str = r#"
+pub(crate) const THREE_D: &str = r#"
 name = "three-d"
 dim = 3
 seed = 2

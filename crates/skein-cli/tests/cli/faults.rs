@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use crate::command::{skein, text};
 
 /// The paper-fig4 preset with `from` replaced by `to` in order.
-fn fig4(edits: &[(&str, &str)]) -> String {
+pub(crate) fn fig4(edits: &[(&str, &str)]) -> String {
     let mut s = skein_cli::presets::find("paper-fig4").unwrap().toml.to_string();
     for (from, to) in edits {
         assert!(s.contains(from), "{from:?} not in paper-fig4");
@@ -23,7 +23,7 @@ fn fig4(edits: &[(&str, &str)]) -> String {
 /// RK4 with a consensus gain `a = 1000` at dt = 0.01: `a·dt·λ(L) ≈ 40`,
 /// far outside RK4's stability region, so the velocities grow by orders of
 /// magnitude per step until they overflow.
-fn blow_up() -> String {
+pub(crate) fn blow_up() -> String {
     fig4(&[
         ("integrator = \"dopri5\"", "integrator = \"rk4\""),
         ("a = 10.0", "a = 1000.0"),

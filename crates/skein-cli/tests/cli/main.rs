@@ -5,6 +5,7 @@ mod browser;
 mod command;
 mod faults;
 mod fuzz;
+mod parquet;
 mod pictures;
 mod presets;
 mod validate;
