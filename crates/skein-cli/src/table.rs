@@ -17,9 +17,11 @@
 //! `row_group_rows` rows (default [`DEFAULT_ROW_GROUP_ROWS`] = 65 536) the
 //! builders become one record batch, written out as one row group, and
 //! start again empty. Memory therefore holds at most one row group of
-//! values (and its encoded pages), plus the file's footer metadata, a few
-//! hundred bytes per column per row group, which Parquet keeps until the
-//! file is closed. [`Table::finish`] writes the last, partial row group and
+//! values (and its encoded pages), plus the file's footer metadata, which
+//! Parquet keeps until the file is closed: under 1 kB per column per row
+//! group (measured: 7 kB per row group of the 2-D trajectory and metrics
+//! tables together; at the default size about 0.1 byte per row, against
+//! 45 bytes of values). [`Table::finish`] writes the last, partial row group and
 //! the footer; a run calls it on every path that publishes its folder
 //! (completed, failed, interrupted), so a published Parquet file is always
 //! complete and readable.
@@ -40,7 +42,7 @@ use arrow_array::{ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
 
 use crate::scenario::OutputFormat;
 
@@ -253,7 +255,10 @@ impl ParquetTable {
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
             .set_max_row_group_row_count(Some(row_group_rows))
-            .set_statistics_enabled(parquet::file::properties::EnabledStatistics::Chunk)
+            // Min/max per column chunk, not per page: a chunk of 65 536
+            // numbers is one or two pages, so page statistics would repeat
+            // the chunk's and add their footer memory to every row group.
+            .set_statistics_enabled(EnabledStatistics::Chunk)
             .build();
         let writer = ArrowWriter::try_new(file, Arc::clone(&schema), Some(props))?;
         let capacity = row_group_rows.min(BUILDER_CAPACITY);
