@@ -294,7 +294,7 @@ fn failure_reason(e: &SimError) -> String {
 /// `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`).
 fn trajectory_columns(dim: usize) -> Vec<Column> {
     let axes = &["x", "y", "z"][..dim];
-    let mut columns = vec![Column::float("t"), Column::int("id"), Column::text("role")];
+    let mut columns = vec![Column::float("t").repeating(), Column::int("id"), Column::text("role")];
     columns.extend(axes.iter().map(|a| Column::float(*a)));
     columns.extend(axes.iter().map(|a| Column::float(format!("v{a}"))));
     columns
@@ -310,7 +310,8 @@ fn metrics_columns(obstacles: bool, alliances: usize) -> Vec<Column> {
     if obstacles {
         columns.push(Column::float("min_obstacle_clearance"));
     }
-    columns.push(Column::float("lambda_min_La"));
+    // Constant between graph changes.
+    columns.push(Column::float("lambda_min_La").repeating());
     columns.push(Column::int("graph_switches"));
     columns.extend(["control_effort", "sum_u2", "max_u"].into_iter().map(Column::float));
     columns.extend((1..=alliances).map(|a| Column::float(format!("formation_error_{a}"))));

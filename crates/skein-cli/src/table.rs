@@ -9,9 +9,11 @@
 //!   round-trip form (`{}` of `f64`), so parsing the text gives back the
 //!   bits that were written.
 //! - Parquet: typed columns, [`ColumnKind::Float`] as `DOUBLE` (Arrow
-//!   `Float64`), [`ColumnKind::Int`] as `INT64`, [`ColumnKind::Text`] as a
-//!   dictionary of UTF-8 strings (Arrow `Dictionary<Int32, Utf8>`), none
-//!   nullable; Snappy-compressed pages.
+//!   `Float64`; dictionary-encoded where values repeat, as the
+//!   trajectory's `t`, plain otherwise), [`ColumnKind::Int`] as `INT64`
+//!   (delta-encoded), [`ColumnKind::Text`] as a dictionary of UTF-8
+//!   strings (Arrow `Dictionary<Int32, Utf8>`), none nullable;
+//!   Snappy-compressed pages.
 //!
 //! Parquet rows are appended to Arrow column builders; every
 //! `row_group_rows` rows (default [`DEFAULT_ROW_GROUP_ROWS`] = 65 536) the
@@ -19,9 +21,9 @@
 //! start again empty. Memory therefore holds at most one row group of
 //! values (and its encoded pages), plus the file's footer metadata, which
 //! Parquet keeps until the file is closed: under 1 kB per column per row
-//! group (measured: 7 kB per row group of the 2-D trajectory and metrics
-//! tables together; at the default size about 0.1 byte per row, against
-//! 45 bytes of values). [`Table::finish`] writes the last, partial row group and
+//! group (measured: peak RSS 7.2 MB higher for 8617 more column chunks,
+//! 0.85 kB each; at the default size about 0.1 byte per row, against 45
+//! bytes of values). [`Table::finish`] writes the last, partial row group and
 //! the footer; a run calls it on every path that publishes its folder
 //! (completed, failed, interrupted), so a published Parquet file is always
 //! complete and readable.
@@ -41,8 +43,9 @@ use arrow_array::types::Int32Type;
 use arrow_array::{ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
+use parquet::basic::{Compression, Encoding};
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
 
 use crate::scenario::OutputFormat;
 
@@ -84,29 +87,41 @@ impl ColumnKind {
     }
 }
 
-/// A column: its name (the CSV header) and kind.
+/// A column: its name (the CSV header), kind and whether its values repeat.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Column {
     /// Name.
     pub name: String,
     /// Kind.
     pub kind: ColumnKind,
+    /// Few distinct values, each on many rows (a time shared by a block of
+    /// rows, a role): Parquet dictionary encoding. Otherwise (a coordinate)
+    /// a dictionary would hold every value once more, so a number column
+    /// is written plain. [`ColumnKind::Int`] columns are always written as
+    /// deltas (`DELTA_BINARY_PACKED`), [`ColumnKind::Text`] ones always
+    /// with a dictionary.
+    pub repeats: bool,
 }
 
 impl Column {
-    /// A [`ColumnKind::Float`] column.
+    /// A [`ColumnKind::Float`] column of distinct values.
     pub fn float(name: impl Into<String>) -> Self {
-        Self { name: name.into(), kind: ColumnKind::Float }
+        Self { name: name.into(), kind: ColumnKind::Float, repeats: false }
     }
 
     /// A [`ColumnKind::Int`] column.
     pub fn int(name: impl Into<String>) -> Self {
-        Self { name: name.into(), kind: ColumnKind::Int }
+        Self { name: name.into(), kind: ColumnKind::Int, repeats: false }
     }
 
-    /// A [`ColumnKind::Text`] column.
+    /// A [`ColumnKind::Text`] column (repeating).
     pub fn text(name: impl Into<String>) -> Self {
-        Self { name: name.into(), kind: ColumnKind::Text }
+        Self { name: name.into(), kind: ColumnKind::Text, repeats: true }
+    }
+
+    /// The same column, marked as repeating its values.
+    pub fn repeating(self) -> Self {
+        Self { repeats: true, ..self }
     }
 }
 
@@ -252,7 +267,21 @@ impl ParquetTable {
         let row_group_rows = row_group_rows.max(1);
         let fields: Vec<Field> = columns.iter().map(|c| Field::new(&c.name, c.kind.data_type(), false)).collect();
         let schema = Arc::new(Schema::new(fields));
-        let props = WriterProperties::builder()
+        let mut props = WriterProperties::builder();
+        for c in columns {
+            let path = || ColumnPath::from(c.name.as_str());
+            match c.kind {
+                // Ids and counts rise by small steps: deltas pack into a few bits.
+                ColumnKind::Int => {
+                    props = props
+                        .set_column_dictionary_enabled(path(), false)
+                        .set_column_encoding(path(), Encoding::DELTA_BINARY_PACKED);
+                }
+                ColumnKind::Float if !c.repeats => props = props.set_column_dictionary_enabled(path(), false),
+                ColumnKind::Float | ColumnKind::Text => {}
+            }
+        }
+        let props = props
             .set_compression(Compression::SNAPPY)
             .set_max_row_group_row_count(Some(row_group_rows))
             // Min/max per column chunk, not per page: a chunk of 65 536

@@ -324,7 +324,7 @@ fn parquet_memory_stays_flat_over_a_ten_times_longer_run() {
     eprintln!(
         "peak RSS: {short} kB for t_end = 25 ({short_bytes} bytes of trajectory.parquet), {long} kB for t_end = 250 ({long_bytes} bytes)"
     );
-    // Holding the rows would add at least the encoded file, 4 MB (their
+    // Holding the rows would add at least the encoded file, 3.7 MB (their
     // Arrow arrays, 45 bytes a row, about 10 MB); what may grow is the
     // footer, under 1 kB per column chunk: 66 more row groups here.
     assert!(long_bytes > 9 * short_bytes && long_bytes - short_bytes > 3_000_000, "{short_bytes} {long_bytes}");
