@@ -194,6 +194,19 @@ impl Table {
         let Some(column) = self.columns.get(self.col) else {
             return Err(io::Error::other(format!("a row of more than {} values", self.columns.len())));
         };
+        let found = match v {
+            Value::Float(_) => ColumnKind::Float,
+            Value::Int(_) => ColumnKind::Int,
+            Value::Text(_) => ColumnKind::Text,
+        };
+        if found != column.kind {
+            return Err(io::Error::other(format!(
+                "column {}: expected a {}, found a {}",
+                column.name,
+                column.kind.name(),
+                found.name()
+            )));
+        }
         if let Some(w) = &mut self.csv {
             if self.col > 0 {
                 w.write_all(b",")?;
@@ -205,9 +218,7 @@ impl Table {
             }
         }
         if let Some(p) = &mut self.parquet {
-            p.builders[self.col].append(v).map_err(|found| {
-                io::Error::other(format!("column {}: expected a {}, found a {found}", column.name, column.kind.name()))
-            })?;
+            p.builders[self.col].append(v)?;
         }
         self.col += 1;
         Ok(())
@@ -336,17 +347,15 @@ impl Builder {
         }
     }
 
-    /// Appends `v`; on a value of the wrong kind, returns that kind's name.
-    fn append(&mut self, v: Value<'_>) -> Result<(), &'static str> {
+    /// Appends `v`, of the builder's kind ([`Table::value`] checks it).
+    fn append(&mut self, v: Value<'_>) -> io::Result<()> {
         match (self, v) {
             (Builder::Float(b), Value::Float(x)) => b.append_value(x),
             (Builder::Int(b), Value::Int(x)) => b.append_value(x),
             (Builder::Text(b), Value::Text(s)) => {
-                b.append(s).map_err(|_| "string beyond 2³¹ distinct ones")?;
+                b.append(s).map_err(io::Error::other)?;
             }
-            (_, Value::Float(_)) => return Err(ColumnKind::Float.name()),
-            (_, Value::Int(_)) => return Err(ColumnKind::Int.name()),
-            (_, Value::Text(_)) => return Err(ColumnKind::Text.name()),
+            (_, v) => return Err(io::Error::other(format!("{v:?}: not of the column's kind"))),
         }
         Ok(())
     }
@@ -358,5 +367,74 @@ impl Builder {
             Builder::Int(b) => ArrayBuilder::finish(b),
             Builder::Text(b) => ArrayBuilder::finish(b),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arrow_array::cast::AsArray;
+    use arrow_array::types::{Float64Type, Int64Type};
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+    fn columns() -> Vec<Column> {
+        vec![Column::float("t").repeating(), Column::int("id"), Column::text("role"), Column::float("x")]
+    }
+
+    fn row(t: &mut Table, k: i64) -> io::Result<()> {
+        t.float(0.5 * k as f64)?;
+        t.int(k)?;
+        t.text(if k % 2 == 0 { "even" } else { "odd" })?;
+        t.float(-(k as f64) / 3.0)?;
+        t.end_row()
+    }
+
+    #[test]
+    fn rows_come_back_in_row_groups_of_the_size_asked_for() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut t = Table::create(dir.path(), "a", columns(), OutputFormat::Both, 2).unwrap();
+        for k in 0..5 {
+            row(&mut t, k).unwrap();
+        }
+        t.finish().unwrap();
+        let csv = std::fs::read_to_string(dir.path().join("a.csv")).unwrap();
+        assert_eq!(csv.lines().next(), Some("t,id,role,x"));
+        assert_eq!(csv.lines().nth(4), Some("1.5,3,odd,-1"));
+        let file = File::open(dir.path().join("a.parquet")).unwrap();
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file).unwrap();
+        let groups: Vec<i64> = reader.metadata().row_groups().iter().map(|g| g.num_rows()).collect();
+        assert_eq!(groups, [2, 2, 1]);
+        let batches: Vec<RecordBatch> = reader.build().unwrap().map(Result::unwrap).collect();
+        let ids: Vec<i64> =
+            batches.iter().flat_map(|b| b.column(1).as_primitive::<Int64Type>().values().to_vec()).collect();
+        assert_eq!(ids, [0, 1, 2, 3, 4]);
+        let x: Vec<f64> =
+            batches.iter().flat_map(|b| b.column(3).as_primitive::<Float64Type>().values().to_vec()).collect();
+        assert_eq!(x, [0.0, -1.0 / 3.0, -2.0 / 3.0, -1.0, -4.0 / 3.0]);
+        assert_eq!(x[1].to_string(), csv.lines().nth(2).unwrap().rsplit(',').next().unwrap());
+    }
+
+    #[test]
+    fn a_wrong_row_is_an_error_not_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut t = Table::create(dir.path(), "b", columns(), OutputFormat::Parquet, 10).unwrap();
+        let e = t.text("late").unwrap_err().to_string();
+        assert_eq!(e, "column t: expected a number, found a string");
+        let mut t = Table::create(dir.path(), "c", columns(), OutputFormat::Csv, 10).unwrap();
+        t.float(1.0).unwrap();
+        let e = t.end_row().unwrap_err().to_string();
+        assert!(e.starts_with("a row of 1 values, expected 4 (t,id,role,x)"), "{e}");
+        let mut t = Table::create(dir.path(), "d", columns(), OutputFormat::Csv, 10).unwrap();
+        row(&mut t, 0).unwrap();
+        t.float(1.0).unwrap();
+        assert_eq!(t.finish().unwrap_err().to_string(), "a row left unfinished after 1 values");
+        // The kinds are checked for CSV alone too.
+        let mut t = Table::create(dir.path(), "e", columns(), OutputFormat::Csv, 10).unwrap();
+        t.float(0.0).unwrap();
+        assert_eq!(t.float(1.0).unwrap_err().to_string(), "column id: expected a whole number, found a number");
+        t.int(1).unwrap();
+        t.text("x").unwrap();
+        t.float(0.0).unwrap();
+        assert_eq!(t.float(0.0).unwrap_err().to_string(), "a row of more than 4 values");
     }
 }
