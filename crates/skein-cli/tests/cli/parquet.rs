@@ -294,15 +294,16 @@ fn an_interrupted_parquet_run_is_valid_and_keeps_its_rows() {
 }
 
 /// Peak RSS (kB) of a Parquet-only `skein run` on paper-fig4 with RK4 over
-/// `t_end`, output every 0.01 s, in row groups of 2048 rows; and the size
-/// of its `trajectory.parquet`.
+/// `t_end`, output every 0.01 s, in row groups of 2048 rows, on one
+/// thread; and the size of its `trajectory.parquet`.
 fn peak_rss(dir: &Path, t_end: f64) -> (u64, u64) {
     let name = format!("m{t_end}");
     let body =
         fig4(&[("t_end = 50.0", &format!("t_end = {t_end:?}")), ("integrator = \"dopri5\"", "integrator = \"rk4\"")]);
     fs::write(dir.join(format!("{name}.toml")), body + "\n[output]\nformat = \"parquet\"\nrow_group_rows = 2048\n")
         .unwrap();
-    let o = skein(&["run", &format!("{name}.toml"), "--out", &name, "--report-peak-rss"], dir);
+    // One thread: one malloc arena, so peak RSS varies less between runs.
+    let o = skein(&["--threads", "1", "run", &format!("{name}.toml"), "--out", &name, "--report-peak-rss"], dir);
     assert!(o.status.success(), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     let kb = err.lines().find_map(|l| l.strip_prefix("peak RSS: ")?.strip_suffix(" kB")?.parse().ok());
@@ -326,7 +327,8 @@ fn parquet_memory_stays_flat_over_a_ten_times_longer_run() {
     );
     // Holding the rows would add at least the encoded file, 3.7 MB (their
     // Arrow arrays, 45 bytes a row, about 10 MB); what may grow is the
-    // footer, under 1 kB per column chunk: 66 more row groups here.
+    // footer, under 1 kB per column chunk: 539 more chunks here (measured:
+    // 3–7 % more, the same 10 % bound as the CSV test in faults.rs).
     assert!(long_bytes > 9 * short_bytes && long_bytes - short_bytes > 3_000_000, "{short_bytes} {long_bytes}");
-    assert!(long as f64 <= 1.08 * short as f64, "peak RSS grew from {short} kB to {long} kB");
+    assert!(long as f64 <= 1.1 * short as f64, "peak RSS grew from {short} kB to {long} kB");
 }
