@@ -16,5 +16,6 @@ pub mod rundata;
 pub mod scenario;
 pub mod sweep;
 pub mod sweepplot;
+pub mod table;
 pub mod validate;
 pub mod view;

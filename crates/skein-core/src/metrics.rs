@@ -275,9 +275,10 @@ pub struct Tracker {
     pub formation: Vec<f64>,
     /// The AA position error per alliance at the last sample (NaN: no AA).
     pub aa_errors: Vec<f64>,
-    /// `(t, max_velocity_error, aa_position_error)` of every sample, for
-    /// [`Tracker::recovery_time`].
-    pub history: Vec<[f64; 3]>,
+    /// One recovery window per time agents failed: its start and since when
+    /// both errors have been below their tolerances ([`Tracker::recovery_time`]).
+    recoveries: Vec<(f64, Option<f64>)>,
+    alive_seen: Option<usize>,
     /// Control figures at the last sample.
     pub control: ControlSample,
     /// `∫ Σ|u_i|² dt` up to the last sample (trapezoid rule).
@@ -305,7 +306,8 @@ impl Tracker {
             u: vec![0.0; n * dim],
             formation: vec![f64::NAN; alliances],
             aa_errors: vec![f64::NAN; alliances],
-            history: Vec::new(),
+            recoveries: Vec::new(),
+            alive_seen: None,
             control: ControlSample::default(),
             control_effort: 0.0,
             max_u: 0.0,
@@ -340,38 +342,38 @@ impl Tracker {
         self.max_u = self.max_u.max(self.control.max_u);
         s.model.formation_errors(s.t, s.y, &mut self.formation);
         s.model.aa_errors(s.t, s.y, &mut self.aa_errors);
-        self.history.push([s.t, m.max_velocity_error, m.aa_position_error]);
+        self.alive_seen.get_or_insert(s.model.structure.alive());
+        if let Some((_, since)) = self.recoveries.last_mut() {
+            if m.max_velocity_error < self.velocity.tolerance && m.aa_position_error < self.aa_position.tolerance {
+                since.get_or_insert(s.t);
+            } else {
+                *since = None;
+            }
+        }
         self.velocity.add(s.t, m.max_velocity_error);
         self.aa_position.add(s.t, m.aa_position_error);
         let n = s.model.n();
         self.obstacle_contacts.check(&s.model.obstacles, s.t, &s.y[..n * D]);
     }
 
-    /// The recovery time after a disturbance at `t0` (a failure): from `t0`
-    /// to the first sample time `≥ t0` from which both the velocity and the
-    /// AA position errors stay below their tolerances up to `t1` (the next
-    /// disturbance, or infinity). `None` if they are not both below at the
-    /// last sample before `t1`.
-    pub fn recovery_time(&self, t0: f64, t1: f64) -> Option<f64> {
-        let mut since = None;
-        let mut seen = false;
-        for &[t, ev, ea] in self.history.iter().filter(|h| h[0] >= t0 && h[0] < t1) {
-            seen = true;
-            if ev < self.velocity.tolerance && ea < self.aa_position.tolerance {
-                since.get_or_insert(t);
-            } else {
-                since = None;
-            }
-        }
-        if !seen {
-            return None;
-        }
-        since.map(|t| t - t0)
+    /// The recovery time after the failures at `t0`: from `t0` to the first
+    /// sample time from which both the velocity and the AA position errors
+    /// stay below their tolerances until the next failure (or the last
+    /// sample). `None` if they are not both below at the end of that window,
+    /// or if no failure happened at `t0`. Kept in O(1) memory per failure
+    /// time, not per sample.
+    pub fn recovery_time(&self, t0: f64) -> Option<f64> {
+        self.recoveries.iter().find(|r| r.0 == t0).and_then(|r| r.1).map(|t| t - t0)
     }
 
     /// Folds in an accepted step: the graph that holds from its end on, and
     /// the obstacle contacts at its end.
     pub fn step<const D: usize>(&mut self, s: &StepInfo<'_, D>) {
+        let alive = s.model.structure.alive();
+        if self.alive_seen.is_some_and(|seen| alive < seen) {
+            self.recoveries.push((s.t, None));
+        }
+        self.alive_seen = Some(alive);
         self.refresh_lambda(s.model);
         let n = s.model.n();
         self.obstacle_contacts.check(&s.model.obstacles, s.t, &s.y[..n * D]);

@@ -7,6 +7,7 @@ mod faults;
 mod fuzz;
 mod hierarchy;
 mod missions;
+mod parquet;
 mod pictures;
 mod presets;
 mod sweep;
