@@ -42,6 +42,16 @@ pub enum ModelError {
         /// Number of agents.
         n: usize,
     },
+    /// A communication parameter outside its admissible set.
+    #[error("{key} = {value} is out of range: expected {expected}")]
+    Comm {
+        /// Key as in the scenario file (`comm.leader.loss`).
+        key: String,
+        /// The value found.
+        value: f64,
+        /// The admissible set, in words.
+        expected: &'static str,
+    },
     /// The structure (alliances, edges, AAs) is inconsistent.
     #[error("{0}")]
     Structure(String),

@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod comm;
 pub mod control;
 pub mod energy;
 pub mod error;

@@ -23,9 +23,14 @@
 //!                     each dwell re-sampling that changes it and each r_s crossing;
 //!                     up to TRACKER_SPECTRUM_MAX = 2000 agents)
 //! settling time     = the first output time after which the error stays below its tolerance
+//! max_speed         = max over samples and agents of |v_i|
 //! ```
+//!
+//! With a communication model ([`crate::comm`]) it also folds the ages of
+//! the information used and the time without news ([`CommTrack`]).
 
 use crate::analysis::Eigenvalue;
+use crate::comm::CommSample;
 use crate::energy::Energy;
 use crate::math::vector_at;
 use crate::model::Model;
@@ -246,6 +251,38 @@ impl Settling {
     }
 }
 
+/// The information figures of a run with a communication model, folded
+/// over the output samples ([`Model::comm_sample`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CommTrack {
+    /// The last sample's figures.
+    pub last: CommSample,
+    /// Uses of information over all samples.
+    pub uses: u64,
+    /// Sum of their ages.
+    pub age_sum: f64,
+    /// Largest age over all samples.
+    pub age_max: f64,
+    /// Largest time without news over all samples.
+    pub no_news_max: f64,
+}
+
+impl CommTrack {
+    /// Folds in one sample.
+    pub fn add(&mut self, c: CommSample) {
+        self.last = c;
+        self.uses += c.uses;
+        self.age_sum += c.age_sum;
+        self.age_max = self.age_max.max(c.age_max);
+        self.no_news_max = self.no_news_max.max(c.no_news_max);
+    }
+
+    /// Mean age over every use at every sample (NaN if none).
+    pub fn age_mean(&self) -> f64 {
+        if self.uses == 0 { f64::NAN } else { self.age_sum / self.uses as f64 }
+    }
+}
+
 /// Default tolerance of the settling times (velocity and AA position error).
 pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-2;
 
@@ -281,6 +318,10 @@ pub struct Tracker {
     pub control_effort: f64,
     /// `max_{t, i} |u_i|` over the samples.
     pub max_u: f64,
+    /// `max_{t, i} |v_i|` over the samples (agents that have not failed).
+    pub max_speed: f64,
+    /// Information ages and news over the samples, with a communication model.
+    pub comm: Option<CommTrack>,
     /// `λ_min(La)` of the graph in effect (`None` above [`TRACKER_SPECTRUM_MAX`] agents).
     pub lambda: Option<Eigenvalue>,
     /// `λ_m = min_t λ_min(La(t))` over every graph in effect so far.
@@ -304,6 +345,8 @@ impl Tracker {
             control: ControlSample::default(),
             control_effort: 0.0,
             max_u: 0.0,
+            max_speed: 0.0,
+            comm: None,
             lambda: None,
             lambda_m: f64::INFINITY,
             lambda_evaluations: 0,
@@ -332,6 +375,13 @@ impl Tracker {
         }
         self.last = Some((s.t, self.control.sum_u2));
         self.max_u = self.max_u.max(self.control.max_u);
+        let n = s.model.n();
+        for i in (0..n).filter(|&i| !s.model.structure.is_failed(i)) {
+            self.max_speed = self.max_speed.max(s.model.velocity(s.y, i).norm());
+        }
+        if let Some(c) = s.model.comm_sample(s.t) {
+            self.comm.get_or_insert_default().add(c);
+        }
         s.model.formation_errors(s.t, s.y, &mut self.formation);
         s.model.aa_errors(s.t, s.y, &mut self.aa_errors);
         self.history.push([s.t, m.max_velocity_error, m.aa_position_error]);
@@ -430,6 +480,7 @@ mod tests {
             formation: Default::default(),
             limits: Vec::new(),
             events: Default::default(),
+            comm: None,
         };
         let mut y = vec![0.0, 0.0, 2.0, 0.0, 2.0, 1.0, 5.0, 5.0];
         y.extend([0.0; 8]);

@@ -20,6 +20,7 @@
 
 use std::sync::Mutex;
 
+use crate::comm::Comm;
 use crate::control::{AgentState, ControlLaw, LeaderMessage, Limits, NeighborMessage, Sensed};
 use crate::events::Schedule;
 use crate::integrate::OdeSystem;
@@ -55,6 +56,9 @@ pub struct Model<const D: usize> {
     pub limits: Vec<Limits>,
     /// Events (failures, formation and leader changes) the driver stops on.
     pub events: Schedule<D>,
+    /// Radio links and their messages (`None`: every agent knows its
+    /// neighbours' true states, MODEL.md §6).
+    pub comm: Option<Box<Comm<D>>>,
 }
 
 /// How shaped alliances and take-overs behave.
@@ -173,6 +177,7 @@ impl<const D: usize> Model<D> {
             formation,
             limits: Vec::new(),
             events: Schedule::default(),
+            comm: None,
         }
     }
 
@@ -238,7 +243,14 @@ impl<const D: usize> Model<D> {
     /// The message agent `j` sends to its neighbour `i` (its state, and its
     /// slot if both fly the same shape).
     #[inline(always)]
-    fn neighbor_message(&self, i: usize, j: usize, x: &[f64], v: &[f64], frame: (f64, f64)) -> NeighborMessage<D> {
+    pub(crate) fn neighbor_message(
+        &self,
+        i: usize,
+        j: usize,
+        x: &[f64],
+        v: &[f64],
+        frame: (f64, f64),
+    ) -> NeighborMessage<D> {
         let s = &self.structure;
         let same_shape = s.alliance_of(j) == s.alliance_of(i) && s.is_shaped(s.alliance_of(i));
         NeighborMessage {
@@ -257,7 +269,10 @@ impl<const D: usize> Model<D> {
         let range = self.law.pair.range;
         let s = &self.structure;
         let tag = |i: usize| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 };
-        self.neighbors.with_grid(x, n, range, tag, |grid| {
+        // Sampled sensing reads held positions (crate::comm); own states stay true.
+        let sensing = self.comm.as_ref().and_then(|c| c.sensed_positions(t));
+        let sensed_x: &[f64] = sensing.as_deref().unwrap_or(x);
+        self.neighbors.with_grid(sensed_x, n, range, tag, |grid| {
             let agent = |i: usize, u_i: &mut [f64]| {
                 if s.is_failed(i) {
                     u_i.fill(0.0);
@@ -267,11 +282,11 @@ impl<const D: usize> Model<D> {
                 let a_i = s.alliance_of(i);
                 let shaped = s.is_shaped(a_i);
                 let sensed = |j: usize| Sensed {
-                    x: vector_at::<D>(x, j),
+                    x: vector_at::<D>(sensed_x, j),
                     attract: self.law.attracts(s.alliance_of(j) == a_i, shaped),
                 };
-                let neighbors = self.topology.neighbors(i).map(|j| self.neighbor_message(i, j, x, v, frame));
-                let msg = s.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, &l, frame), v: l.v });
+                let neighbors = self.topology.neighbors(i).filter_map(|j| self.received_message(i, j, t, x, v, frame));
+                let msg = if s.is_aa(i) { self.received_leader_message(i, t, &l, frame) } else { None };
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;

@@ -19,6 +19,11 @@
 //! - **events** ([`crate::events`]: failures, formation and leader
 //!   changes): the step ends on the event time, the events due are applied
 //!   to the model and the state, the integrator restarts.
+//! - **communication instants** ([`crate::comm`]: beacons, arrivals,
+//!   expiries, outage boundaries, sensing): the step ends on the instant,
+//!   what is due is applied after the events and the dwell re-sampling of
+//!   the same instant (beacons send the state there), the integrator
+//!   restarts.
 //!
 //! A collision (a pair at Euclidean distance `≤ d_safe`) is recorded at the
 //! end of the step where it starts; the capped barrier keeps the state
@@ -202,6 +207,7 @@ pub fn simulate<const D: usize>(
     let last = settings.samples() - 1;
     let t_end = settings.t_end;
 
+    model.comm_start();
     model.resample_topology(y0);
     integrator.reset(model, 0.0, y0);
     check_collisions(model, &mut scratch, 0.0, y0, &mut collisions);
@@ -223,6 +229,12 @@ pub fn simulate<const D: usize>(
         model.resample_topology(&buf);
         integrator.reset(model, 0.0, &buf);
     }
+    // So do communication instants at t = 0 (beacons of phase 0, sensing, outages).
+    if model.comm_next_time() <= 0.0 {
+        buf.copy_from_slice(integrator.y());
+        model.apply_comm(0.0, &buf);
+        integrator.reset(model, 0.0, &buf);
+    }
     let y0 = integrator.y().to_vec();
     if observer.sample(&Sample { index: 0, t: 0.0, y: &y0, model }).is_break() {
         return report(Outcome::Stopped, integrator, model, collisions, records);
@@ -233,6 +245,8 @@ pub fn simulate<const D: usize>(
         let t_dwell = model.topology.next_dwell(integrator.t());
         let t_event = model.events.next_time();
         let t_stop = t_dwell.min(t_event).min(t_end);
+        let t_comm = model.comm_next_time();
+        let t_stop = t_stop.min(t_comm);
         if let Err(e) = integrator.step(model, t_stop) {
             return report(Outcome::Failed(locate_failure(e, n, D)), integrator, model, collisions, records);
         }
@@ -266,7 +280,8 @@ pub fn simulate<const D: usize>(
         }
         let event = t == t_event && t < t_end;
         let dwell = proximity && t == t_dwell && t < t_end;
-        if switched || dwell || event {
+        let comm = t == t_comm && t < t_end;
+        if switched || dwell || event || comm {
             buf.copy_from_slice(integrator.y());
         }
         if event && let Err(e) = model.apply_due_events(t, &mut buf, &mut records) {
@@ -275,7 +290,10 @@ pub fn simulate<const D: usize>(
         if dwell {
             model.resample_topology(&buf);
         }
-        if switched || dwell || event {
+        if comm {
+            model.apply_comm(t, &buf);
+        }
+        if switched || dwell || event || comm {
             integrator.reset(model, t, &buf);
         }
         let info = StepInfo { t, y: integrator.y(), model, stats: integrator.stats() };

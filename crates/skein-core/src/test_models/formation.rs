@@ -49,6 +49,7 @@ pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l
         formation: Default::default(),
         limits: Vec::new(),
         events: Default::default(),
+        comm: None,
     };
     let mut y0 = x0.as_slice().to_vec();
     y0.extend_from_slice(v0.as_slice());
@@ -141,6 +142,7 @@ pub fn random_formation<const D: usize>(
         formation: Default::default(),
         limits: Vec::new(),
         events: Default::default(),
+        comm: None,
     };
     let mut y0 = Vec::with_capacity(2 * n * D);
     x.iter().for_each(|p| y0.extend_from_slice(p.as_slice()));

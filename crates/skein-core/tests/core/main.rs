@@ -1,5 +1,6 @@
 //! Integration tests of the core, one crate with submodules (one link).
 
+mod comm;
 mod energy;
 mod gradient;
 mod lone_aa;
