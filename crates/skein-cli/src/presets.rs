@@ -21,6 +21,11 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("../presets/paper-fig4.toml"),
     },
     Preset {
+        name: "paper-fig4-radio",
+        description: "paper-fig4 over a radio: 10 Hz beacons, 50 ms latency, 10 ms jitter, 5 % loss, 50 s",
+        toml: include_str!("../presets/paper-fig4-radio.toml"),
+    },
+    Preset {
         name: "proximity-2x6",
         description: "two alliances of six, proximity topology with dwell-time switching, 30 s",
         toml: include_str!("../presets/proximity-2x6.toml"),

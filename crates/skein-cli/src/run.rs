@@ -7,7 +7,8 @@
 //! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
 //!   (plus `min_obstacle_clearance` when there are obstacles), then
 //!   `lambda_min_La,graph_switches,control_effort,sum_u2,max_u,formation_error_1,…`
-//!   (one formation error per alliance; [`skein_core::metrics::Tracker`]);
+//!   (one formation error per alliance; [`skein_core::metrics::Tracker`]),
+//!   and with `[comm]` the [`COMM_COLUMNS`];
 //! - `summary.json`: the run's figures and `status` (`ok` | `failed` |
 //!   `interrupted`, with a `reason` when not `ok`), the skein version, the
 //!   scenario's SHA-256 and the seed;
@@ -37,9 +38,10 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::DENSE_MAX;
+use skein_core::comm::{Comm, Counts, Tier};
 use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
-use skein_core::metrics::{RunMetrics, Tracker};
+use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Outcome, Sample, SimError, StepInfo, simulate};
 
 use crate::progress::{Progress, Tee};
@@ -150,6 +152,8 @@ pub struct Summary {
     pub control_effort: f64,
     /// `max_{t, i} |u_i|` over the output samples.
     pub max_u: f64,
+    /// `max_{t, i} |v_i|` over the output samples.
+    pub max_speed: f64,
     /// Tolerance of `velocity_settling_time` (`[analysis] settle_tolerance`).
     pub settle_tolerance: f64,
     /// First output time after which `max_i |v_i − v_l|` stays below the tolerance (null: not settled).
@@ -185,6 +189,81 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Final velocity error below 1e-2 and no collision.
     pub converged: bool,
+    /// Messages and information ages, with a `[comm]` section only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comm: Option<CommSummary>,
+}
+
+/// The extra `metrics.csv` columns of a run with `[comm]`: messages so far
+/// (all tiers), the mean and largest age of the information used at the
+/// sample, and `max_i (t − stamp_i)` there ([`skein_core::comm`]).
+pub const COMM_COLUMNS: &str =
+    "messages_sent,messages_delivered,messages_lost,information_age_mean,information_age_max,no_news_max";
+
+/// Message counts of one tier in `summary.json`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TierCounts {
+    /// Copies sent (a beacon heard by k neighbours is k copies).
+    pub sent: u64,
+    /// Copies arrived (out-of-order ones included).
+    pub delivered: u64,
+    /// Copies lost.
+    pub lost: u64,
+    /// Copies still on their way at the end (`sent = delivered + lost + in_flight`).
+    pub in_flight: u64,
+    /// Copies that arrived after a newer one from the same sender and were dropped.
+    pub out_of_order: u64,
+}
+
+impl From<Counts> for TierCounts {
+    fn from(c: Counts) -> Self {
+        Self {
+            sent: c.sent,
+            delivered: c.delivered,
+            lost: c.lost,
+            in_flight: c.in_flight,
+            out_of_order: c.out_of_order,
+        }
+    }
+}
+
+/// The `comm` object of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CommSummary {
+    /// Copies sent, all tiers.
+    pub messages_sent: u64,
+    /// Copies delivered, all tiers.
+    pub messages_delivered: u64,
+    /// Copies lost, all tiers.
+    pub messages_lost: u64,
+    /// Copies in flight at the end, all tiers.
+    pub messages_in_flight: u64,
+    /// Per tier: `leader`, `intra`, `inter`.
+    pub tiers: std::collections::BTreeMap<&'static str, TierCounts>,
+    /// Mean age of the information the controllers used, over every use at every sample (null: none used).
+    pub information_age_mean: Option<f64>,
+    /// Largest age of the information used at a sample.
+    pub information_age_max: f64,
+    /// The largest time, at a sample, that an agent had no news from its AA path.
+    pub max_no_news: f64,
+}
+
+impl CommSummary {
+    fn of<const D: usize>(comm: &Comm<D>, track: Option<&CommTrack>) -> Self {
+        let total = comm.total();
+        let track = track.copied().unwrap_or_default();
+        let mean = track.age_mean();
+        Self {
+            messages_sent: total.sent,
+            messages_delivered: total.delivered,
+            messages_lost: total.lost,
+            messages_in_flight: total.in_flight,
+            tiers: Tier::ALL.iter().map(|&t| (t.name(), comm.counts(t).into())).collect(),
+            information_age_mean: mean.is_finite().then_some(mean),
+            information_age_max: track.age_max,
+            max_no_news: track.no_news_max,
+        }
+    }
 }
 
 /// Tolerance on the final velocity error for `converged` (the settling
@@ -291,6 +370,12 @@ impl Writer {
         )?;
         for e in &tr.formation {
             write!(self.metrics, ",{e}")?;
+        }
+        if let (Some(c), Some(track)) = (&m.comm, &tr.comm) {
+            let (total, last) = (c.total(), track.last);
+            let (sent, delivered, lost) = (total.sent, total.delivered, total.lost);
+            let (mean, max, news) = (last.age_mean(), last.age_max, last.no_news_max);
+            write!(self.metrics, ",{sent},{delivered},{lost},{mean},{max},{news}")?;
         }
         writeln!(self.metrics)
     }
@@ -401,6 +486,9 @@ fn run_into<const D: usize>(
     for a in 1..=model.structure.alliances().len() {
         write!(writer.metrics, ",formation_error_{a}")?;
     }
+    if model.comm.is_some() {
+        write!(writer.metrics, ",{COMM_COLUMNS}")?;
+    }
     writeln!(writer.metrics)?;
 
     let lambda = initial_lambda_min(&mut model, &y0);
@@ -487,6 +575,7 @@ fn run_into<const D: usize>(
         lambda_min_la_evaluations: tracker.lambda_evaluations,
         control_effort: tracker.control_effort,
         max_u: tracker.max_u,
+        max_speed: tracker.max_speed,
         settle_tolerance: tracker.velocity.tolerance,
         velocity_settling_time: tracker.velocity.time(),
         aa_settle_tolerance: tracker.aa_position.tolerance,
@@ -504,6 +593,7 @@ fn run_into<const D: usize>(
         steps_rejected: report.stats.steps_rejected,
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
+        comm: model.comm.as_deref().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
     };
     let json = serde_json::to_string_pretty(&summary)?;
     fs::write(dir.join("summary.json"), json + "\n").context("writing summary.json")?;

@@ -12,6 +12,7 @@
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use skein_core::comm::{Comm, CommConfig, Hold, Link, Phase, Sensing};
 use skein_core::control::{BetweenAlliances, ControlLaw, DEFAULT_K_SHAPE, Limits};
 use skein_core::events::{Action, Event, Schedule};
 use skein_core::initial::{Uniform, spaced_points};
@@ -27,7 +28,7 @@ use skein_core::simulate::RunSettings;
 use skein_core::structure::TakeoverRule;
 use skein_core::structure::{Alliance, Structure};
 use skein_core::topology::{Crossings, Proximity, Topology};
-use skein_core::{Model, Vector};
+use skein_core::{Model, ModelError, Vector};
 
 /// A whole scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -86,6 +87,9 @@ pub struct Scenario {
     /// Timed events: failures, formation and leader changes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<EventSection>,
+    /// Radio links (default: none, every agent knows its neighbours' true states).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub comm: Option<CommSection>,
 }
 
 /// `[formation]`: how shapes and take-overs behave.
@@ -146,6 +150,276 @@ pub struct LimitsSection {
     /// Fraction β of `v_max` over which the outward control fades (default 0.05).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_band: Option<f64>,
+}
+
+/// The keys of one link tier, in `[comm]` (defaults for every tier) and in
+/// `[comm.leader]`, `[comm.intra]`, `[comm.inter]` (README "Communication").
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSection {
+    /// Beacon rate in Hz (default `inf`: continuous, the true state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// Fixed delay in s (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency: Option<f64>,
+    /// Random extra delay, uniform in `[0, jitter]` s (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter: Option<f64>,
+    /// Bernoulli loss probability (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<f64>,
+    /// Distance where the distance loss starts rising (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_start: Option<f64>,
+    /// Distance where the distance loss reaches 1 (default `inf`: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_range: Option<f64>,
+    /// Age in s at which a held message is dropped (default 1; `inf`: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub staleness: Option<f64>,
+    /// Windows `[t0, t1]` of 100 % loss (default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outages: Option<Vec<[f64; 2]>>,
+}
+
+impl LinkSection {
+    /// These keys over `base`.
+    fn over(&self, base: &LinkSection) -> LinkSection {
+        LinkSection {
+            rate: self.rate.or(base.rate),
+            latency: self.latency.or(base.latency),
+            jitter: self.jitter.or(base.jitter),
+            loss: self.loss.or(base.loss),
+            loss_start: self.loss_start.or(base.loss_start),
+            loss_range: self.loss_range.or(base.loss_range),
+            staleness: self.staleness.or(base.staleness),
+            outages: self.outages.clone().or_else(|| base.outages.clone()),
+        }
+    }
+
+    /// Whether this table sets the key `name`.
+    fn sets(&self, name: &str) -> bool {
+        match name {
+            "rate" => self.rate.is_some(),
+            "latency" => self.latency.is_some(),
+            "jitter" => self.jitter.is_some(),
+            "loss" => self.loss.is_some(),
+            "loss_start" => self.loss_start.is_some(),
+            "loss_range" => self.loss_range.is_some(),
+            "staleness" => self.staleness.is_some(),
+            "outages" => self.outages.is_some(),
+            _ => false,
+        }
+    }
+
+    fn link(&self) -> Link {
+        let d = Link::CONTINUOUS;
+        Link {
+            rate: self.rate.unwrap_or(d.rate),
+            latency: self.latency.unwrap_or(d.latency),
+            jitter: self.jitter.unwrap_or(d.jitter),
+            loss: self.loss.unwrap_or(d.loss),
+            loss_start: self.loss_start.unwrap_or(d.loss_start),
+            loss_range: self.loss_range.unwrap_or(d.loss_range),
+            staleness: self.staleness.unwrap_or(d.staleness),
+            outages: self.outages.clone().unwrap_or_default(),
+        }
+    }
+}
+
+/// `[comm]`: the communication model (core [`skein_core::comm`]).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommSection {
+    /// Defaults of every tier: beacon rate (Hz).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// Defaults of every tier: fixed delay (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency: Option<f64>,
+    /// Defaults of every tier: random extra delay (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter: Option<f64>,
+    /// Defaults of every tier: loss probability.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<f64>,
+    /// Defaults of every tier: distance where the distance loss starts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_start: Option<f64>,
+    /// Defaults of every tier: distance where the distance loss reaches 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_range: Option<f64>,
+    /// Defaults of every tier: staleness limit (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub staleness: Option<f64>,
+    /// Defaults of every tier: outage windows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outages: Option<Vec<[f64; 2]>>,
+    /// `zoh` (default) or `extrapolate`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold: Option<HoldKey>,
+    /// `exact` (default) or `sampled`: what the pair potential reads.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensing: Option<SensingKey>,
+    /// Sensing rate in Hz with `sensing = "sampled"` (default: the intra tier's rate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensing_rate: Option<f64>,
+    /// `random` (default) or `aligned` beacon phases.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<PhaseKey>,
+    /// Virtual leader → AA.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<LinkSection>,
+    /// Inside an alliance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intra: Option<LinkSection>,
+    /// Between alliances.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inter: Option<LinkSection>,
+}
+
+impl CommSection {
+    /// The `[comm]`-level tier keys.
+    fn defaults(&self) -> LinkSection {
+        LinkSection {
+            rate: self.rate,
+            latency: self.latency,
+            jitter: self.jitter,
+            loss: self.loss,
+            loss_start: self.loss_start,
+            loss_range: self.loss_range,
+            staleness: self.staleness,
+            outages: self.outages.clone(),
+        }
+    }
+
+    /// The core parameters with the scenario's `seed`, checked (errors
+    /// name the key: `comm.leader.loss`; the first of [`CommSection::problems`]).
+    pub fn config(&self, seed: u64) -> Result<CommConfig, ModelError> {
+        let (config, mut problems) = self.unchecked(seed);
+        if problems.is_empty() { Ok(config) } else { Err(problems.remove(0)) }
+    }
+
+    /// Every problem of the section, each a [`ModelError::Comm`]. A value
+    /// a tier inherits from `[comm]` is named there (`comm.loss`), with the
+    /// tier in what is expected.
+    pub fn problems(&self, seed: u64) -> Vec<ModelError> {
+        self.unchecked(seed).1
+    }
+
+    fn unchecked(&self, seed: u64) -> (CommConfig, Vec<ModelError>) {
+        let base = self.defaults();
+        let tier = |t: &Option<LinkSection>| t.as_ref().map_or_else(|| base.clone(), |t| t.over(&base)).link();
+        let (leader, intra, inter) = (tier(&self.leader), tier(&self.intra), tier(&self.inter));
+        let mut problems = Vec::new();
+        let rate_problem = |value: f64, expected: &str| ModelError::Comm {
+            key: "comm.sensing_rate".into(),
+            value,
+            expected: expected.into(),
+        };
+        let sensing = match (self.sensing == Some(SensingKey::Sampled), self.sensing_rate) {
+            (false, Some(rate)) => {
+                problems.push(rate_problem(rate, "no sensing_rate unless sensing = \"sampled\""));
+                Sensing::Exact
+            }
+            (false, None) => Sensing::Exact,
+            (true, Some(rate)) => Sensing::Sampled { rate },
+            (true, None) if intra.rate.is_finite() => Sensing::Sampled { rate: intra.rate },
+            (true, None) => {
+                problems.push(rate_problem(
+                    intra.rate,
+                    "a finite rate with sensing = \"sampled\" (its default, the intra tier's rate, is inf)",
+                ));
+                Sensing::Sampled { rate: 1.0 }
+            }
+        };
+        let config = CommConfig {
+            leader,
+            intra,
+            inter,
+            hold: match self.hold {
+                None | Some(HoldKey::Zoh) => Hold::Zoh,
+                Some(HoldKey::Extrapolate) => Hold::Extrapolate,
+            },
+            sensing,
+            phase: match self.phase {
+                None | Some(PhaseKey::Random) => Phase::Random,
+                Some(PhaseKey::Aligned) => Phase::Aligned,
+            },
+            seed,
+        };
+        // A value inherited from [comm] is reported once, at its [comm] key,
+        // with the tiers it fails in.
+        let mut inherited: Vec<(String, f64, String, Vec<&str>)> = Vec::new();
+        for e in config.problems() {
+            let ModelError::Comm { key, value, expected } = e else {
+                problems.push(e);
+                continue;
+            };
+            match self.inherited(&key) {
+                Some((tier, top)) => match inherited.iter_mut().find(|(k, ..)| *k == top) {
+                    Some((.., tiers)) if tiers.contains(&tier) => {}
+                    Some((.., tiers)) => tiers.push(tier),
+                    None => inherited.push((top, value, expected, vec![tier])),
+                },
+                None => problems.push(ModelError::Comm { key, value, expected }),
+            }
+        }
+        for (key, value, expected, tiers) in inherited {
+            let which = match tiers.as_slice() {
+                [one] => format!("the {one} tier inherits it"),
+                many => format!("the {} tiers inherit it", many.join(", ")),
+            };
+            problems.push(ModelError::Comm { key, value, expected: format!("{expected} ({which})") });
+        }
+        (config, problems)
+    }
+
+    /// For a tier's key (`comm.intra.loss`) whose value the tier inherits
+    /// from `[comm]`: the tier and the `[comm]` key (`comm.loss`).
+    fn inherited(&self, key: &str) -> Option<(&'static str, String)> {
+        let mut parts = key.splitn(3, '.');
+        let (tier, field) = (parts.nth(1)?, parts.next()?);
+        let (tier, own) = match tier {
+            "leader" => ("leader", &self.leader),
+            "intra" => ("intra", &self.intra),
+            "inter" => ("inter", &self.inter),
+            _ => return None,
+        };
+        let name = field.split('[').next().unwrap_or_default();
+        if own.as_ref().is_some_and(|t| t.sets(name)) { None } else { Some((tier, format!("comm.{field}"))) }
+    }
+}
+
+/// Scenario spelling of [`Hold`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldKey {
+    /// Zero-order hold.
+    Zoh,
+    /// Position extrapolated with the received velocity.
+    Extrapolate,
+}
+
+/// Scenario spelling of [`Sensing`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensingKey {
+    /// True positions.
+    Exact,
+    /// Sampled at `sensing_rate`.
+    Sampled,
+}
+
+/// Scenario spelling of [`Phase`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PhaseKey {
+    /// From the seed.
+    Random,
+    /// All zero.
+    Aligned,
 }
 
 /// Scenario spelling of a [`ShapeKind`].
@@ -944,7 +1218,11 @@ impl Scenario {
         };
         let limits = self.limits_of::<D>(&velocities)?;
         let events = Schedule::new(self.events_of::<D>(n, structure.alliances().len())?);
-        let model = Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events };
+        let comm = match &self.comm {
+            Some(c) => Some(Box::new(Comm::new(c.config(self.seed)?, n)?)),
+            None => None,
+        };
+        let model = Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm };
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
     }
 

@@ -345,7 +345,8 @@ impl Ctx<'_> {
             }
             Kind::Num(bound) => {
                 let Some(x) = number(v) else { return self.type_error(key, v, kind, dim) };
-                if !x.is_finite() {
+                if x == f64::INFINITY && bound.allows_inf() {
+                } else if !x.is_finite() {
                     self.error(key, format!("found {x}, expected a finite number{}", bound.suffix()));
                 } else if !bound.holds(x) {
                     self.error(key, format!("found {x}, expected a number {}", bound.text()));
@@ -401,6 +402,39 @@ impl Ctx<'_> {
                     let ik = format!("{key}[{k}]");
                     self.spans.insert(ik.clone(), item.span());
                     self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
+                }
+            }
+            Kind::Windows => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.spans.insert(ik.clone(), item.span());
+                    let pair = match item.get_ref() {
+                        DeValue::Array(pair) if pair.len() == 2 => pair,
+                        other => {
+                            self.drop_key(&ik);
+                            self.error(
+                                &ik,
+                                format!("found {}, expected a window [t0, t1] of two times", describe(other)),
+                            );
+                            continue;
+                        }
+                    };
+                    let times: Vec<Option<f64>> = pair.iter().map(|x| number(x.get_ref())).collect();
+                    match (times[0], times[1]) {
+                        (Some(t0), Some(t1)) if t0.is_finite() && t1.is_finite() && 0.0 <= t0 && t0 < t1 => {}
+                        (Some(t0), Some(t1)) => {
+                            self.drop_key(&ik);
+                            self.error(&ik, format!("found [{t0}, {t1}], expected finite times 0 ≤ t0 < t1"));
+                        }
+                        _ => {
+                            self.drop_key(&ik);
+                            self.error(
+                                &ik,
+                                "found a value that is not a number, expected a window [t0, t1] of two times".into(),
+                            );
+                        }
+                    }
                 }
             }
             Kind::Ids => {
@@ -461,6 +495,7 @@ impl Ctx<'_> {
         self.check_topology(s, n);
         self.check_alliances(s, n);
         self.check_obstacles(s);
+        self.check_comm(s);
         let size_ok = self.check_size::<D>(s, n, opts);
         if size_ok && n <= MAX_AGENTS {
             // Errors of its own (vectors, boxes, ids) are reported above.
@@ -781,6 +816,46 @@ impl Ctx<'_> {
         true
     }
 
+    /// `[comm]`: what the one-key bounds cannot see (a continuous link with
+    /// a delay or loss, outage windows out of order, `loss_range` not beyond
+    /// `loss_start`, `sensing_rate` without sampled sensing), then a warning
+    /// for a tier whose messages all go stale before the next can arrive.
+    fn check_comm(&mut self, s: &Scenario) {
+        let Some(c) = &s.comm else { return };
+        for e in c.problems(s.seed) {
+            match e {
+                // The schema pass has reported this key already.
+                skein_core::ModelError::Comm { key, .. } if self.out.iter().any(|d| d.key == key) => {}
+                skein_core::ModelError::Comm { key, value, expected } => {
+                    self.error(&key, format!("found {value}, expected {expected}"))
+                }
+                e => self.error("comm", e.to_string()),
+            }
+        }
+        let Ok(config) = c.config(s.seed) else { return };
+        let mut warned: Vec<String> = Vec::new();
+        for tier in skein_core::comm::Tier::ALL {
+            let link = config.link(tier);
+            let oldest = 1.0 / link.rate + link.latency + link.jitter;
+            if !link.is_continuous() && link.staleness <= oldest {
+                let key = format!("comm.{}.staleness", tier.name());
+                let key = if self.spans.contains_key(&key) { key } else { "comm.staleness".to_string() };
+                if warned.contains(&key) {
+                    continue;
+                }
+                self.warning(
+                    &key,
+                    format!(
+                        "found {} s on the {} tier, expected more than 1/rate + latency + jitter = {oldest} s: a neighbour is dropped between two messages even without loss",
+                        link.staleness,
+                        tier.name()
+                    ),
+                );
+                warned.push(key);
+            }
+        }
+    }
+
     fn check_initial_state<const D: usize>(&mut self, s: &Scenario, init: &InitialState<D>) {
         let x = &init.positions;
         let explicit = s.swarm.is_none();
@@ -940,6 +1015,10 @@ enum Bound {
     NonNegative,
     /// In the open interval (0, 1).
     Open01,
+    /// In the closed interval [0, 1].
+    Unit,
+    /// `> 0`, and `inf` is allowed.
+    PositiveOrInf,
 }
 
 impl Bound {
@@ -949,7 +1028,13 @@ impl Bound {
             Bound::Positive => x > 0.0,
             Bound::NonNegative => x >= 0.0,
             Bound::Open01 => x > 0.0 && x < 1.0,
+            Bound::Unit => (0.0..=1.0).contains(&x),
+            Bound::PositiveOrInf => x > 0.0,
         }
+    }
+
+    fn allows_inf(self) -> bool {
+        matches!(self, Bound::PositiveOrInf)
     }
 
     /// [`Bound::text`] after a space, or nothing.
@@ -963,6 +1048,8 @@ impl Bound {
             Bound::Positive => "> 0",
             Bound::NonNegative => "≥ 0",
             Bound::Open01 => "in (0, 1)",
+            Bound::Unit => "in [0, 1]",
+            Bound::PositiveOrInf => "> 0 (or inf)",
         }
     }
 }
@@ -987,6 +1074,8 @@ enum Kind {
     Box,
     /// An array of vectors of `dim` numbers each.
     Vectors,
+    /// Time windows `[[t0, t1], …]`.
+    Windows,
     /// Agent ids.
     Ids,
     /// `[[i, j], …]`.
@@ -1011,6 +1100,7 @@ impl Kind {
             Kind::Vector => format!("an array of {d} numbers"),
             Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
             Kind::Vectors => format!("an array of arrays of {d} numbers"),
+            Kind::Windows => "an array of windows [[t0, t1], …]".into(),
             Kind::Ids => "an array of agent ids".into(),
             Kind::Edges => "an array of edges [[i, j], …]".into(),
             Kind::Table(_) => "a table".into(),
@@ -1142,6 +1232,37 @@ const OBSTACLE: &[Field] = &[
     req("critical", Kind::Num(Bound::NonNegative)),
 ];
 
+const INF_OK: Kind = Kind::Num(Bound::PositiveOrInf);
+
+const COMM_LINK: &[Field] = &[
+    opt("rate", INF_OK),
+    opt("latency", Kind::Num(Bound::NonNegative)),
+    opt("jitter", Kind::Num(Bound::NonNegative)),
+    opt("loss", Kind::Num(Bound::Unit)),
+    opt("loss_start", Kind::Num(Bound::NonNegative)),
+    opt("loss_range", INF_OK),
+    opt("staleness", INF_OK),
+    opt("outages", Kind::Windows),
+];
+
+const COMM: &[Field] = &[
+    opt("rate", INF_OK),
+    opt("latency", Kind::Num(Bound::NonNegative)),
+    opt("jitter", Kind::Num(Bound::NonNegative)),
+    opt("loss", Kind::Num(Bound::Unit)),
+    opt("loss_start", Kind::Num(Bound::NonNegative)),
+    opt("loss_range", INF_OK),
+    opt("staleness", INF_OK),
+    opt("outages", Kind::Windows),
+    opt("hold", Kind::Choice(&["zoh", "extrapolate"])),
+    opt("sensing", Kind::Choice(&["exact", "sampled"])),
+    opt("sensing_rate", POS),
+    opt("phase", Kind::Choice(&["random", "aligned"])),
+    opt("leader", Kind::Table(COMM_LINK)),
+    opt("intra", Kind::Table(COMM_LINK)),
+    opt("inter", Kind::Table(COMM_LINK)),
+];
+
 const SCENARIO: &[Field] = &[
     req("name", Kind::Text),
     req("dim", Kind::Dim),
@@ -1160,6 +1281,7 @@ const SCENARIO: &[Field] = &[
     opt("formation", Kind::Table(FORMATION)),
     opt("limits", Kind::Table(LIMITS)),
     opt("events", Kind::Tables(EVENT)),
+    opt("comm", Kind::Table(COMM)),
 ];
 
 #[cfg(test)]

@@ -184,36 +184,43 @@ impl Link {
 
     /// Checks every value; `key` names the tier in errors (`comm.leader`).
     pub fn check(&self, key: &str) -> Result<(), ModelError> {
-        let bad = |field: &str, value: f64, expected: &'static str| {
-            Err(ModelError::Comm { key: format!("{key}.{field}"), value, expected })
+        self.problems(key).into_iter().next().map_or(Ok(()), Err)
+    }
+
+    /// Every value out of its admissible set, in key order (the validator
+    /// reports them all; [`Link::check`] the first).
+    pub fn problems(&self, key: &str) -> Vec<ModelError> {
+        let mut out = Vec::new();
+        let mut bad = |field: &str, value: f64, expected: &str| {
+            out.push(ModelError::Comm { key: format!("{key}.{field}"), value, expected: expected.to_string() })
         };
         if self.rate.is_nan() || self.rate <= 0.0 {
-            return bad("rate", self.rate, "> 0 (Hz; inf: continuous)");
+            bad("rate", self.rate, "> 0 (Hz; inf: continuous)");
         }
         for (field, value) in [("latency", self.latency), ("jitter", self.jitter), ("loss_start", self.loss_start)] {
             if !(value.is_finite() && value >= 0.0) {
-                return bad(field, value, "a finite number >= 0");
+                bad(field, value, "a finite number >= 0");
             }
         }
         if !(0.0..=1.0).contains(&self.loss) {
-            return bad("loss", self.loss, "a probability in [0, 1]");
+            bad("loss", self.loss, "a probability in [0, 1]");
         }
         if self.loss_range.is_nan() || self.loss_range <= self.loss_start {
-            return bad("loss_range", self.loss_range, "more than loss_start (inf: no distance loss)");
+            bad("loss_range", self.loss_range, "more than loss_start (inf: no distance loss)");
         }
         if self.staleness.is_nan() || self.staleness <= 0.0 {
-            return bad("staleness", self.staleness, "> 0 (s; inf: never)");
+            bad("staleness", self.staleness, "> 0 (s; inf: never)");
         }
         let mut end = 0.0;
         for (k, &[a, b]) in self.outages.iter().enumerate() {
             if !(a.is_finite() && b.is_finite() && a >= end && a < b) {
-                return bad(
+                bad(
                     &format!("outages[{k}]"),
                     a,
                     "a window [t0, t1] with t0 < t1, t0 >= 0 and not before the previous window's end",
                 );
             }
-            end = b;
+            end = end.max(b);
         }
         if self.is_continuous() {
             for (field, value, zero) in [
@@ -223,11 +230,11 @@ impl Link {
                 ("loss_range", self.loss_range, f64::INFINITY),
             ] {
                 if value != zero {
-                    return bad(field, value, "its default on a continuous link (rate = inf): give a finite rate");
+                    bad(field, value, "its default on a continuous link (rate = inf): give a finite rate");
                 }
             }
         }
-        Ok(())
+        out
     }
 }
 
@@ -295,15 +302,23 @@ impl CommConfig {
 
     /// Checks every tier and the sensing rate.
     pub fn check(&self) -> Result<(), ModelError> {
-        for tier in Tier::ALL {
-            self.link(tier).check(&format!("comm.{}", tier.name()))?;
-        }
+        self.problems().into_iter().next().map_or(Ok(()), Err)
+    }
+
+    /// Every problem of every tier and of the sensing rate ([`Link::problems`]).
+    pub fn problems(&self) -> Vec<ModelError> {
+        let mut out: Vec<ModelError> =
+            Tier::ALL.iter().flat_map(|t| self.link(*t).problems(&format!("comm.{}", t.name()))).collect();
         if let Sensing::Sampled { rate } = self.sensing
             && !(rate.is_finite() && rate > 0.0)
         {
-            return Err(ModelError::Comm { key: "comm.sensing_rate".into(), value: rate, expected: "finite and > 0" });
+            out.push(ModelError::Comm {
+                key: "comm.sensing_rate".into(),
+                value: rate,
+                expected: "finite and > 0".into(),
+            });
         }
-        Ok(())
+        out
     }
 }
 
@@ -1024,7 +1039,7 @@ mod tests {
     #[test]
     fn loss_probability_combines_bernoulli_and_distance() {
         let link = Link { rate: 10.0, loss: 0.2, loss_start: 2.0, loss_range: 4.0, ..Link::CONTINUOUS };
-        assert_eq!(link.loss_probability(1.0), 0.2);
+        assert!((link.loss_probability(1.0) - 0.2).abs() < 1e-15);
         // Half-way up the ramp: 1 − 0.8 · 0.5.
         assert!((link.loss_probability(3.0) - 0.6).abs() < 1e-15);
         assert_eq!(link.loss_probability(4.0), 1.0);

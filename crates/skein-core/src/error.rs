@@ -50,7 +50,7 @@ pub enum ModelError {
         /// The value found.
         value: f64,
         /// The admissible set, in words.
-        expected: &'static str,
+        expected: String,
     },
     /// The structure (alliances, edges, AAs) is inconsistent.
     #[error("{0}")]

@@ -2,6 +2,7 @@
 
 mod analyze;
 mod browser;
+mod comm;
 mod command;
 mod faults;
 mod fuzz;
