@@ -20,7 +20,11 @@ impl Observer<2> for Metrics {
 }
 
 fn bench(name: &str, repeats: usize) {
-    let s = Scenario::parse(presets::find(name).expect("preset").toml, name).expect("parses");
+    let mut s = Scenario::parse(presets::find(name).expect("preset").toml, name).expect("parses");
+    // SKEIN_BENCH_RATE=50 runs the radio preset at another beacon rate.
+    if let (Some(c), Ok(rate)) = (&mut s.comm, std::env::var("SKEIN_BENCH_RATE")) {
+        c.rate = Some(rate.parse().expect("SKEIN_BENCH_RATE is a number"));
+    }
     let mut times = Vec::with_capacity(repeats);
     let mut rhs = 0;
     let mut steps = 0;
@@ -51,5 +55,6 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--test");
     let repeats = if quick { 1 } else { 21 };
     bench("paper-fig4", repeats);
+    bench("paper-fig4-radio", repeats);
     bench("proximity-2x6", repeats);
 }

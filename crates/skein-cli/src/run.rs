@@ -668,6 +668,16 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         j1 = s.energy_final,
         ji = s.energy_max_increase,
         out = out.display(),
+    ) + &describe_comm(s)
+}
+
+/// The radio line of [`describe`] (empty without `[comm]`).
+fn describe_comm(s: &Summary) -> String {
+    let Some(c) = &s.comm else { return String::new() };
+    let age = c.information_age_mean.map_or("-".to_string(), |a| format!("{a:.3}"));
+    format!(
+        "\n  radio: {} messages sent, {} lost, {} in flight; information used {age} s old on average, {:.3} s at most; longest without news {:.3} s",
+        c.messages_sent, c.messages_lost, c.messages_in_flight, c.information_age_max, c.max_no_news
     )
 }
 

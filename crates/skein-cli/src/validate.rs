@@ -19,7 +19,10 @@
 //!    order, `[[agents]]` xor `[swarm]`, boxes with `min ≤ max`, edges
 //!    (unknown agents, self-loops, duplicates), alliances (AA a member,
 //!    every agent in exactly one, at least one alliance), obstacle rings
-//!    `radius ≤ critical < detect`, the estimated output size; then the
+//!    `radius ≤ critical < detect`, `[comm]` (what [`skein_core::comm::Link::problems`]
+//!    finds, named at the key the value comes from; a staleness every
+//!    message reaches before the next can arrive is a warning), the
+//!    estimated output size; then the
 //!    initial state drawn from the seed: no two agents within `d_safe`, no
 //!    agent inside an obstacle's critical radius.
 //! 3. **The model**, only when nothing above failed: [`Scenario::build`]

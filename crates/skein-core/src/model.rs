@@ -270,6 +270,7 @@ impl<const D: usize> Model<D> {
         let s = &self.structure;
         let tag = |i: usize| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 };
         // Sampled sensing reads held positions (crate::comm); own states stay true.
+        let ideal = self.comm.is_none();
         let sensing = self.comm.as_ref().and_then(|c| c.sensed_positions(t));
         let sensed_x: &[f64] = sensing.as_deref().unwrap_or(x);
         self.neighbors.with_grid(sensed_x, n, range, tag, |grid| {
@@ -285,8 +286,14 @@ impl<const D: usize> Model<D> {
                     x: vector_at::<D>(sensed_x, j),
                     attract: self.law.attracts(s.alliance_of(j) == a_i, shaped),
                 };
-                let neighbors = self.topology.neighbors(i).filter_map(|j| self.received_message(i, j, t, x, v, frame));
-                let msg = if s.is_aa(i) { self.received_leader_message(i, t, &l, frame) } else { None };
+                let neighbors = self.topology.neighbors(i).filter_map(|j| match ideal {
+                    true => Some(self.neighbor_message(i, j, x, v, frame)),
+                    false => self.received_message(i, j, t, x, v, frame),
+                });
+                let msg = match ideal {
+                    true => s.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, &l, frame), v: l.v }),
+                    false => s.is_aa(i).then(|| self.received_leader_message(i, t, &l, frame)).flatten(),
+                };
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;

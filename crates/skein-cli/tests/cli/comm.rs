@@ -47,10 +47,10 @@ fn the_radio_preset_counts_its_messages_and_ages() {
     let mean = c["information_age_mean"].as_f64().unwrap();
     assert!((mean - 0.11).abs() < 0.01, "mean age {mean}");
     let max = c["information_age_max"].as_f64().unwrap();
-    assert!(max >= 0.15 && max < 0.6, "max age {max}");
+    assert!((0.15..0.6).contains(&max), "max age {max}");
     // Followers hear the leader through the AA: two hops.
     let news = c["max_no_news"].as_f64().unwrap();
-    assert!(news > 0.1 && news < 1.0, "no news {news}");
+    assert!((0.1..1.0).contains(&news), "no news {news}");
     assert!(s["converged"].as_bool().unwrap());
 
     let metrics = fs::read_to_string(out.join("metrics.csv")).unwrap();

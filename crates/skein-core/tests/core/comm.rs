@@ -26,7 +26,7 @@ use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, StepInfo, simulate};
 use skein_core::structure::{Alliance, Structure};
-use skein_core::test_models::formation::{paper_law, random_formation};
+use skein_core::test_models::formation::{lone_aa, paper_law, random_formation};
 use skein_core::topology::Topology;
 use skein_core::{ModelError, Vector};
 
@@ -137,6 +137,41 @@ fn zero_delay_beacons_converge_to_the_ideal_run_as_the_rate_grows() {
     }
     let x100 = error(100.0, Hold::Extrapolate);
     assert!((x100 / e[1] - 1.0).abs() < 0.3, "extrapolated {x100} vs {}", e[1]);
+}
+
+#[test]
+fn a_held_leader_message_makes_the_aa_trail_by_the_mean_age() {
+    // A lone AA (quadratic leader potential: ë + b ė + k_l e = k_l δ(t)) on
+    // a leader flying (1, 0), heard at 20 Hz 0.1 s late: with a zero-order
+    // hold its target lags by δ = |v_l| · age, age sawtoothing over
+    // [0.1, 0.15), and the velocity message is exact. The system has DC gain
+    // 1, so the AA's mean error over whole periods is |v_l| · mean age =
+    // 0.1 + 0.025 = 0.125 m behind. Extrapolating with the received velocity
+    // removes the lag.
+    for (hold, expected) in [(Hold::Zoh, 0.125), (Hold::Extrapolate, 0.0)] {
+        let (m, y0) = lone_aa(
+            Vector::<2>::new(-1.0, 2.0),
+            Vector::<2>::zeros(),
+            Vector::<2>::new(1.0, 0.0),
+            Vector::<2>::zeros(),
+        );
+        let link = Link { rate: 20.0, latency: 0.1, ..Link::CONTINUOUS };
+        let mut m = with_comm(m, CommConfig { leader: link, hold, seed: 9, ..CommConfig::default() });
+        let (_, tr) = run(&mut m, &y0, 20.0, 0.001);
+        // 100 periods of 0.05 s, from 15 s, when the start has died out (e^{−1.13 · 15}).
+        let (mut along, mut across, mut count) = (0.0, 0.0, 0);
+        for (t, y) in tr.t.iter().zip(&tr.y).filter(|(t, _)| **t >= 15.0 && **t < 20.0 - 1e-9) {
+            let e = m.leader.state(*t).x - m.position(y, 0);
+            along += e[0];
+            across += e[1];
+            count += 1;
+        }
+        assert_eq!(count, 5000);
+        let (along, across) = (along / count as f64, across / count as f64);
+        // Measured: 0.12500001 (ZOH), 1.4e-8 (extrapolated).
+        assert!((along - expected).abs() < 1e-6, "{hold:?}: mean lag {along}, expected {expected}");
+        assert!(across.abs() < 1e-6, "{hold:?}: {across}");
+    }
 }
 
 #[test]
