@@ -335,6 +335,15 @@ pub struct Held<const D: usize> {
     pub news: f64,
     /// Whether its age is still below the staleness limit.
     pub fresh: bool,
+    /// Whether the queue holds this slot's expiry entry (one per slot).
+    pending: bool,
+}
+
+impl<const D: usize> Held<D> {
+    /// A message sent at `sent` with the sender's state `(x, v)` and news stamp.
+    pub fn new(x: Vector<D>, v: Vector<D>, sent: f64, news: f64) -> Self {
+        Self { x, v, sent, news, fresh: true, pending: false }
+    }
 }
 
 /// Message counts of one tier.
@@ -413,55 +422,76 @@ fn id(sender: u32) -> u64 {
     if sender == LEADER { u64::MAX } else { sender as u64 }
 }
 
-/// What is due at an instant.
-#[derive(Debug, Clone)]
-enum Due<const D: usize> {
+/// What is due at an instant. An arrival's message waits in
+/// [`Comm`]'s `flight` slab at `slot`, so that queue entries stay small.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Due {
     Outage { tier: Tier, start: bool },
-    Arrival { tier: Tier, sender: u32, receiver: u32, msg: Held<D> },
-    Expiry { receiver: u32, sender: u32, sent: f64 },
+    Arrival { tier: Tier, sender: u32, receiver: u32, sent: f64, slot: u32 },
+    Expiry { tier: Tier, receiver: u32, sender: u32, sent: f64 },
     Beacon { tier: Tier, sender: u32, k: u64 },
     Sense { k: u64 },
 }
 
-/// A queue entry: time, then a total order of kinds and ids for ties.
-#[derive(Debug, Clone)]
-struct Entry<const D: usize> {
+/// A queue entry (32 bytes): the time, then a total order of kinds and ids
+/// for ties: `(t, kind, a, b, c)`.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
     t: f64,
-    key: (u8, u32, u32, u64),
-    due: Due<D>,
+    c: u64,
+    a: u32,
+    b: u32,
+    kind: u8,
+    tier: u8,
+    slot: u32,
 }
 
-impl<const D: usize> Entry<D> {
-    fn new(t: f64, due: Due<D>) -> Self {
-        let key = match &due {
-            Due::Outage { tier, start } => (0, tier.index() as u32, *start as u32, 0),
-            Due::Arrival { receiver, sender, msg, .. } => (1, *receiver, *sender, msg.sent.to_bits()),
-            Due::Expiry { receiver, sender, sent } => (2, *receiver, *sender, sent.to_bits()),
-            Due::Beacon { tier, sender, k } => (3, tier.index() as u32, *sender, *k),
-            Due::Sense { k } => (4, 0, 0, *k),
+impl Entry {
+    fn new(t: f64, due: Due) -> Self {
+        let (kind, tier, a, b, c, slot) = match due {
+            Due::Outage { tier, start } => (0, tier, tier.index() as u32, start as u32, 0, 0),
+            Due::Arrival { tier, sender, receiver, sent, slot } => (1, tier, receiver, sender, sent.to_bits(), slot),
+            Due::Expiry { tier, receiver, sender, sent } => (2, tier, receiver, sender, sent.to_bits(), 0),
+            Due::Beacon { tier, sender, k } => (3, tier, tier.index() as u32, sender, k, 0),
+            Due::Sense { k } => (4, Tier::Leader, 0, 0, k, 0),
         };
-        Self { t, key, due }
+        Self { t, c, a, b, kind, tier: tier.index() as u8, slot }
+    }
+
+    fn due(&self) -> Due {
+        let tier = Tier::ALL[self.tier as usize];
+        match self.kind {
+            0 => Due::Outage { tier, start: self.b == 1 },
+            1 => Due::Arrival { tier, sender: self.b, receiver: self.a, sent: f64::from_bits(self.c), slot: self.slot },
+            2 => Due::Expiry { tier, receiver: self.a, sender: self.b, sent: f64::from_bits(self.c) },
+            3 => Due::Beacon { tier, sender: self.b, k: self.c },
+            _ => Due::Sense { k: self.c },
+        }
+    }
+
+    fn key(&self) -> (u8, u32, u32, u64) {
+        (self.kind, self.a, self.b, self.c)
     }
 }
 
-impl<const D: usize> PartialEq for Entry<D> {
+impl PartialEq for Entry {
     fn eq(&self, o: &Self) -> bool {
         self.cmp(o) == Ordering::Equal
     }
 }
 
-impl<const D: usize> Eq for Entry<D> {}
+impl Eq for Entry {}
 
-impl<const D: usize> PartialOrd for Entry<D> {
+impl PartialOrd for Entry {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
     }
 }
 
-impl<const D: usize> Ord for Entry<D> {
+impl Ord for Entry {
     /// Reversed, so that the max-heap pops the earliest entry first.
     fn cmp(&self, o: &Self) -> Ordering {
-        o.t.total_cmp(&self.t).then_with(|| o.key.cmp(&self.key))
+        o.t.total_cmp(&self.t).then_with(|| o.key().cmp(&self.key()))
     }
 }
 
@@ -507,8 +537,9 @@ impl Deref for SensedPositions<'_> {
 pub struct Comm<const D: usize> {
     config: CommConfig,
     n: usize,
-    /// Per receiver, `(sender, message)` sorted by sender.
-    inbox: Vec<Vec<(u32, Held<D>)>>,
+    /// Per receiver, `(sender, message)` sorted by sender (never `None`
+    /// once stored; the option gives one slot type with the leader's).
+    inbox: Vec<Vec<(u32, Option<Held<D>>)>>,
     /// Per agent, the leader's last message to it.
     leader_inbox: Vec<Option<Held<D>>>,
     /// Per agent, the newest leader time stamp received.
@@ -516,7 +547,11 @@ pub struct Comm<const D: usize> {
     /// Per tier: a continuous tier inside an outage window.
     outage: [bool; 3],
     counts: [Counts; 3],
-    queue: BinaryHeap<Entry<D>>,
+    queue: BinaryHeap<Entry>,
+    /// Messages in flight, by the slot their arrival entry names.
+    flight: Vec<Held<D>>,
+    /// Free slots of `flight`.
+    free: Vec<u32>,
     sensed: Option<Snapshot>,
     scratch: Scratch,
 }
@@ -554,6 +589,8 @@ impl<const D: usize> Comm<D> {
             outage: [false; 3],
             counts: [Counts::default(); 3],
             queue: BinaryHeap::new(),
+            flight: Vec::new(),
+            free: Vec::new(),
             sensed: None,
             scratch: Scratch::default(),
         };
@@ -576,6 +613,8 @@ impl<const D: usize> Comm<D> {
         self.outage = [false; 3];
         self.counts = [Counts::default(); 3];
         self.queue.clear();
+        self.flight.clear();
+        self.free.clear();
         self.sensed = None;
         for tier in Tier::ALL {
             let link = self.config.link(tier);
@@ -643,7 +682,7 @@ impl<const D: usize> Comm<D> {
     /// The message receiver `i` holds from agent `j`, if any.
     pub fn held(&self, i: usize, j: usize) -> Option<&Held<D>> {
         let inbox = &self.inbox[i];
-        inbox.binary_search_by_key(&(j as u32), |e| e.0).ok().map(|p| &inbox[p].1)
+        inbox.binary_search_by_key(&(j as u32), |e| e.0).ok().and_then(|p| inbox[p].1.as_ref())
     }
 
     /// The leader's message agent `i` holds, if any.
@@ -706,45 +745,79 @@ impl<const D: usize> Comm<D> {
     }
 
     /// Stores `msg` at time `t` unless the receiver holds a newer one from
-    /// the same sender; updates the receiver's news stamp and schedules the
-    /// expiry. Returns whether it was stored.
+    /// the same sender; updates the receiver's news stamp and makes sure the
+    /// slot's expiry is queued. Returns whether it was stored.
     fn store(&mut self, tier: Tier, sender: u32, receiver: u32, msg: Held<D>, t: f64) -> bool {
         let staleness = self.config.link(tier).staleness;
         let r = receiver as usize;
-        let msg = Held { fresh: t - msg.sent < staleness, ..msg };
-        if sender == LEADER {
-            if self.leader_inbox[r].is_some_and(|old| old.sent > msg.sent) {
-                return false;
-            }
-            self.leader_inbox[r] = Some(msg);
+        let slot = if sender == LEADER {
+            &mut self.leader_inbox[r]
         } else {
             let inbox = &mut self.inbox[r];
-            match inbox.binary_search_by_key(&sender, |e| e.0) {
-                Ok(p) if inbox[p].1.sent > msg.sent => return false,
-                Ok(p) => inbox[p].1 = msg,
-                Err(p) => inbox.insert(p, (sender, msg)),
-            }
+            let p = match inbox.binary_search_by_key(&sender, |e| e.0) {
+                Ok(p) => p,
+                Err(p) => {
+                    inbox.insert(p, (sender, None));
+                    p
+                }
+            };
+            &mut inbox[p].1
+        };
+        if slot.is_some_and(|old| old.sent > msg.sent) {
+            return false;
+        }
+        let pending = slot.is_some_and(|old| old.pending);
+        let mut msg = Held { fresh: t - msg.sent < staleness, pending, ..msg };
+        let queue_expiry = msg.fresh && staleness.is_finite() && !pending;
+        msg.pending |= queue_expiry;
+        *slot = Some(msg);
+        if queue_expiry {
+            let expiry = Due::Expiry { tier, receiver, sender, sent: msg.sent };
+            self.queue.push(Entry::new(msg.sent + staleness, expiry));
         }
         let news = if sender == LEADER { msg.sent } else { msg.news };
         self.news[r] = self.news[r].max(news);
-        if msg.fresh && staleness.is_finite() {
-            self.queue.push(Entry::new(msg.sent + staleness, Due::Expiry { receiver, sender, sent: msg.sent }));
-        }
         true
     }
 
-    fn expire(&mut self, receiver: u32, sender: u32, sent: f64) {
+    fn slot_mut(&mut self, receiver: u32, sender: u32) -> Option<&mut Held<D>> {
         let r = receiver as usize;
-        let h = if sender == LEADER {
+        if sender == LEADER {
             self.leader_inbox[r].as_mut()
         } else {
             let inbox = &mut self.inbox[r];
-            inbox.binary_search_by_key(&sender, |e| e.0).ok().map(|p| &mut inbox[p].1)
-        };
-        if let Some(h) = h
-            && h.sent == sent
-        {
+            inbox.binary_search_by_key(&sender, |e| e.0).ok().and_then(|p| inbox[p].1.as_mut())
+        }
+    }
+
+    /// An expiry entry for the message sent at `sent` has come up: the
+    /// message goes stale, or, if a newer one has replaced it, the slot's
+    /// expiry moves to the newer one's.
+    fn expire(&mut self, tier: Tier, receiver: u32, sender: u32, sent: f64) {
+        let staleness = self.config.link(tier).staleness;
+        let Some(h) = self.slot_mut(receiver, sender) else { return };
+        if h.sent == sent {
             h.fresh = false;
+            h.pending = false;
+        } else if h.fresh {
+            let sent = h.sent;
+            self.queue.push(Entry::new(sent + staleness, Due::Expiry { tier, receiver, sender, sent }));
+        } else {
+            h.pending = false;
+        }
+    }
+
+    /// Moves the superseded expiry entries at the head of the queue to their
+    /// slots' current messages, so that [`Comm::next_time`] is an instant
+    /// where something changes.
+    fn prune(&mut self) {
+        while let Some(Due::Expiry { tier, receiver, sender, sent }) = self.queue.peek().map(Entry::due) {
+            let live = self.slot_mut(receiver, sender).is_some_and(|h| h.sent == sent);
+            if live {
+                break;
+            }
+            self.queue.pop();
+            self.expire(tier, receiver, sender, sent);
         }
     }
 }
@@ -820,15 +893,19 @@ impl<const D: usize> Model<D> {
         let Some(mut comm) = self.comm.take() else { return };
         while comm.queue.peek().is_some_and(|e| e.t <= t) {
             let e = comm.queue.pop().expect("peeked");
-            match e.due {
+            match e.due() {
                 Due::Outage { tier, start } => {
                     if start {
                         self.snapshot_tier(&mut comm, tier, t, y);
                     }
                     comm.outage[tier.index()] = start;
                 }
-                Due::Arrival { tier, sender, receiver, msg } => comm.deliver(tier, sender, receiver, msg, t),
-                Due::Expiry { receiver, sender, sent } => comm.expire(receiver, sender, sent),
+                Due::Arrival { tier, sender, receiver, slot, .. } => {
+                    let msg = comm.flight[slot as usize];
+                    comm.free.push(slot);
+                    comm.deliver(tier, sender, receiver, msg, t)
+                }
+                Due::Expiry { tier, receiver, sender, sent } => comm.expire(tier, receiver, sender, sent),
                 Due::Beacon { tier, sender, k } => {
                     if self.beacon(&mut comm, tier, sender, k, t, y) {
                         comm.schedule_beacon(tier, sender, k + 1);
@@ -848,6 +925,7 @@ impl<const D: usize> Model<D> {
                 }
             }
         }
+        comm.prune();
         self.comm = Some(comm);
     }
 
@@ -883,8 +961,18 @@ impl<const D: usize> Model<D> {
             }
             c.in_flight += 1;
             let arrival = t + latency + jitter * draw(seed, ids(JITTER));
-            let msg = Held { x, v, sent: t, news, fresh: true };
-            comm.queue.push(Entry::new(arrival, Due::Arrival { tier, sender, receiver: i as u32, msg }));
+            let msg = Held::new(x, v, t, news);
+            let slot = match comm.free.pop() {
+                Some(slot) => {
+                    comm.flight[slot as usize] = msg;
+                    slot
+                }
+                None => {
+                    comm.flight.push(msg);
+                    (comm.flight.len() - 1) as u32
+                }
+            };
+            comm.queue.push(Entry::new(arrival, Due::Arrival { tier, sender, receiver: i as u32, sent: t, slot }));
         }
         true
     }
@@ -899,7 +987,7 @@ impl<const D: usize> Model<D> {
             for a in (0..s.alliances().len()).filter(|&a| s.is_led(a)) {
                 let i = s.alliances()[a].aa;
                 if !s.is_failed(i) {
-                    comm.store(tier, LEADER, i as u32, Held { x: l.x, v: l.v, sent: t, news: t, fresh: true }, t);
+                    comm.store(tier, LEADER, i as u32, Held::new(l.x, l.v, t, t), t);
                 }
             }
             return;
@@ -909,13 +997,7 @@ impl<const D: usize> Model<D> {
         for i in (0..n).filter(|&i| !s.is_failed(i)) {
             let senders: Vec<usize> = self.topology.neighbors(i).filter(|&j| self.tier_between(i, j) == tier).collect();
             for j in senders {
-                let msg = Held {
-                    x: vector_at::<D>(y, j),
-                    v: vector_at::<D>(&y[n * D..], j),
-                    sent: t,
-                    news: news[j],
-                    fresh: true,
-                };
+                let msg = Held::new(vector_at::<D>(y, j), vector_at::<D>(&y[n * D..], j), t, news[j]);
                 comm.store(tier, j as u32, i as u32, msg, t);
             }
         }
@@ -1097,12 +1179,23 @@ mod tests {
 
     #[test]
     fn queue_pops_in_time_then_kind_order() {
-        let mut q: BinaryHeap<Entry<2>> = BinaryHeap::new();
+        let mut q: BinaryHeap<Entry> = BinaryHeap::new();
         q.push(Entry::new(1.0, Due::Beacon { tier: Tier::Intra, sender: 0, k: 3 }));
         q.push(Entry::new(1.0, Due::Outage { tier: Tier::Leader, start: true }));
         q.push(Entry::new(0.5, Due::Sense { k: 1 }));
-        q.push(Entry::new(1.0, Due::Expiry { receiver: 1, sender: 0, sent: 0.0 }));
-        let order: Vec<u8> = std::iter::from_fn(|| q.pop()).map(|e| e.key.0).collect();
+        q.push(Entry::new(1.0, Due::Expiry { tier: Tier::Intra, receiver: 1, sender: 0, sent: 0.0 }));
+        let order: Vec<u8> = std::iter::from_fn(|| q.pop()).map(|e| e.kind).collect();
         assert_eq!(order, vec![4, 0, 2, 3]);
+        // Every kind round-trips through the compact entry.
+        for due in [
+            Due::Outage { tier: Tier::Inter, start: true },
+            Due::Arrival { tier: Tier::Intra, sender: 3, receiver: 7, sent: 1.25, slot: 9 },
+            Due::Expiry { tier: Tier::Leader, receiver: 2, sender: LEADER, sent: 0.5 },
+            Due::Beacon { tier: Tier::Inter, sender: 4, k: 11 },
+            Due::Sense { k: 5 },
+        ] {
+            assert_eq!(Entry::new(1.0, due).due(), due);
+        }
+        assert_eq!(std::mem::size_of::<Entry>(), 32);
     }
 }

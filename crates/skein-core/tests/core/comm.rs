@@ -345,6 +345,25 @@ fn the_controller_uses_the_held_messages_until_they_are_stale() {
 }
 
 #[test]
+fn a_superseded_message_costs_no_stop() {
+    // 10 Hz without delay or loss: every message is replaced after 0.1 s,
+    // so with a staleness of 0.35 s none ever expires. The run must be the
+    // one with no staleness limit, step for step: the expiry instants of
+    // replaced messages are not stops.
+    let once = |staleness: f64| {
+        let (m, y0) = fig4();
+        let link = Link { rate: 10.0, staleness, ..Link::CONTINUOUS };
+        let mut m = with_comm(m, CommConfig { intra: link.clone(), inter: link, seed: 6, ..CommConfig::default() });
+        let (report, tr) = run(&mut m, &y0, 5.0, 0.5);
+        (report.stats, tr.y)
+    };
+    let (a, b) = (once(0.35), once(f64::INFINITY));
+    assert_eq!(a, b);
+    // At least a stop per beacon: 4 senders × 50.
+    assert!(a.0.steps_accepted > 200, "{:?}", a.0);
+}
+
+#[test]
 fn sampled_sensing_reads_the_snapshot_and_extrapolates_it() {
     // Sensing at 2 Hz: at 1.3 s the pair potential reads the positions of
     // 1.0 s (zero-order hold) or those moved on by 0.3 s with the velocities
