@@ -22,6 +22,7 @@ use skein_core::events::{Action, Event, Schedule};
 use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::leader::Leader;
 use skein_core::math::vector_at;
+use skein_core::model::{NeighborSearch, SearchMode};
 use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, StepInfo, simulate};
@@ -221,6 +222,76 @@ fn counts_balance_and_the_loss_rate_is_the_configured_one() {
     let leader = c.counts(Tier::Leader);
     assert!(leader.sent == 100 && leader.lost == 100 && leader.delivered == 0, "{leader:?}");
     assert!(c.held_leader(0).is_none());
+}
+
+#[test]
+fn copies_go_to_the_tier_of_their_link() {
+    // Random fixed graphs with edges inside and across two alliances; the
+    // inter-alliance tier loses everything. Each sender beacons 40 times in
+    // 4 s at 10 Hz, to each neighbour of the tier.
+    for seed in 0..3 {
+        let (m, y0) = random_formation::<2>(seed, 10, 2, false, false, LeaderPotentialKind::Quadratic);
+        let (mut intra_links, mut inter_links) = (0, 0);
+        for i in 0..m.n() {
+            for j in m.topology.neighbors(i) {
+                if m.tier_between(i, j) == Tier::Intra { intra_links += 1 } else { inter_links += 1 }
+            }
+        }
+        assert!(inter_links > 0, "seed {seed}: no edge across the alliances");
+        let link = Link { rate: 10.0, latency: 0.01, ..Link::CONTINUOUS };
+        let config = CommConfig {
+            leader: link.clone(),
+            intra: link.clone(),
+            inter: Link { loss: 1.0, ..link },
+            seed,
+            ..CommConfig::default()
+        };
+        let mut m = with_comm(m, config);
+        run(&mut m, &y0, 4.0, 1.0);
+        let c = m.comm.as_ref().unwrap();
+        let (intra, inter, leader) = (c.counts(Tier::Intra), c.counts(Tier::Inter), c.counts(Tier::Leader));
+        assert_eq!(intra.sent, 40 * intra_links, "seed {seed}");
+        assert_eq!(inter.sent, 40 * inter_links, "seed {seed}");
+        assert_eq!((inter.lost, inter.delivered), (inter.sent, 0), "seed {seed}");
+        assert_eq!(leader.sent, 40 * 2, "seed {seed}: one leader beacon per AA");
+        assert_eq!(intra.lost, 0);
+    }
+}
+
+#[test]
+fn sampled_sensing_builds_the_grid_on_the_sensed_positions() {
+    // 80 agents, snapshot at t = 0, controls at t = 0.1 from a state whose
+    // positions moved on exactly as the extrapolating hold assumes
+    // (x + 0.1 v): then every sensed position is the true one, and the
+    // controls are those of exact sensing, bit for bit in either search;
+    // the cell grid (built on the sensed positions) and the all-pairs loop
+    // agree to rounding (their sums run in different orders). A zero-order
+    // hold senses the old positions and gives other controls.
+    let controls = |mode: SearchMode, hold: Option<Hold>| {
+        let (mut m, y0) = random_formation::<2>(4, 80, 4, false, false, LeaderPotentialKind::Quadratic);
+        m.neighbors = NeighborSearch::new(mode);
+        let n = m.n();
+        if let Some(hold) = hold {
+            let config = CommConfig { sensing: Sensing::Sampled { rate: 5.0 }, hold, ..CommConfig::default() };
+            m.comm = Some(Box::new(Comm::new(config, n).unwrap()));
+        }
+        m.comm_start();
+        m.apply_comm(0.0, &y0);
+        let mut y = y0.clone();
+        for c in 0..2 * n {
+            y[c] = y0[c] + y0[2 * n + c] * (0.1 - 0.0);
+        }
+        let mut u = vec![0.0; 2 * n];
+        m.controls(0.1, &y, &mut u);
+        u
+    };
+    for mode in [SearchMode::Grid, SearchMode::AllPairs] {
+        assert_eq!(controls(mode, Some(Hold::Extrapolate)), controls(mode, None), "{mode:?}");
+        assert!(max_diff(&controls(mode, Some(Hold::Zoh)), &controls(mode, None)) > 1e-3, "{mode:?}");
+    }
+    let (grid, all) = (controls(SearchMode::Grid, Some(Hold::Zoh)), controls(SearchMode::AllPairs, Some(Hold::Zoh)));
+    let scale = all.iter().fold(0.0f64, |a, u| a.max(u.abs()));
+    assert!(max_diff(&grid, &all) <= 1e-12 * scale, "{} of {scale}", max_diff(&grid, &all));
 }
 
 /// Per sample: the velocity spread inside the alliance, the AA's anchor error
