@@ -269,6 +269,8 @@ impl<const D: usize> Model<D> {
         let range = self.law.pair.range;
         let s = &self.structure;
         let tag = |i: usize| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 };
+        // Without a communication model the true states are read directly
+        // (a loop-invariant branch: measured as fast as before the model).
         // Sampled sensing reads held positions (crate::comm); own states stay true.
         let ideal = self.comm.is_none();
         let sensing = self.comm.as_ref().and_then(|c| c.sensed_positions(t));
