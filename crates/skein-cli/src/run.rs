@@ -7,7 +7,8 @@
 //! - `metrics.csv`: `t,J,V_a,V_l,H,max_velocity_error,aa_position_error,min_pair_distance`
 //!   (plus `min_obstacle_clearance` when there are obstacles), then
 //!   `lambda_min_La,graph_switches,control_effort,sum_u2,max_u,formation_error_1,…`
-//!   (one formation error per alliance; [`skein_core::metrics::Tracker`]);
+//!   (one formation error per alliance; [`skein_core::metrics::Tracker`]),
+//!   and with `[comm]` the [`COMM_COLUMNS`];
 //! - with `[output] format = "parquet"` `trajectory.parquet` and
 //!   `metrics.parquet` instead, with `"both"` both; same columns, typed
 //!   (`id` and `graph_switches` integers, `role` a string, the rest `f64`),
@@ -40,9 +41,10 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::DENSE_MAX;
+use skein_core::comm::{Comm, Counts, Tier};
 use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
-use skein_core::metrics::{RunMetrics, Tracker};
+use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
 
 use crate::progress::{Progress, Tee};
@@ -169,6 +171,8 @@ pub struct Summary {
     pub control_effort: f64,
     /// `max_{t, i} |u_i|` over the output samples.
     pub max_u: f64,
+    /// `max_{t, i} |v_i|` over the output samples.
+    pub max_speed: f64,
     /// Tolerance of `velocity_settling_time` (`[analysis] settle_tolerance`).
     pub settle_tolerance: f64,
     /// First output time after which `max_i |v_i − v_l|` stays below the tolerance (null: not settled).
@@ -208,6 +212,81 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Final velocity error below 1e-2, no collision and no obstacle collision.
     pub converged: bool,
+    /// Messages and information ages, with a `[comm]` section only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comm: Option<CommSummary>,
+}
+
+/// The extra `metrics.csv` columns of a run with `[comm]`: messages so far
+/// (all tiers), the mean and largest age of the information used at the
+/// sample, and `max_i (t − stamp_i)` there ([`skein_core::comm`]).
+pub const COMM_COLUMNS: &str =
+    "messages_sent,messages_delivered,messages_lost,information_age_mean,information_age_max,no_news_max";
+
+/// Message counts of one tier in `summary.json`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TierCounts {
+    /// Copies sent (a beacon heard by k neighbours is k copies).
+    pub sent: u64,
+    /// Copies arrived (out-of-order ones included).
+    pub delivered: u64,
+    /// Copies lost.
+    pub lost: u64,
+    /// Copies still on their way at the end (`sent = delivered + lost + in_flight`).
+    pub in_flight: u64,
+    /// Copies that arrived after a newer one from the same sender and were dropped.
+    pub out_of_order: u64,
+}
+
+impl From<Counts> for TierCounts {
+    fn from(c: Counts) -> Self {
+        Self {
+            sent: c.sent,
+            delivered: c.delivered,
+            lost: c.lost,
+            in_flight: c.in_flight,
+            out_of_order: c.out_of_order,
+        }
+    }
+}
+
+/// The `comm` object of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CommSummary {
+    /// Copies sent, all tiers.
+    pub messages_sent: u64,
+    /// Copies delivered, all tiers.
+    pub messages_delivered: u64,
+    /// Copies lost, all tiers.
+    pub messages_lost: u64,
+    /// Copies in flight at the end, all tiers.
+    pub messages_in_flight: u64,
+    /// Per tier: `leader`, `intra`, `inter`.
+    pub tiers: std::collections::BTreeMap<&'static str, TierCounts>,
+    /// Mean age of the information the controllers used, over every use at every sample (null: none used).
+    pub information_age_mean: Option<f64>,
+    /// Largest age of the information used at a sample.
+    pub information_age_max: f64,
+    /// The largest time, at a sample, that an agent had no news from its AA path.
+    pub max_no_news: f64,
+}
+
+impl CommSummary {
+    fn of<const D: usize>(comm: &Comm<D>, track: Option<&CommTrack>) -> Self {
+        let total = comm.total();
+        let track = track.copied().unwrap_or_default();
+        let mean = track.age_mean();
+        Self {
+            messages_sent: total.sent,
+            messages_delivered: total.delivered,
+            messages_lost: total.lost,
+            messages_in_flight: total.in_flight,
+            tiers: Tier::ALL.iter().map(|&t| (t.name(), comm.counts(t).into())).collect(),
+            information_age_mean: mean.is_finite().then_some(mean),
+            information_age_max: track.age_max,
+            max_no_news: track.no_news_max,
+        }
+    }
 }
 
 /// Tolerance on the final velocity error for `converged` (the settling
@@ -314,6 +393,16 @@ impl Writer {
         for e in &tr.formation {
             w.float(*e)?;
         }
+        if let (Some(c), Some(track)) = (&m.comm, &tr.comm) {
+            let (total, last) = (c.total(), track.last);
+            // Message counts, far below 2⁶³.
+            for count in [total.sent, total.delivered, total.lost] {
+                w.int(count as i64)?;
+            }
+            for v in [last.age_mean(), last.age_max, last.no_news_max] {
+                w.float(v)?;
+            }
+        }
         w.end_row()
     }
 }
@@ -361,7 +450,7 @@ fn trajectory_columns(dim: usize) -> Vec<Column> {
 }
 
 /// `t,J,…,min_pair_distance[,min_obstacle_clearance],lambda_min_La,graph_switches,…,formation_error_A`.
-fn metrics_columns(obstacles: bool, alliances: usize) -> Vec<Column> {
+fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column> {
     let mut columns: Vec<Column> =
         ["t", "J", "V_a", "V_l", "H", "max_velocity_error", "aa_position_error", "min_pair_distance"]
             .into_iter()
@@ -375,6 +464,11 @@ fn metrics_columns(obstacles: bool, alliances: usize) -> Vec<Column> {
     columns.push(Column::int("graph_switches"));
     columns.extend(["control_effort", "sum_u2", "max_u"].into_iter().map(Column::float));
     columns.extend((1..=alliances).map(|a| Column::float(format!("formation_error_{a}"))));
+    if comm {
+        let names: Vec<&str> = COMM_COLUMNS.split(',').collect();
+        columns.extend(names[..3].iter().map(|&c| Column::int(c)));
+        columns.extend(names[3..].iter().map(|&c| Column::float(c)));
+    }
     columns
 }
 
@@ -421,7 +515,7 @@ fn run_into<const D: usize>(
     let writer = Writer {
         trajectory: if out.trajectory { Some(table("trajectory", trajectory_columns(D))?) } else { None },
         agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
-        metrics: table("metrics", metrics_columns(obstacles, alliances))?,
+        metrics: table("metrics", metrics_columns(obstacles, alliances, model.comm.is_some()))?,
         run: RunMetrics::default(),
         tracker: new_tracker(scenario, &model),
         obstacles,
@@ -622,6 +716,7 @@ fn summarize<const D: usize>(
         lambda_min_la_evaluations: tracker.lambda_evaluations,
         control_effort: tracker.control_effort,
         max_u: tracker.max_u,
+        max_speed: tracker.max_speed,
         settle_tolerance: tracker.velocity.tolerance,
         velocity_settling_time: tracker.velocity.time(),
         aa_settle_tolerance: tracker.aa_position.tolerance,
@@ -644,6 +739,7 @@ fn summarize<const D: usize>(
         steps_rejected: report.stats.steps_rejected,
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
+        comm: model.comm.as_deref().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
     }
 }
 
@@ -719,6 +815,16 @@ pub fn describe(s: &Summary, out: &Path) -> String {
             None => String::new(),
         },
         out = out.display(),
+    ) + &describe_comm(s)
+}
+
+/// The radio line of [`describe`] (empty without `[comm]`).
+fn describe_comm(s: &Summary) -> String {
+    let Some(c) = &s.comm else { return String::new() };
+    let age = c.information_age_mean.map_or("-".to_string(), |a| format!("{a:.3}"));
+    format!(
+        "\n  radio: {} messages sent, {} lost, {} in flight; information used {age} s old on average, {:.3} s at most; longest without news {:.3} s",
+        c.messages_sent, c.messages_lost, c.messages_in_flight, c.information_age_max, c.max_no_news
     )
 }
 

@@ -296,6 +296,7 @@ fn a_formation_follows_a_circle_and_its_velocity_error_settles() {
         formation: Default::default(),
         limits: Vec::new(),
         events: Default::default(),
+        comm: None,
     };
     let y0 = vec![9.0, -1.0, 11.0, 0.5, 10.5, 1.5, 8.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let t_end = 2.0 * PI * 10.0;
