@@ -46,7 +46,9 @@ fn read(dir: &Path) -> Result<Sweep> {
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let v: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     let param = v["param"].as_str().with_context(|| format!("{}: expected a string `param`", path.display()))?;
-    let name = v["scenario"].as_str().unwrap_or("sweep").to_string();
+    // The scenario's origin: `preset NAME` or a path, of which the file name is enough.
+    let origin = v["scenario"].as_str().unwrap_or("sweep");
+    let name = origin.rsplit('/').next().unwrap_or(origin).to_string();
     let Some(rows) = v["rows"].as_array() else { bail!("{}: expected an array `rows`", path.display()) };
     let values: Vec<&Value> = rows.iter().map(|r| &r["value"]).collect();
     // Numbers are plotted at their value, anything else at its position in the list.
