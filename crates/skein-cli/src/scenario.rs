@@ -229,6 +229,11 @@ impl LinkSection {
 }
 
 /// `[comm]`: the communication model (core [`skein_core::comm`]).
+///
+/// Its first eight keys are a [`LinkSection`]'s, spelled out again rather
+/// than `#[serde(flatten)]`ed: serde cannot combine `flatten` with
+/// `deny_unknown_fields`, and an unknown key must stay an error.
+/// `CommSection::defaults` gives them back as one `LinkSection`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CommSection {
