@@ -327,6 +327,16 @@ impl Ctx<'_> {
         self.error(key, format!("found {found}, expected {}", kind.expected(dim)));
     }
 
+    /// An array whose every item is an `item`, each checked at `key[k]`.
+    fn check_items(&mut self, key: &str, v: &DeValue<'_>, kind: &Kind, dim: Option<usize>, item: &Kind) {
+        let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+        for (k, x) in a.iter().enumerate() {
+            let ik = format!("{key}[{k}]");
+            self.spans.insert(ik.clone(), x.span());
+            self.check_value(x.get_ref(), item, &ik, dim);
+        }
+    }
+
     fn check_value(&mut self, v: &DeValue<'_>, kind: &Kind, key: &str, dim: Option<usize>) {
         match kind {
             Kind::Int => match v {
@@ -395,14 +405,7 @@ impl Ctx<'_> {
                     self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
                 }
             }
-            Kind::Points => {
-                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
-                for (k, item) in a.iter().enumerate() {
-                    let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
-                    self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
-                }
-            }
+            Kind::Points => self.check_items(key, v, kind, dim, &Kind::Vector),
             Kind::Windows => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
@@ -436,14 +439,7 @@ impl Ctx<'_> {
                     }
                 }
             }
-            Kind::Ids => {
-                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
-                for (k, item) in a.iter().enumerate() {
-                    let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
-                    self.check_value(item.get_ref(), &Kind::Int, &ik, dim);
-                }
-            }
+            Kind::Ids => self.check_items(key, v, kind, dim, &Kind::Int),
             Kind::Edges => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {

@@ -424,10 +424,8 @@ impl<const D: usize> OdeSystem for Model<D> {
         let nd = self.n() * D;
         let (dx, du) = dydt.split_at_mut(nd);
         dx.copy_from_slice(&y[nd..]);
-        if self.structure.alive() < self.n() {
-            for i in (0..self.n()).filter(|&i| self.structure.is_failed(i)) {
-                dx[i * D..(i + 1) * D].fill(0.0);
-            }
+        for &i in self.structure.failed() {
+            dx[i * D..(i + 1) * D].fill(0.0);
         }
         self.controls(t, y, du);
     }

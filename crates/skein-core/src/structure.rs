@@ -83,7 +83,8 @@ pub struct Structure<const D: usize> {
     shaped: Vec<bool>,
     /// Per alliance, whether it has an AA (false once every member failed).
     led: Vec<bool>,
-    failures: usize,
+    /// The failed agents, in the order they failed.
+    failures: Vec<usize>,
 }
 
 impl<const D: usize> Structure<D> {
@@ -131,7 +132,7 @@ impl<const D: usize> Structure<D> {
             slot: vec![Vector::<D>::zeros(); n],
             shaped: vec![false; count],
             led: vec![true; count],
-            failures: 0,
+            failures: Vec::new(),
         })
     }
 
@@ -187,7 +188,12 @@ impl<const D: usize> Structure<D> {
 
     /// Number of agents that have not failed.
     pub fn alive(&self) -> usize {
-        self.n - self.failures
+        self.n - self.failures.len()
+    }
+
+    /// The failed agents, in the order they failed.
+    pub fn failed(&self) -> &[usize] {
+        &self.failures
     }
 
     /// Whether alliance `a` has an AA (it has lost it once every member failed).
@@ -202,7 +208,7 @@ impl<const D: usize> Structure<D> {
             return None;
         }
         self.failed[i] = true;
-        self.failures += 1;
+        self.failures.push(i);
         let a = self.alliance_of[i];
         if self.is_aa[i] {
             self.is_aa[i] = false;
