@@ -12,11 +12,16 @@
 //! is smooth between the graph switches that the driver
 //! ([`crate::simulate`]) stops on.
 //!
-//! The agents an agent senses come from a cell grid ([`crate::neighbors`])
-//! rebuilt at every evaluation, or from the all-pairs loop for small swarms
-//! ([`NeighborSearch`]). Each agent's sum runs over its candidates in a
-//! fixed order, so agents can be computed in parallel (feature `parallel`,
-//! rayon) with results bit-identical for any number of threads.
+//! The agents an agent senses come from Verlet lists with a skin
+//! ([`crate::neighbors::VerletList`], rebuilt only when some agent has moved
+//! more than half the skin), from a cell grid rebuilt at every evaluation,
+//! or from the all-pairs loop for small swarms ([`NeighborSearch`]). The
+//! Verlet lists hand each agent the others in ascending index, as the
+//! all-pairs loop does, so both give the same bits; the grid's order is its
+//! cell order (the same sum to rounding). Each agent's sum runs over its
+//! candidates in a fixed order, so agents can be computed in parallel
+//! (feature `parallel`, rayon) with results bit-identical for any number of
+//! threads.
 
 use std::sync::Mutex;
 
@@ -24,7 +29,7 @@ use crate::control::{AgentState, ControlLaw, LeaderMessage, Sensed};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
-use crate::neighbors::CellGrid;
+use crate::neighbors::{CellGrid, VerletList};
 use crate::obstacle::Obstacles;
 use crate::structure::Structure;
 use crate::topology::Topology;
@@ -49,51 +54,108 @@ pub struct Model<const D: usize> {
 /// How the agents within the interaction range are found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SearchMode {
-    /// The cell grid from [`GRID_MIN_AGENTS`] agents on, all pairs below (default).
+    /// Verlet lists from [`GRID_MIN_AGENTS`] agents on, all pairs below (default).
     #[default]
     Auto,
-    /// Always the cell grid.
+    /// Always Verlet lists (a cell grid for an evaluation where no list can
+    /// be built: non-finite positions, a collapsed swarm).
+    Verlet,
+    /// Always the cell grid, rebuilt at every evaluation.
     Grid,
     /// Always the all-pairs loop (the reference).
     AllPairs,
 }
 
-/// Swarms at least this large use the cell grid in [`SearchMode::Auto`].
+/// Swarms at least this large use Verlet lists in [`SearchMode::Auto`].
 pub const GRID_MIN_AGENTS: usize = 64;
 
 /// Swarms at least this large compute their agents in parallel.
 pub const PARALLEL_MIN_AGENTS: usize = 512;
 
-/// The neighbour-search mode and its scratch grid (rebuilt per evaluation;
-/// behind a mutex so that the right-hand side can take `&self`).
-#[derive(Debug, Default)]
+/// Default Verlet skin as a fraction of the interaction range: 0.2 (at
+/// range 2.5, a skin of 0.5 m). Measured on `skein bench` at 10⁵ agents
+/// (docs/performance.md): the lists then hold about 1.45 candidates per pair
+/// within range and are rebuilt every few steps; the result does not depend
+/// on it.
+pub const DEFAULT_SKIN: f64 = 0.2;
+
+/// The neighbour-search mode and its scratch structures (Verlet lists kept
+/// between evaluations, a grid rebuilt per evaluation; behind mutexes so
+/// that the right-hand side can take `&self`).
+#[derive(Debug)]
 pub struct NeighborSearch<const D: usize> {
     /// Which search.
     pub mode: SearchMode,
+    /// Verlet skin as a fraction of the interaction range (default [`DEFAULT_SKIN`]).
+    pub skin: f64,
     grid: Mutex<CellGrid<D>>,
-    /// Controls in the grid's cell order, scattered to agent order after.
+    verlet: Mutex<VerletList<D>>,
+    /// Controls in the grid's or the lists' order, scattered to agent order after.
     sorted_u: Mutex<Vec<f64>>,
+}
+
+impl<const D: usize> Default for NeighborSearch<D> {
+    fn default() -> Self {
+        Self::new(SearchMode::default())
+    }
 }
 
 impl<const D: usize> Clone for NeighborSearch<D> {
     fn clone(&self) -> Self {
-        Self::new(self.mode)
+        Self { skin: self.skin, ..Self::new(self.mode) }
     }
 }
 
 impl<const D: usize> NeighborSearch<D> {
     /// A search in the given mode.
     pub fn new(mode: SearchMode) -> Self {
-        Self { mode, grid: Mutex::new(CellGrid::new()), sorted_u: Mutex::new(Vec::new()) }
+        Self {
+            mode,
+            skin: DEFAULT_SKIN,
+            grid: Mutex::new(CellGrid::new()),
+            verlet: Mutex::new(VerletList::new()),
+            sorted_u: Mutex::new(Vec::new()),
+        }
     }
 
-    /// Whether `n` agents use the grid.
+    /// Whether `n` agents use the cell grid rebuilt per evaluation (in
+    /// grid mode, and where Verlet lists cannot be built).
     pub fn uses_grid(&self, n: usize) -> bool {
+        self.mode == SearchMode::Grid || self.uses_verlet(n)
+    }
+
+    /// Whether `n` agents use Verlet lists (where they can be built; the
+    /// grid otherwise).
+    pub fn uses_verlet(&self, n: usize) -> bool {
         match self.mode {
             SearchMode::Auto => n >= GRID_MIN_AGENTS,
-            SearchMode::Grid => true,
-            SearchMode::AllPairs => false,
+            SearchMode::Verlet => true,
+            SearchMode::Grid | SearchMode::AllPairs => false,
         }
+    }
+
+    /// Runs `f` with the Verlet lists brought up to date for positions `x`
+    /// (interaction range `cutoff`, close pairs within `near`, `tag(i)` per
+    /// agent), or returns `None` where the mode uses none or none can be built.
+    pub fn with_verlet<R>(
+        &self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        near: f64,
+        tag: impl Fn(usize) -> u32 + Sync,
+        f: impl FnOnce(&VerletList<D>) -> R,
+    ) -> Option<R> {
+        if !self.uses_verlet(n) {
+            return None;
+        }
+        let mut list = self.verlet.lock().unwrap_or_else(|e| e.into_inner());
+        list.update(x, n, cutoff, near, self.skin * cutoff, tag).then(|| f(&list))
+    }
+
+    /// How many times the Verlet lists were built.
+    pub fn verlet_builds(&self) -> u64 {
+        self.verlet.lock().map(|l| l.builds()).unwrap_or(0)
     }
 
     /// Runs `f` with the grid rebuilt on positions `x` for `cutoff` (with
@@ -115,9 +177,9 @@ impl<const D: usize> NeighborSearch<D> {
         }
     }
 
-    /// Bytes held by the scratch grid.
+    /// Bytes held by the scratch grid and the Verlet lists.
     pub fn bytes(&self) -> usize {
-        self.grid.lock().map(|g| g.bytes()).unwrap_or(0)
+        self.grid.lock().map(|g| g.bytes()).unwrap_or(0) + self.verlet.lock().map(|l| l.bytes()).unwrap_or(0)
     }
 }
 
@@ -133,21 +195,67 @@ impl<const D: usize> Model<D> {
         self.structure.is_aa(i).then(|| LeaderMessage { anchor: l.x + self.structure.offset_of(i), v: l.v })
     }
 
+    /// Runs `f` with the Verlet lists of the model at positions `x` (range
+    /// `r_2`'s Euclidean `range`, close pairs within `d_safe`, alliance
+    /// tags), or returns `None` where the search uses none. Every caller
+    /// passes the same parameters, so that the lists are shared.
+    fn with_verlet<R>(&self, x: &[f64], f: impl FnOnce(&VerletList<D>) -> R) -> Option<R> {
+        let p = &self.law.pair;
+        let tag = |i: usize| self.structure.alliance_of(i) as u32;
+        self.neighbors.with_verlet(x, self.n(), p.range, p.d_safe, tag, f)
+    }
+
+    /// The controller of agent `i` at `x_i` on what it senses.
+    #[inline(always)]
+    fn agent_control(
+        &self,
+        i: usize,
+        x_i: Vector<D>,
+        v: &[f64],
+        l: &LeaderState<D>,
+        sensed: impl IntoIterator<Item = Sensed<D>>,
+    ) -> Vector<D> {
+        let own = AgentState { x: x_i, v: vector_at::<D>(v, i) };
+        let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
+        let msg = self.leader_message(i, l);
+        self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+    }
+
     /// The control input `u_i(t)` of every agent at state `y`, into `u` (flat `N·D`).
     pub fn controls(&self, t: f64, y: &[f64], u: &mut [f64]) {
         let n = self.n();
         let (x, v) = y.split_at(n * D);
         let l = self.leader.state(t);
+        // Verlet lists: agents in slot (cell) order for cache reuse, each
+        // sensing the others of its list in ascending index.
+        let done = self.with_verlet(x, |list| {
+            let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
+            sorted.resize(n * D, 0.0);
+            for_each_agent::<D>(&mut sorted, |k, u_k| {
+                let a_tag = list.tag(k);
+                let sensed = list.candidates(k).iter().map(|&s| {
+                    let s = s as usize;
+                    Sensed { x: list.position(s), same_alliance: list.tag(s) == a_tag }
+                });
+                u_k.copy_from_slice(self.agent_control(list.point(k), list.position(k), v, &l, sensed).as_slice());
+            });
+            let sorted = &*sorted;
+            for_each_agent::<D>(u, |i, u_i| {
+                let k = list.slot(i);
+                u_i.copy_from_slice(&sorted[k * D..(k + 1) * D]);
+            });
+        });
+        if done.is_some() {
+            return;
+        }
         let range = self.law.pair.range;
         let tag = |i: usize| self.structure.alliance_of(i) as u32;
         self.neighbors.with_grid(x, n, range, tag, |grid| {
             let agent = |i: usize, u_i: &mut [f64]| {
-                let own = AgentState { x: vector_at::<D>(x, i), v: vector_at::<D>(v, i) };
                 let a_i = self.structure.alliance_of(i);
                 let sensed =
                     |j: usize| Sensed { x: vector_at::<D>(x, j), same_alliance: self.structure.alliance_of(j) == a_i };
-                let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
-                let msg = self.leader_message(i, &l);
+                let x_i = vector_at::<D>(x, i);
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;
@@ -155,16 +263,9 @@ impl<const D: usize> Model<D> {
                             let (j, x_j, tag) = g.sorted(k);
                             (j != i).then_some(Sensed { x: x_j, same_alliance: tag == a_tag })
                         });
-                        self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+                        self.agent_control(i, x_i, v, &l, sensed)
                     }
-                    None => self.law.control(
-                        &own,
-                        (0..n).filter(|&j| j != i).map(sensed),
-                        neighbors,
-                        msg.as_ref(),
-                        &l.u,
-                        &self.obstacles,
-                    ),
+                    None => self.agent_control(i, x_i, v, &l, (0..n).filter(|&j| j != i).map(sensed)),
                 };
                 u_i.copy_from_slice(u.as_slice());
             };
@@ -185,11 +286,16 @@ impl<const D: usize> Model<D> {
         });
     }
 
-    /// Calls `f(i, d2)` for every pair `i < j` within the interaction range
-    /// (`d2 = |x_i − x_j|²`), by the grid or all pairs; `j` order is fixed.
+    /// Calls `f(i, j, d2)` for every pair `i < j` within the interaction
+    /// range (`d2 = |x_i − x_j|²`), by the Verlet lists, the grid or all
+    /// pairs; the order is fixed (with the lists and all pairs, `i` then `j`
+    /// ascending).
     pub fn for_each_pair_in_range(&self, x: &[f64], mut f: impl FnMut(usize, usize, f64)) {
         let n = self.n();
         let range = self.law.pair.range;
+        if self.with_verlet(x, |list| list.for_each_pair_within(range, &mut f)).is_some() {
+            return;
+        }
         self.neighbors.with_grid(
             x,
             n,
@@ -219,6 +325,15 @@ impl<const D: usize> Model<D> {
                 }
             },
         );
+    }
+
+    /// The pairs `[i, j]`, `i < j`, at distance `≤ d_safe` (collided) at
+    /// positions `x`, ascending, into `out`, from the close pairs of the
+    /// Verlet lists; `false` where the search uses no lists (the caller
+    /// searches itself).
+    pub fn collided_pairs_into(&self, x: &[f64], out: &mut Vec<[u32; 2]>) -> bool {
+        let d_safe = self.law.pair.d_safe;
+        self.with_verlet(x, |list| list.close_pairs(d_safe, out)).unwrap_or(false)
     }
 
     /// The number of ordered pairs `(i, j)` within the interaction range at

@@ -14,11 +14,22 @@
 //! put everything into one cell (the integrator rejects such a state; the
 //! query must merely not panic).
 //!
+//! **Verlet lists** ([`VerletList`]): each point keeps the points within
+//! `r_c + r_skin` of it, found by a grid of that width, and the lists are
+//! reused until some point has moved more than `r_skin/2` since they were
+//! built. Then no pair within `r_c` is missing: their distance at the build
+//! was at most `r_c + 2·(r_skin/2)`. Each point's list is sorted by point
+//! index, so a sum over it runs in the order of the all-pairs loop, whatever
+//! the skin and whenever the lists were built.
+//!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
-//!   Oxford 2017, §5.3 (cell lists), doi:10.1093/oso/9780198803195.001.0001.
+//!   Oxford 2017, §5.3 (cell lists), §5.3.1 (Verlet lists with a skin),
+//!   doi:10.1093/oso/9780198803195.001.0001.
+//! - L. Verlet, "Computer 'experiments' on classical fluids. I.", Phys. Rev.
+//!   159 (1967) 98–103, doi:10.1103/PhysRev.159.98.
 
-use crate::math::vector_at;
+use crate::math::{Vector, vector_at};
 
 /// A uniform cell grid over `N` points in `R^D`.
 #[derive(Debug, Clone)]
@@ -129,7 +140,7 @@ impl<const D: usize> CellGrid<D> {
 
     /// The point at sorted index `k`: its index, position and tag.
     #[inline(always)]
-    pub fn sorted(&self, k: usize) -> (usize, crate::math::Vector<D>, u32) {
+    pub fn sorted(&self, k: usize) -> (usize, Vector<D>, u32) {
         (self.order[k] as usize, vector_at::<D>(&self.pos, k), self.tag[k])
     }
 
@@ -229,6 +240,326 @@ impl<const D: usize> CellGrid<D> {
     pub fn bytes(&self) -> usize {
         4 * (self.cell_start.capacity() + self.order.capacity() + self.cell_of.capacity() + self.tag.capacity())
             + 8 * self.pos.capacity()
+    }
+}
+
+/// Slots per block of a [`VerletList`] as a power of two: a block is the
+/// unit of work of a (parallel) build.
+const BLOCK_SHIFT: u32 = 10;
+const BLOCK: usize = 1 << BLOCK_SHIFT;
+
+/// Most candidates per point, on average over a block of points, that a
+/// [`VerletList`] keeps. A denser cloud (a collapsed swarm) gets no list
+/// ([`VerletList::update`] returns `false`, the caller uses a
+/// [`CellGrid`]), so that the lists never take O(N²) memory: at most
+/// `4 · 256` bytes per point. A swarm at the presets' density keeps about 30.
+pub const VERLET_MAX_CANDIDATES: usize = 256;
+
+/// The displacement that triggers a build, as a fraction of `r_skin/2`: a
+/// little below 1, so that rounding in the distances can never hide a pair.
+const TRIGGER: f64 = 0.99;
+
+/// The lists of one block of slots.
+#[derive(Debug, Clone, Default)]
+struct Block {
+    /// `start[m]..start[m + 1]`: the candidates of slot `first + m` in `entries`.
+    start: Vec<u32>,
+    /// Candidate slots; each slot's run is sorted by point index.
+    entries: Vec<u32>,
+    /// Pairs of slots `[a, b]` (`a` in this block, `point(a) < point(b)`)
+    /// within `r_near + r_skin` at the build.
+    near: Vec<[u32; 2]>,
+    /// Scratch: `point << 32 | slot` of one slot's candidates, for the sort.
+    keys: Vec<u64>,
+    /// The block went over [`VERLET_MAX_CANDIDATES`].
+    full: bool,
+}
+
+/// Verlet neighbour lists with a skin over `N` points in `R^D`.
+///
+/// Points are renumbered into *slots* in the cell order of the build (so
+/// that neighbours in space are neighbours in memory); [`VerletList::update`]
+/// copies the current positions into slot order at every call and rebuilds
+/// the lists only when some point has moved more than `r_skin/2` since the
+/// last build (more exactly, [`TRIGGER`]` · r_skin/2`), or when `N`, `r_c`,
+/// `r_near` or `r_skin` changed. Besides the lists at `r_c`, it keeps the
+/// pairs within a second, smaller cut-off `r_near` (the collision distance)
+/// for [`VerletList::close_pairs`].
+#[derive(Debug, Clone, Default)]
+pub struct VerletList<const D: usize> {
+    grid: CellGrid<D>,
+    cutoff: f64,
+    near_cutoff: f64,
+    skin: f64,
+    n: usize,
+    valid: bool,
+    /// Point → slot (the inverse of the grid's `order`).
+    slot_of: Vec<u32>,
+    /// Positions at the build, in slot order.
+    x_ref: Vec<f64>,
+    /// Positions at the last update, in slot order.
+    pos: Vec<f64>,
+    /// Tags at the last update, in slot order.
+    tag: Vec<u32>,
+    blocks: Vec<Block>,
+    builds: u64,
+}
+
+impl<const D: usize> VerletList<D> {
+    /// An empty list; [`VerletList::update`] builds it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Brings the lists up to date for the `n` points of `x` (`n·D`
+    /// numbers): pairs within `cutoff` (`r_c`) and within `near_cutoff`
+    /// (`r_near ≤ r_c`, clamped), with skin `skin > 0`; `tag(i)` is kept per
+    /// point as with [`CellGrid::rebuild_tagged`]. Rebuilds only when needed
+    /// (see the type). Returns `false`, and leaves no list, for non-finite
+    /// positions or parameters and for clouds denser than
+    /// [`VERLET_MAX_CANDIDATES`]: the caller then searches another way.
+    pub fn update(
+        &mut self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        near_cutoff: f64,
+        skin: f64,
+        tag: impl Fn(usize) -> u32 + Sync,
+    ) -> bool {
+        let near_cutoff = near_cutoff.min(cutoff);
+        let same =
+            self.valid && n == self.n && cutoff == self.cutoff && near_cutoff == self.near_cutoff && skin == self.skin;
+        if same && self.refresh(x, &tag) {
+            return true;
+        }
+        self.build(x, n, cutoff, near_cutoff, skin, &tag)
+    }
+
+    /// Copies positions and tags into slot order; whether every point is
+    /// still within the trigger distance of its position at the build.
+    fn refresh(&mut self, x: &[f64], tag: &(impl Fn(usize) -> u32 + Sync)) -> bool {
+        let limit = TRIGGER * 0.5 * self.skin;
+        let limit2 = limit * limit;
+        let order = &self.grid.order;
+        let x_ref = &self.x_ref;
+        let chunk = |first: usize, pos: &mut [f64], tags: &mut [u32]| {
+            let mut ok = true;
+            for (m, t) in tags.iter_mut().enumerate() {
+                let k = first + m;
+                let i = order[k] as usize;
+                let mut d2 = 0.0;
+                for c in 0..D {
+                    let xc = x[i * D + c];
+                    pos[m * D + c] = xc;
+                    let d = xc - x_ref[k * D + c];
+                    d2 += d * d;
+                }
+                *t = tag(i);
+                // `!(d2 <= limit2)` also catches NaN.
+                ok &= d2 <= limit2;
+            }
+            ok
+        };
+        #[cfg(feature = "parallel")]
+        if self.n >= crate::model::PARALLEL_MIN_AGENTS {
+            use rayon::prelude::*;
+            return self
+                .pos
+                .par_chunks_mut(BLOCK * D)
+                .zip(self.tag.par_chunks_mut(BLOCK))
+                .enumerate()
+                .map(|(b, (pos, tags))| chunk(b * BLOCK, pos, tags))
+                .reduce(|| true, |a, b| a && b);
+        }
+        chunk(0, &mut self.pos, &mut self.tag)
+    }
+
+    fn build(
+        &mut self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        near_cutoff: f64,
+        skin: f64,
+        tag: &(impl Fn(usize) -> u32 + Sync),
+    ) -> bool {
+        self.valid = false;
+        let length = |v: f64| v.is_finite() && v >= 0.0;
+        let usable = length(cutoff)
+            && cutoff > 0.0
+            && length(near_cutoff)
+            && length(skin)
+            && skin > 0.0
+            && x[..n * D].iter().all(|c| c.is_finite());
+        if !usable {
+            return false;
+        }
+        let reach = cutoff + skin;
+        self.grid.rebuild(x, n, reach);
+        let (cutoff_near, reach2) = (near_cutoff + skin, reach * reach);
+        let near2 = cutoff_near * cutoff_near;
+        let grid = &self.grid;
+        self.x_ref.clear();
+        self.x_ref.extend_from_slice(&grid.pos);
+        self.pos.clear();
+        self.pos.extend_from_slice(&grid.pos);
+        self.tag.clear();
+        self.tag.extend(grid.order.iter().map(|&i| tag(i as usize)));
+        self.slot_of.resize(n, 0);
+        for (k, &i) in grid.order.iter().enumerate() {
+            self.slot_of[i as usize] = k as u32;
+        }
+        self.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
+        let fill = |b: usize, block: &mut Block| {
+            let Block { start, entries, near, keys, full } = block;
+            start.clear();
+            entries.clear();
+            near.clear();
+            *full = false;
+            start.push(0);
+            for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                let xk = vector_at::<D>(&grid.pos, k);
+                let pk = grid.order[k];
+                keys.clear();
+                for s in grid.sorted_candidates(xk.as_slice()) {
+                    let d2 = (vector_at::<D>(&grid.pos, s) - xk).norm_squared();
+                    if s != k && d2 < reach2 {
+                        let ps = grid.order[s];
+                        keys.push((ps as u64) << 32 | s as u64);
+                        if d2 < near2 && pk < ps {
+                            near.push([k as u32, s as u32]);
+                        }
+                    }
+                }
+                keys.sort_unstable();
+                entries.extend(keys.iter().map(|&key| key as u32));
+                start.push(entries.len() as u32);
+                if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
+                    *full = true;
+                    return;
+                }
+            }
+        };
+        #[cfg(feature = "parallel")]
+        if n >= crate::model::PARALLEL_MIN_AGENTS {
+            use rayon::prelude::*;
+            self.blocks.par_iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        } else {
+            self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        }
+        #[cfg(not(feature = "parallel"))]
+        self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        if self.blocks.iter().any(|b| b.full) {
+            return false;
+        }
+        (self.n, self.cutoff, self.near_cutoff, self.skin) = (n, cutoff, near_cutoff, skin);
+        self.builds += 1;
+        self.valid = true;
+        true
+    }
+
+    /// Number of points (slots) of the last successful update.
+    pub fn len(&self) -> usize {
+        if self.valid { self.n } else { 0 }
+    }
+
+    /// Whether the list holds no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The point in slot `k`.
+    #[inline(always)]
+    pub fn point(&self, k: usize) -> usize {
+        self.grid.order[k] as usize
+    }
+
+    /// The slot of point `i`.
+    #[inline(always)]
+    pub fn slot(&self, i: usize) -> usize {
+        self.slot_of[i] as usize
+    }
+
+    /// The position of slot `k` at the last update (the same numbers as in `x`).
+    #[inline(always)]
+    pub fn position(&self, k: usize) -> Vector<D> {
+        vector_at::<D>(&self.pos, k)
+    }
+
+    /// The tag of slot `k` at the last update.
+    #[inline(always)]
+    pub fn tag(&self, k: usize) -> u32 {
+        self.tag[k]
+    }
+
+    /// The slots of every point within `r_c + r_skin` of slot `k` at the
+    /// build, `k` excluded, in ascending point index: a superset of those
+    /// within `r_c` now.
+    #[inline(always)]
+    pub fn candidates(&self, k: usize) -> &[u32] {
+        let b = &self.blocks[k >> BLOCK_SHIFT];
+        let m = k & (BLOCK - 1);
+        &b.entries[b.start[m] as usize..b.start[m + 1] as usize]
+    }
+
+    /// Calls `f(i, j, |x_i − x_j|²)` for every pair `i < j` within `cutoff`
+    /// (at most the `r_c` of the update) at the last update, in the order of
+    /// the all-pairs loop (`i`, then `j`, ascending).
+    pub fn for_each_pair_within(&self, cutoff: f64, mut f: impl FnMut(usize, usize, f64)) {
+        let r2 = cutoff * cutoff;
+        for i in 0..self.len() {
+            let k = self.slot(i);
+            let x_i = self.position(k);
+            for &s in self.candidates(k) {
+                let s = s as usize;
+                let j = self.point(s);
+                let d2 = (self.position(s) - x_i).norm_squared();
+                if j > i && d2 < r2 {
+                    f(i, j, d2);
+                }
+            }
+        }
+    }
+
+    /// Every pair `[i, j]`, `i < j`, with `|x_i − x_j| ≤ cutoff` (note: `≤`)
+    /// at the last update, ascending, into `out` (cleared first), from the
+    /// close pairs kept at the build; `false` (and nothing in `out`) where
+    /// `cutoff` exceeds the `r_near` of the update or there is no list.
+    pub fn close_pairs(&self, cutoff: f64, out: &mut Vec<[u32; 2]>) -> bool {
+        out.clear();
+        if !self.valid || cutoff.partial_cmp(&self.near_cutoff).is_none_or(|o| o.is_gt()) {
+            return false;
+        }
+        let r2 = cutoff * cutoff;
+        for b in &self.blocks {
+            for &[a, s] in &b.near {
+                let (a, s) = (a as usize, s as usize);
+                if (self.position(a) - self.position(s)).norm_squared() <= r2 {
+                    out.push([self.point(a) as u32, self.point(s) as u32]);
+                }
+            }
+        }
+        out.sort_unstable();
+        true
+    }
+
+    /// How many times the lists were built.
+    pub fn builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Bytes held by the lists, their grid and their copies of the positions.
+    pub fn bytes(&self) -> usize {
+        let blocks: usize = self
+            .blocks
+            .iter()
+            .map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * (b.near.capacity() + b.keys.capacity()))
+            .sum();
+        self.grid.bytes()
+            + 4 * (self.slot_of.capacity() + self.tag.capacity())
+            + 8 * (self.x_ref.capacity() + self.pos.capacity())
+            + blocks
     }
 }
 
@@ -357,6 +688,84 @@ mod tests {
         assert_eq!(pairs_within(&mut g, &x, 4, 1e-9), vec![[2, 3]]);
         assert_eq!(pairs_within_brute::<2>(&x, 4, 1e-9), vec![[2, 3]]);
         assert!(pairs_within(&mut g, &[], 0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn verlet_candidates_are_sorted_supersets_of_the_pairs_in_range() {
+        for seed in 0..5 {
+            let n = 3000;
+            let x = cloud::<2>(seed, n, 50.0);
+            let mut list = VerletList::<2>::new();
+            assert!(list.update(&x, n, 1.3, 0.2, 0.4, |i| i as u32 % 3));
+            let brute = pairs_within_brute::<2>(&x, n, 1.3 + 0.4);
+            let mut from_lists = Vec::new();
+            for k in 0..n {
+                let i = list.point(k);
+                assert_eq!(list.slot(i), k);
+                assert_eq!(list.position(k).as_slice(), &x[2 * i..2 * i + 2]);
+                assert_eq!(list.tag(k), i as u32 % 3);
+                let c: Vec<usize> = list.candidates(k).iter().map(|&s| list.point(s as usize)).collect();
+                assert!(c.windows(2).all(|w| w[0] < w[1]), "ascending point index");
+                assert!(!c.contains(&i));
+                from_lists.extend(c.iter().filter(|&&j| j > i).map(|&j| [i as u32, j as u32]));
+            }
+            from_lists.sort_unstable();
+            // Built exactly at r_c + r_skin.
+            assert_eq!(from_lists, brute);
+            assert!(list.bytes() > 0 && list.builds() == 1);
+        }
+    }
+
+    #[test]
+    fn verlet_list_rebuilds_only_when_needed() {
+        let n = 2000;
+        let mut x = cloud::<3>(7, n, 15.0);
+        let mut list = VerletList::<3>::new();
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        // 0.99 · skin/2 is the trigger: just below it nothing is rebuilt.
+        x[0] += 0.245;
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        assert_eq!(list.builds(), 1);
+        assert_eq!(list.position(list.slot(0))[0], x[0]);
+        x[0] += 0.01;
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        assert_eq!(list.builds(), 2);
+        // A new skin, cut-off or size rebuilds too.
+        assert!(list.update(&x, n, 1.0, 0.1, 0.6, |_| 0));
+        assert!(list.update(&x, n, 1.1, 0.1, 0.6, |_| 0));
+        assert!(list.update(&x, n - 1, 1.1, 0.1, 0.6, |_| 0));
+        assert_eq!(list.builds(), 5);
+        assert_eq!(list.len(), n - 1);
+    }
+
+    #[test]
+    fn verlet_list_gives_up_on_non_finite_and_collapsed_clouds() {
+        let mut list = VerletList::<2>::new();
+        let mut x = cloud::<2>(8, 500, 20.0);
+        assert!(list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        x[17] = f64::NAN;
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        assert!(list.is_empty());
+        let mut out = vec![[1, 2]];
+        assert!(!list.close_pairs(0.0, &mut out));
+        assert!(out.is_empty());
+        x[17] = f64::INFINITY;
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        x[17] = 3.0;
+        assert!(!list.update(&x, 500, f64::NAN, 0.0, 0.2, |_| 0));
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.0, |_| 0));
+        assert!(list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        // 2000 points in a 1 × 1 box, cut-off 1: about 2000 candidates each,
+        // more than VERLET_MAX_CANDIDATES.
+        let x = cloud::<2>(9, 2000, 1.0);
+        assert!(!list.update(&x, 2000, 1.0, 0.0, 0.2, |_| 0));
+        // Close pairs need r_near ≥ the asked cut-off.
+        let x = cloud::<2>(10, 500, 20.0);
+        assert!(list.update(&x, 500, 1.0, 0.3, 0.2, |_| 0));
+        assert!(!list.close_pairs(0.31, &mut out));
+        assert!(list.close_pairs(0.3, &mut out));
+        let brute: Vec<[u32; 2]> = pairs_within_brute::<2>(&x, 500, 0.3 + 1e-12);
+        assert_eq!(out, brute);
     }
 
     proptest! {

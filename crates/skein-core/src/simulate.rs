@@ -349,6 +349,12 @@ fn illinois(g: &mut impl FnMut(f64) -> f64, mut a: f64, mut ga: f64, mut b: f64,
 /// Records pairs that come within `d_safe` (once per contact: a pair is
 /// recorded again only after it has separated). With `d_safe = 0` only
 /// coincident agents count.
+///
+/// With the model's Verlet lists, only the pairs that were within
+/// `d_safe + r_skin` at the lists' build are tested (no other pair can be
+/// within `d_safe` before the next build), and the lists brought up to date
+/// here are the ones the next step's right-hand side uses at this state;
+/// otherwise a grid of its own finds the close pairs.
 fn check_collisions<const D: usize>(
     model: &Model<D>,
     scratch: &mut CollisionScratch<D>,
@@ -361,8 +367,10 @@ fn check_collisions<const D: usize>(
     let x = &y[..n * D];
     let limit = d_safe * d_safe;
     let CollisionScratch { grid, close, colliding } = scratch;
-    pairs_within_into(grid, x, n, d_safe.max(1e-9), close);
-    close.retain(|&[i, j]| (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared() <= limit);
+    if !model.collided_pairs_into(x, close) {
+        pairs_within_into(grid, x, n, d_safe.max(1e-9), close);
+        close.retain(|&[i, j]| (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm_squared() <= limit);
+    }
     for &[i, j] in close.iter() {
         if colliding.binary_search(&[i, j]).is_err() {
             let distance = (vector_at::<D>(x, i as usize) - vector_at::<D>(x, j as usize)).norm();

@@ -65,3 +65,153 @@ fn trajectories_are_identical_for_1_2_and_4_threads() {
         assert!(one.iter().zip(&other).all(|(a, b)| a.to_bits() == b.to_bits()), "{threads} threads differ");
     }
 }
+
+/// Bit patterns of a slice, for exact comparisons that name the first difference.
+fn first_difference(a: &[f64], b: &[f64]) -> Option<(usize, f64, f64)> {
+    a.iter().zip(b).enumerate().find(|(_, (x, y))| x.to_bits() != y.to_bits()).map(|(k, (x, y))| (k, *x, *y))
+}
+
+#[test]
+fn verlet_right_hand_side_equals_all_pairs_bit_for_bit_before_and_after_moves() {
+    // Each agent senses the others of its list in ascending index, as in the
+    // all-pairs loop, so the sums agree in every bit: at the build, after
+    // moves inside the skin (no rebuild, pairs entering and leaving range)
+    // and after a move that forces a rebuild.
+    for (proximity, seed) in [(false, 3), (true, 4)] {
+        let (mut m, mut y) = random_formation::<2>(seed, 2000, 20, proximity, true, LeaderPotentialKind::Sigma);
+        m.resample_topology(&y);
+        let n = m.n();
+        let half_skin = 0.5 * m.neighbors.skin * m.law.pair.range;
+        let mut rng = skein_core::initial::Uniform::new(seed + 100);
+        let (mut verlet, mut brute) = (vec![0.0; y.len()], vec![0.0; y.len()]);
+        let mut check = |m: &mut skein_core::Model<2>, y: &[f64]| {
+            m.neighbors.mode = SearchMode::Verlet;
+            m.rhs(0.3, y, &mut verlet);
+            m.neighbors.mode = SearchMode::AllPairs;
+            m.rhs(0.3, y, &mut brute);
+            assert_eq!(first_difference(&verlet, &brute), None);
+            m.neighbors.verlet_builds()
+        };
+        assert_eq!(check(&mut m, &y), 1);
+        let y0 = y.clone();
+        let pairs0 = m.pairs_in_range(&y0[..n * 2]);
+        // Every agent moved by 0.9 of the half skin in a random direction.
+        for i in 0..n {
+            let a = std::f64::consts::TAU * rng.unit();
+            y[2 * i] = y0[2 * i] + 0.9 * half_skin * a.cos();
+            y[2 * i + 1] = y0[2 * i + 1] + 0.9 * half_skin * a.sin();
+        }
+        assert_eq!(check(&mut m, &y), 1, "moves inside the skin keep the lists");
+        // The moves changed which pairs are in range: the lists did real work.
+        let mut before = Vec::new();
+        let mut after = Vec::new();
+        m.neighbors.mode = SearchMode::AllPairs;
+        m.for_each_pair_in_range(&y0[..n * 2], |i, j, _| before.push([i, j]));
+        m.for_each_pair_in_range(&y[..n * 2], |i, j, _| after.push([i, j]));
+        let entered = after.iter().filter(|p| before.binary_search(p).is_err()).count();
+        assert!(entered > 100, "only {entered} pairs entered range");
+        assert!(2 * before.len() as u64 == pairs0);
+        // One agent beyond the half skin: the lists are rebuilt.
+        y[0] = y0[0] + 1.01 * half_skin;
+        y[1] = y0[1];
+        assert_eq!(check(&mut m, &y), 2, "a move beyond half the skin rebuilds");
+    }
+}
+
+#[test]
+fn verlet_pairs_equal_all_pairs_and_grid_to_the_bit() {
+    let (mut m, y0) = random_formation::<3>(5, 1200, 7, true, false, LeaderPotentialKind::Quadratic);
+    let x = &y0[..1200 * 3];
+    let collect = |m: &mut skein_core::Model<3>, mode| {
+        m.neighbors.mode = mode;
+        let mut out = Vec::new();
+        m.for_each_pair_in_range(x, |i, j, d2| out.push((i, j, d2.to_bits())));
+        out
+    };
+    let verlet = collect(&mut m, SearchMode::Verlet);
+    let brute = collect(&mut m, SearchMode::AllPairs);
+    assert!(verlet.len() > 1200 * 3, "{}", verlet.len());
+    assert_eq!(verlet, brute, "same pairs, same order, same distances");
+    let mut grid = collect(&mut m, SearchMode::Grid);
+    grid.sort_unstable();
+    assert_eq!(grid, brute, "the grid finds the same set");
+}
+
+#[test]
+fn verlet_close_pairs_are_the_collisions_of_the_brute_force_search() {
+    // Agents moved toward their nearest neighbour after the lists were built
+    // (inside the skin: no rebuild) end at distances below, at and above
+    // d_safe: the close pairs kept at the build still find every collided
+    // pair. Then an agent dropped onto another far away (a rebuild).
+    let (mut m, mut y) = random_formation::<2>(6, 1000, 5, false, true, LeaderPotentialKind::Quadratic);
+    let d_safe = 0.3;
+    m.law.pair = skein_core::potential::PairPotential::new(10.0, 1.0, 0.2, d_safe, 1.0, 5.0, 0.01).unwrap();
+    m.neighbors.mode = SearchMode::Verlet;
+    let n = m.n();
+    let brute = |x: &[f64]| {
+        let mut out = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let d2 = (x[2 * i] - x[2 * j]).powi(2) + (x[2 * i + 1] - x[2 * j + 1]).powi(2);
+                if d2 <= d_safe * d_safe {
+                    out.push([i as u32, j as u32]);
+                }
+            }
+        }
+        out
+    };
+    let mut close = Vec::new();
+    assert!(m.collided_pairs_into(&y[..2 * n], &mut close));
+    assert!(close.is_empty(), "initial pairs are 0.4 apart: {close:?}");
+    let half_skin = 0.5 * m.neighbors.skin * m.law.pair.range;
+    let mut moved = vec![false; n];
+    for i in 0..n {
+        let nearest = (0..n)
+            .filter(|&j| j != i)
+            .map(|j| (j, (y[2 * i] - y[2 * j]).hypot(y[2 * i + 1] - y[2 * j + 1])))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        let (j, d) = nearest;
+        if moved[i] || moved[j] || d > 0.9 * half_skin + d_safe {
+            continue;
+        }
+        // Stop short of d_safe, on it, or past it, in turn.
+        let target = [0.5, 1.0, 1.5][i % 3] * d_safe;
+        let step = (d - target).min(0.9 * half_skin);
+        let (ux, uy) = ((y[2 * j] - y[2 * i]) / d, (y[2 * j + 1] - y[2 * i + 1]) / d);
+        y[2 * i] += ux * step;
+        y[2 * i + 1] += uy * step;
+        moved[i] = true;
+        moved[j] = true;
+    }
+    let expected = brute(&y[..2 * n]);
+    assert!(m.collided_pairs_into(&y[..2 * n], &mut close));
+    assert!(expected.len() >= 20, "{expected:?}");
+    assert_eq!(close, expected);
+    assert_eq!(m.neighbors.verlet_builds(), 1);
+    // Agent 0 onto agent n − 1: a move far beyond the skin.
+    y[0] = y[2 * (n - 1)];
+    y[1] = y[2 * (n - 1) + 1];
+    let expected = brute(&y[..2 * n]);
+    assert!(expected.contains(&[0, n as u32 - 1]));
+    assert!(m.collided_pairs_into(&y[..2 * n], &mut close));
+    assert_eq!(close, expected);
+    assert_eq!(m.neighbors.verlet_builds(), 2);
+}
+
+#[test]
+fn verlet_trajectory_equals_all_pairs_bit_for_bit_through_rebuilds() {
+    let run = |mode: SearchMode| {
+        let (mut m, y0) = random_formation::<2>(8, 1500, 10, true, true, LeaderPotentialKind::Sigma);
+        m.neighbors.mode = mode;
+        let mut integ = SemiImplicitEuler::new(y0.len(), 0.01);
+        let mut last = Last(Vec::new());
+        let report = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last);
+        (last.0, m.neighbors.verlet_builds(), report.collisions)
+    };
+    let (verlet, builds, collisions) = run(SearchMode::Verlet);
+    let (brute, _, brute_collisions) = run(SearchMode::AllPairs);
+    assert!(builds >= 3, "the lists were rebuilt {builds} times");
+    assert_eq!(first_difference(&verlet, &brute), None);
+    assert_eq!(collisions, brute_collisions);
+}
