@@ -24,10 +24,15 @@
 
 use crate::math::Vector;
 use crate::obstacle::Obstacles;
-use crate::potential::{LeaderPotential, PairPotential};
+use crate::potential::{LeaderPotential, PairPotential, select_min};
 
-/// Sensed agents per chunk of the pair term.
+/// Sensed agents per chunk of the pair term (a multiple of [`PAIR_LANES`]).
 const PAIR_CHUNK: usize = 32;
+
+/// Interleaved partial sums of the pair term (the sum is `((s_0 + s_1) +
+/// (s_2 + s_3))` of the sums `s_l` over pairs `k ≡ l mod 4`): four
+/// independent additions in flight instead of one chain.
+const PAIR_LANES: usize = 4;
 
 /// Which part of φ_a acts between agents of different alliances (a **\[choice\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -105,33 +110,45 @@ impl ControlLaw {
     }
 
     /// `Σ_k φ_a'(d_k) n_k` over the first `len` relative positions
-    /// `z_k = x_j − x_i`, the same value as summing [`ControlLaw::pair_force`]
-    /// in order, written branch-free.
+    /// `z_k = x_j − x_i` (component `c` of `z_k` at `z[c][k]`, `|z_k|²` at
+    /// `z2[k]`, all within range; `clip[k]` is `+∞`, or 0 where only the
+    /// repulsive part acts), branch-free: the weights by
+    /// [`PairPotential::pair_weight`] for the `len` pairs rounded up to
+    /// [`PAIR_LANES`] (the extra ones are set to `z = 0` here, so weigh
+    /// nothing), then each component summed in [`PAIR_LANES`] interleaved
+    /// partial sums `k mod 4`, added pairwise at the end. The order is fixed
+    /// by the order of the pairs, so the sum is the same for the same sensed
+    /// agents in the same order.
     #[inline(always)]
     fn pair_forces<const D: usize>(
         &self,
-        z: &[[f64; D]; PAIR_CHUNK],
-        same: &[bool; PAIR_CHUNK],
+        z: &mut [[f64; PAIR_CHUNK]; D],
+        z2: &mut [f64; PAIR_CHUNK],
+        clip: &[f64; PAIR_CHUNK],
         len: usize,
     ) -> Vector<D> {
         let p = &self.pair;
-        let full = self.between_alliances == BetweenAlliances::Full;
+        let padded = len.div_ceil(PAIR_LANES) * PAIR_LANES;
+        for k in len..padded {
+            z2[k] = 0.0;
+            for zc in z.iter_mut() {
+                zc[k] = 0.0;
+            }
+        }
         let mut w = [0.0; PAIR_CHUNK];
-        for k in 0..len {
-            let z2: f64 = z[k].iter().map(|c| c * c).sum();
-            let s = (1.0 + p.sigma * z2).sqrt();
-            // One division gives both 1/s and 1/(s + 1).
-            let inv = 1.0 / (s * (s + 1.0));
-            let d = z2 * (s * inv);
-            let phi = p.action_branchless(d);
-            let phi = if same[k] || full { phi } else { phi.min(0.0) };
-            w[k] = phi * ((s + 1.0) * inv);
+        for k in 0..padded {
+            w[k] = select_min(p.pair_weight(z2[k]), clip[k]);
         }
         let mut f = Vector::<D>::zeros();
-        for k in 0..len {
-            for c in 0..D {
-                f[c] += z[k][c] * w[k];
+        for c in 0..D {
+            let mut acc = [0.0; PAIR_LANES];
+            for g in 0..padded / PAIR_LANES {
+                for l in 0..PAIR_LANES {
+                    let k = g * PAIR_LANES + l;
+                    acc[l] += z[c][k] * w[k];
+                }
             }
+            f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
         f
     }
@@ -156,24 +173,30 @@ impl ControlLaw {
         // Sensed agents go through the pair term in chunks: a straight-line
         // loop over a chunk lets the processor overlap the pairs' square
         // roots, divisions and bump polynomials; the sum stays in order.
-        let mut z = [[0.0; D]; PAIR_CHUNK];
-        let mut same = [false; PAIR_CHUNK];
+        let mut z = [[0.0; PAIR_CHUNK]; D];
+        let mut z2 = [0.0; PAIR_CHUNK];
+        let mut clip = [0.0; PAIR_CHUNK];
         let mut len = 0;
         let range2 = self.pair.range * self.pair.range;
+        let full = self.between_alliances == BetweenAlliances::Full;
         for s in sensed {
             let zk = s.x - own.x;
+            let zk2 = zk.norm_squared();
             // Only pairs within range stay in the chunk (beyond, φ_a' = 0);
-            // written without a branch, as most candidates are out of range.
-            z[len] = zk.into();
-            same[len] = s.same_alliance;
-            len += (zk.norm_squared() < range2) as usize;
+            // written without a branch, as many candidates are out of range.
+            for c in 0..D {
+                z[c][len] = zk[c];
+            }
+            z2[len] = zk2;
+            clip[len] = if s.same_alliance || full { f64::INFINITY } else { 0.0 };
+            len += (zk2 < range2) as usize;
             if len == PAIR_CHUNK {
-                u += self.pair_forces(&z, &same, len);
+                u += self.pair_forces(&mut z, &mut z2, &clip, len);
                 len = 0;
             }
         }
         if len > 0 {
-            u += self.pair_forces(&z, &same, len);
+            u += self.pair_forces(&mut z, &mut z2, &clip, len);
         }
         for v_j in neighbor_velocities {
             u -= (own.v - v_j) * self.a;

@@ -25,6 +25,11 @@
 //! `min(φ_a', 0)`, whose potential is `ψ(z) = φ_a(z) − φ_a(r_1)` for `z < r_1`
 //! and 0 beyond.
 //!
+//! **The hot loop** ([`PairPotential::pair_weight`]) evaluates the whole pair
+//! term `φ_a'(d) n_ij = w z` with `w = φ_a'(d)/s`, `s = sqrt(1 + σ|z|²)`, on
+//! one square root and one division, and the bump as a minimax polynomial;
+//! it agrees with [`PairPotential::action`] to a few units in the last place.
+//!
 //! **Leader potential** (a **\[choice\]**): `"sigma"` (the paper's),
 //! `φ_l(z) = ½ k_l z²` on `z = ‖e‖_σ`, quartic at its minimum; or
 //! `"quadratic"`, `φ_l = ½ k_l |e|²` on the Euclidean error. The paper's `+10`
@@ -51,6 +56,24 @@ pub const DEFAULT_CAP_EPSILON: f64 = 0.01;
 
 /// Default bump parameter `h = 0.2` (Olfati-Saber 2006).
 pub const DEFAULT_H: f64 = 0.2;
+
+/// `ρ_h` on the bump interval as `½ + u Σ_k c_k u^{2k}` with
+/// `u = ½ − t ∈ [−½, ½]`, `t = (z/r_2 − h)/(1 − h)`: the minimax odd
+/// polynomial of degree 15 of `½ sin(π u) = ½ (1 + cos(π t)) − ½` (Remez
+/// exchange in 50-digit arithmetic, levelled error 4.5e-17; 2.4e-16 at
+/// most with its double Horner evaluation against the exact bump, on
+/// 200,001 points of `[0, 1]`). Plain multiply and add: the same bits on
+/// every platform.
+const BUMP_POLY: [f64; 8] = [
+    1.570796326794895,
+    -2.5838563900246925,
+    1.2750820199222859,
+    -0.2996322642479279,
+    0.041072937798232595,
+    -0.0036851737345304967,
+    0.00023297103444693562,
+    -1.0542844888713528e-05,
+];
 
 /// The pairwise potential `φ_a` and its action function `φ_a'` (eq. 8–10).
 #[derive(Debug, Clone)]
@@ -80,6 +103,10 @@ pub struct PairPotential {
     /// `1/(1 − h)`.
     inv_bump: f64,
     z_cap: f64,
+    /// `z_c − r_0 > 0`.
+    cap_gap: f64,
+    /// `h r_2`.
+    h_r2: f64,
     action_cap: f64,
     potential_cap: f64,
     potential_r1: f64,
@@ -165,6 +192,8 @@ impl PairPotential {
             inv_r2: 1.0 / r2,
             inv_bump: 1.0 / (1.0 - h),
             z_cap,
+            cap_gap: z_cap - r0,
+            h_r2: h * r2,
             action_cap: 0.0,
             potential_cap: 0.0,
             potential_r1: 0.0,
@@ -276,6 +305,41 @@ impl PairPotential {
         if z < self.r2 { f * rho } else { 0.0 }
     }
 
+    /// The weight `w = φ_a'(d)/s` of the pair term `φ_a'(d) n_ij = w z` of a
+    /// pair at relative position `z` with `|z|² = z2 < range²`, where
+    /// `s = sqrt(1 + σ|z|²)` and `d = ‖z‖_σ = |z|²/(s + 1)`: the hot loop of
+    /// the right-hand side, branch-free and with one square root and one
+    /// division. With `q = s + 1`, `p = s q` and
+    /// `m = max(z2 − r_0 q, (z_c − r_0) q) = q (max(d, z_c) − r_0)`, the one
+    /// reciprocal `1/(p m)` gives `1/s`, `d` and `1/(max(d, z_c) − r_0)`;
+    /// the bump is a minimax polynomial (`BUMP_POLY`). Agrees with
+    /// `action(d)/s` to a few units in the last place (tested), the
+    /// collision cap included.
+    #[inline(always)]
+    pub fn pair_weight(&self, z2: f64) -> f64 {
+        let s = (1.0 + self.sigma * z2).sqrt();
+        let q = s + 1.0;
+        let p = s * q;
+        let m = select_max(z2 - self.r0 * q, self.cap_gap * q);
+        let r = 1.0 / (p * m);
+        let inv_p = r * m;
+        let inv_s = q * inv_p;
+        let d = z2 * (s * inv_p);
+        let zc = select_max(d, self.z_cap);
+        let b = q * (p * r);
+        let f = self.k * (self.a2 - b * b);
+        let t = select_min(select_max((zc * self.inv_r2 - self.h) * self.inv_bump, 0.0), 1.0);
+        let u = 0.5 - t;
+        let u2 = u * u;
+        let mut acc = BUMP_POLY[7];
+        for c in BUMP_POLY[..7].iter().rev() {
+            acc = acc * u2 + c;
+        }
+        let rho = if zc < self.h_r2 { 1.0 } else { 0.5 + u * acc };
+        let phi = if d < self.r2 { f * rho } else { 0.0 };
+        phi * inv_s
+    }
+
     /// The repulsive part `min(φ_a'(z), 0)`, used between alliances.
     #[inline(always)]
     pub fn action_repulsive(&self, z: f64) -> f64 {
@@ -291,6 +355,19 @@ impl PairPotential {
     pub fn potential_repulsive(&self, z: f64) -> f64 {
         if z >= self.r1 { 0.0 } else { self.potential(z) - self.potential_r1 }
     }
+}
+
+/// `max(a, b)` as a select, one `maxpd` in SSE2 (`f64::max` also orders
+/// NaN, three more instructions per pair); the arguments are never NaN.
+#[inline(always)]
+pub(crate) fn select_max(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// `min(a, b)` as a select, one `minpd` in SSE2 (see [`select_max`]).
+#[inline(always)]
+pub(crate) fn select_min(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
 }
 
 /// Nodes and weights of Gauss–Legendre quadrature on [−1, 1], by Newton's
@@ -447,6 +524,53 @@ mod tests {
                 }
                 z += 1e-3;
             }
+        }
+    }
+
+    #[test]
+    fn pair_weight_equals_the_action_over_s() {
+        // w(z2) = φ_a'(d)/s, d = z2/(s + 1), over the whole range, the
+        // collision cap (d ≤ z_c) and the bump included, for three sets of
+        // parameters; exactly 0 at and beyond the range.
+        for p in [
+            paper(),
+            PairPotential::new(3.0, 0.7, 0.3, 0.2, 1.5, 6.0, 0.02).unwrap(),
+            PairPotential::new(1.0, 1.0, 0.2, 0.2, 1.0, 2.5, 0.01).unwrap(),
+        ] {
+            let scale = p.action(p.z_cap()).abs();
+            let mut worst: f64 = 0.0;
+            for k in 0..=200_000 {
+                let len = p.range * k as f64 / 200_000.0 * (1.0 - 1e-12);
+                let z2 = len * len;
+                let s = (1.0 + p.sigma * z2).sqrt();
+                let reference = p.action(z2 / (s + 1.0)) / s;
+                let w = p.pair_weight(z2);
+                // A few ulp of the value, and of the cap's size where φ_a' crosses 0 at r_1.
+                let err = (w - reference).abs() / (reference.abs() + 1e-3 * scale);
+                worst = worst.max(err);
+            }
+            // Worst (1.8e-15) just above the cap, where rounding in d is
+            // amplified by d/(d − r_0) ≈ 5 in both forms.
+            assert!(worst < 16.0 * f64::EPSILON, "worst relative difference {worst:e}");
+            assert_eq!(p.pair_weight(p.range * p.range * (1.0 + 1e-15)), 0.0);
+        }
+    }
+
+    #[test]
+    fn bump_polynomial_is_the_bump_to_rounding() {
+        // ρ_h at the bump's start, middle and end, and against the cosine form.
+        let rho = |t: f64| {
+            let u = 0.5 - t;
+            let acc = BUMP_POLY[..7].iter().rev().fold(BUMP_POLY[7], |a, c| a * u * u + c);
+            0.5 + u * acc
+        };
+        assert!((rho(0.0) - 1.0).abs() < 2e-16);
+        assert_eq!(rho(0.5), 0.5);
+        assert!(rho(1.0).abs() < 2e-16);
+        for k in 0..=10_000 {
+            let t = k as f64 / 10_000.0;
+            let exact = 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
+            assert!((rho(t) - exact).abs() < 4e-16, "t = {t}: {} vs {exact}", rho(t));
         }
     }
 
