@@ -26,7 +26,8 @@ use crate::math::Vector;
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential, select_min};
 
-/// Sensed agents per chunk of the pair term (a multiple of [`PAIR_LANES`]).
+/// Sensed agents per chunk of the pair term (a power of two and a multiple
+/// of [`PAIR_LANES`]).
 const PAIR_CHUNK: usize = 32;
 
 /// Interleaved partial sums of the pair term (the sum is `((s_0 + s_1) +
@@ -118,8 +119,9 @@ impl ControlLaw {
     /// nothing), then each component summed in [`PAIR_LANES`] interleaved
     /// partial sums `k mod 4`, added pairwise at the end. The order is fixed
     /// by the order of the pairs, so the sum is the same for the same sensed
-    /// agents in the same order.
-    #[inline(always)]
+    /// agents in the same order. Not inlined: the candidate loop that fills
+    /// the chunk stays small and keeps its registers.
+    #[inline(never)]
     fn pair_forces<const D: usize>(
         &self,
         z: &mut [[f64; PAIR_CHUNK]; D],
@@ -128,11 +130,18 @@ impl ControlLaw {
         len: usize,
     ) -> Vector<D> {
         let p = &self.pair;
-        let padded = len.div_ceil(PAIR_LANES) * PAIR_LANES;
-        for k in len..padded {
-            z2[k] = 0.0;
-            for zc in z.iter_mut() {
-                zc[k] = 0.0;
+        // A multiple of PAIR_LANES, at most PAIR_CHUNK: the loops below then
+        // vectorise with no remainder.
+        let padded = ((len + PAIR_LANES - 1) & !(PAIR_LANES - 1)).min(PAIR_CHUNK);
+        for j in 0..PAIR_LANES - 1 {
+            // Up to three lanes past `len` (harmless within a full chunk,
+            // whose last group is complete).
+            let k = (len + j).min(padded.max(1) - 1);
+            if k >= len {
+                z2[k] = 0.0;
+                for zc in z.iter_mut() {
+                    zc[k] = 0.0;
+                }
             }
         }
         let mut w = [0.0; PAIR_CHUNK];
@@ -178,18 +187,24 @@ impl ControlLaw {
         let mut clip = [0.0; PAIR_CHUNK];
         let mut len = 0;
         let range2 = self.pair.range * self.pair.range;
-        let full = self.between_alliances == BetweenAlliances::Full;
+        // The clip of a pair across alliances: none with the full φ_a.
+        let across = if self.between_alliances == BetweenAlliances::Full { f64::INFINITY } else { 0.0 };
         for s in sensed {
             let zk = s.x - own.x;
             let zk2 = zk.norm_squared();
             // Only pairs within range stay in the chunk (beyond, φ_a' = 0);
             // written without a branch, as many candidates are out of range.
+            // `len < PAIR_CHUNK` here; the mask tells the compiler so (no
+            // bounds checks).
+            let k = len & (PAIR_CHUNK - 1);
             for c in 0..D {
-                z[c][len] = zk[c];
+                z[c][k] = zk[c];
             }
-            z2[len] = zk2;
-            clip[len] = if s.same_alliance || full { f64::INFINITY } else { 0.0 };
-            len += (zk2 < range2) as usize;
+            z2[k] = zk2;
+            // A select on the bits: a branch here mispredicts at alliance borders.
+            let same = (s.same_alliance as u64).wrapping_neg();
+            clip[k] = f64::from_bits((f64::INFINITY.to_bits() & same) | (across.to_bits() & !same));
+            len = k + (zk2 < range2) as usize;
             if len == PAIR_CHUNK {
                 u += self.pair_forces(&mut z, &mut z2, &clip, len);
                 len = 0;

@@ -150,6 +150,15 @@ impl<const D: usize> CellGrid<D> {
     /// contiguous, visited in a fixed order.
     #[inline]
     pub fn sorted_candidates(&self, x_i: &[f64]) -> impl Iterator<Item = usize> + '_ {
+        let (rows, count) = self.candidate_rows(x_i);
+        rows.into_iter().take(count).flatten()
+    }
+
+    /// The contiguous ranges of sorted indices behind
+    /// [`CellGrid::sorted_candidates`]: one per combination of the other
+    /// coordinates (at most `3^(D−1) ≤ 9`), and how many there are.
+    #[inline]
+    fn candidate_rows(&self, x_i: &[f64]) -> ([std::ops::Range<usize>; 9], usize) {
         let c = self.coords(x_i, 0);
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
@@ -157,7 +166,6 @@ impl<const D: usize> CellGrid<D> {
             lo[k] = c[k].saturating_sub(1);
             hi[k] = (c[k] + 1).min(self.dims[k] - 1);
         }
-        // One contiguous range per combination of the other coordinates.
         let mut rows: [std::ops::Range<usize>; 9] = std::array::from_fn(|_| 0..0);
         let mut count = 0;
         let mut cur = lo;
@@ -171,7 +179,7 @@ impl<const D: usize> CellGrid<D> {
             let mut k = 1;
             loop {
                 if k >= D {
-                    return rows.into_iter().take(count).flatten();
+                    return (rows, count);
                 }
                 if cur[k] < hi[k] {
                     cur[k] += 1;
@@ -297,8 +305,9 @@ pub struct VerletList<const D: usize> {
     slot_of: Vec<u32>,
     /// Positions at the build, in slot order.
     x_ref: Vec<f64>,
-    /// Positions at the last update, in slot order.
-    pos: Vec<f64>,
+    /// Positions at the last update, in slot order (arrays: one bounds
+    /// check per sensed agent in the hot loop).
+    pos: Vec<[f64; D]>,
     /// Tags at the last update, in slot order.
     tag: Vec<u32>,
     blocks: Vec<Block>,
@@ -343,15 +352,15 @@ impl<const D: usize> VerletList<D> {
         let limit2 = limit * limit;
         let order = &self.grid.order;
         let x_ref = &self.x_ref;
-        let chunk = |first: usize, pos: &mut [f64], tags: &mut [u32]| {
+        let chunk = |first: usize, pos: &mut [[f64; D]], tags: &mut [u32]| {
             let mut ok = true;
-            for (m, t) in tags.iter_mut().enumerate() {
+            for (m, (p, t)) in pos.iter_mut().zip(tags.iter_mut()).enumerate() {
                 let k = first + m;
                 let i = order[k] as usize;
                 let mut d2 = 0.0;
                 for c in 0..D {
                     let xc = x[i * D + c];
-                    pos[m * D + c] = xc;
+                    p[c] = xc;
                     let d = xc - x_ref[k * D + c];
                     d2 += d * d;
                 }
@@ -366,7 +375,7 @@ impl<const D: usize> VerletList<D> {
             use rayon::prelude::*;
             return self
                 .pos
-                .par_chunks_mut(BLOCK * D)
+                .par_chunks_mut(BLOCK)
                 .zip(self.tag.par_chunks_mut(BLOCK))
                 .enumerate()
                 .map(|(b, (pos, tags))| chunk(b * BLOCK, pos, tags))
@@ -403,7 +412,7 @@ impl<const D: usize> VerletList<D> {
         self.x_ref.clear();
         self.x_ref.extend_from_slice(&grid.pos);
         self.pos.clear();
-        self.pos.extend_from_slice(&grid.pos);
+        self.pos.extend(grid.pos.chunks_exact(D).map(|p| std::array::from_fn(|c| p[c])));
         self.tag.clear();
         self.tag.extend(grid.order.iter().map(|&i| tag(i as usize)));
         self.slot_of.resize(n, 0);
@@ -421,17 +430,24 @@ impl<const D: usize> VerletList<D> {
             for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
                 let xk = vector_at::<D>(&grid.pos, k);
                 let pk = grid.order[k];
-                keys.clear();
-                for s in grid.sorted_candidates(xk.as_slice()) {
-                    let d2 = (vector_at::<D>(&grid.pos, s) - xk).norm_squared();
-                    if s != k && d2 < reach2 {
+                let (rows, count) = grid.candidate_rows(xk.as_slice());
+                let rows = &rows[..count];
+                // Every candidate is written, and kept (`len` advanced)
+                // without a branch: about a third are within reach.
+                keys.resize(rows.iter().map(|r| r.len()).sum(), 0);
+                let mut len = 0;
+                for r in rows {
+                    for s in r.clone() {
+                        let d2 = (vector_at::<D>(&grid.pos, s) - xk).norm_squared();
                         let ps = grid.order[s];
-                        keys.push((ps as u64) << 32 | s as u64);
+                        keys[len] = (ps as u64) << 32 | s as u64;
+                        len += (d2 < reach2 && s != k) as usize;
                         if d2 < near2 && pk < ps {
                             near.push([k as u32, s as u32]);
                         }
                     }
                 }
+                keys.truncate(len);
                 keys.sort_unstable();
                 entries.extend(keys.iter().map(|&key| key as u32));
                 start.push(entries.len() as u32);
@@ -484,7 +500,7 @@ impl<const D: usize> VerletList<D> {
     /// The position of slot `k` at the last update (the same numbers as in `x`).
     #[inline(always)]
     pub fn position(&self, k: usize) -> Vector<D> {
-        vector_at::<D>(&self.pos, k)
+        Vector::<D>::from(self.pos[k])
     }
 
     /// The tag of slot `k` at the last update.
@@ -558,7 +574,7 @@ impl<const D: usize> VerletList<D> {
             .sum();
         self.grid.bytes()
             + 4 * (self.slot_of.capacity() + self.tag.capacity())
-            + 8 * (self.x_ref.capacity() + self.pos.capacity())
+            + 8 * (self.x_ref.capacity() + D * self.pos.capacity())
             + blocks
     }
 }
