@@ -234,8 +234,8 @@ impl<const D: usize> Model<D> {
             for_each_agent::<D>(&mut sorted, |k, u_k| {
                 let a_tag = list.tag(k);
                 let sensed = list.candidates(k).iter().map(|&s| {
-                    let s = s as usize;
-                    Sensed { x: list.position(s), same_alliance: list.tag(s) == a_tag }
+                    let (x_s, tag) = list.position_and_tag(s as usize);
+                    Sensed { x: x_s, same_alliance: tag == a_tag }
                 });
                 u_k.copy_from_slice(self.agent_control(list.point(k), list.position(k), v, &l, sensed).as_slice());
             });

@@ -267,6 +267,19 @@ pub const VERLET_MAX_CANDIDATES: usize = 256;
 /// little below 1, so that rounding in the distances can never hide a pair.
 const TRIGGER: f64 = 0.99;
 
+/// A point's position and tag at the last update.
+#[derive(Debug, Clone, Copy)]
+struct Slot<const D: usize> {
+    x: [f64; D],
+    tag: u32,
+}
+
+impl<const D: usize> Default for Slot<D> {
+    fn default() -> Self {
+        Self { x: [0.0; D], tag: 0 }
+    }
+}
+
 /// The lists of one block of slots.
 #[derive(Debug, Clone, Default)]
 struct Block {
@@ -305,11 +318,9 @@ pub struct VerletList<const D: usize> {
     slot_of: Vec<u32>,
     /// Positions at the build, in slot order.
     x_ref: Vec<f64>,
-    /// Positions at the last update, in slot order (arrays: one bounds
-    /// check per sensed agent in the hot loop).
-    pos: Vec<[f64; D]>,
-    /// Tags at the last update, in slot order.
-    tag: Vec<u32>,
+    /// Positions and tags at the last update, in slot order (side by side:
+    /// one bounds check and one cache line per sensed agent in the hot loop).
+    slots: Vec<Slot<D>>,
     blocks: Vec<Block>,
     builds: u64,
 }
@@ -352,19 +363,19 @@ impl<const D: usize> VerletList<D> {
         let limit2 = limit * limit;
         let order = &self.grid.order;
         let x_ref = &self.x_ref;
-        let chunk = |first: usize, pos: &mut [[f64; D]], tags: &mut [u32]| {
+        let chunk = |first: usize, slots: &mut [Slot<D>]| {
             let mut ok = true;
-            for (m, (p, t)) in pos.iter_mut().zip(tags.iter_mut()).enumerate() {
+            for (m, slot) in slots.iter_mut().enumerate() {
                 let k = first + m;
                 let i = order[k] as usize;
                 let mut d2 = 0.0;
                 for c in 0..D {
                     let xc = x[i * D + c];
-                    p[c] = xc;
+                    slot.x[c] = xc;
                     let d = xc - x_ref[k * D + c];
                     d2 += d * d;
                 }
-                *t = tag(i);
+                slot.tag = tag(i);
                 // `!(d2 <= limit2)` also catches NaN.
                 ok &= d2 <= limit2;
             }
@@ -374,14 +385,13 @@ impl<const D: usize> VerletList<D> {
         if self.n >= crate::model::PARALLEL_MIN_AGENTS {
             use rayon::prelude::*;
             return self
-                .pos
+                .slots
                 .par_chunks_mut(BLOCK)
-                .zip(self.tag.par_chunks_mut(BLOCK))
                 .enumerate()
-                .map(|(b, (pos, tags))| chunk(b * BLOCK, pos, tags))
+                .map(|(b, slots)| chunk(b * BLOCK, slots))
                 .reduce(|| true, |a, b| a && b);
         }
-        chunk(0, &mut self.pos, &mut self.tag)
+        chunk(0, &mut self.slots)
     }
 
     fn build(
@@ -411,16 +421,20 @@ impl<const D: usize> VerletList<D> {
         let grid = &self.grid;
         self.x_ref.clear();
         self.x_ref.extend_from_slice(&grid.pos);
-        self.pos.clear();
-        self.pos.extend(grid.pos.chunks_exact(D).map(|p| std::array::from_fn(|c| p[c])));
-        self.tag.clear();
-        self.tag.extend(grid.order.iter().map(|&i| tag(i as usize)));
+        self.slots.clear();
+        self.slots.extend(
+            grid.pos
+                .chunks_exact(D)
+                .zip(&grid.order)
+                .map(|(p, &i)| Slot { x: std::array::from_fn(|c| p[c]), tag: tag(i as usize) }),
+        );
         self.slot_of.resize(n, 0);
         for (k, &i) in grid.order.iter().enumerate() {
             self.slot_of[i as usize] = k as u32;
         }
         self.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
         let fill = |b: usize, block: &mut Block| {
+            let (reach2, near2) = (reach2, near2);
             let Block { start, entries, near, keys, full } = block;
             start.clear();
             entries.clear();
@@ -437,12 +451,21 @@ impl<const D: usize> VerletList<D> {
                 keys.resize(rows.iter().map(|r| r.len()).sum(), 0);
                 let mut len = 0;
                 for r in rows {
-                    for s in r.clone() {
-                        let d2 = (vector_at::<D>(&grid.pos, s) - xk).norm_squared();
-                        let ps = grid.order[s];
-                        keys[len] = (ps as u64) << 32 | s as u64;
-                        len += (d2 < reach2 && s != k) as usize;
-                        if d2 < near2 && pk < ps {
+                    let pos = &grid.pos[r.start * D..r.end * D];
+                    let order = &grid.order[r.clone()];
+                    for ((p, &ps), s) in pos.chunks_exact(D).zip(order).zip(r.clone()) {
+                        let mut d2 = 0.0;
+                        for c in 0..D {
+                            let d = p[c] - xk[c];
+                            d2 += d * d;
+                        }
+                        if let Some(key) = keys.get_mut(len) {
+                            *key = (ps as u64) << 32 | s as u64;
+                        }
+                        len += ((d2 < reach2) & (s != k)) as usize;
+                        // One branch, rarely taken (`&&` would branch on the
+                        // unpredictable `pk < ps` first).
+                        if (d2 < near2) & (pk < ps) {
                             near.push([k as u32, s as u32]);
                         }
                     }
@@ -500,13 +523,20 @@ impl<const D: usize> VerletList<D> {
     /// The position of slot `k` at the last update (the same numbers as in `x`).
     #[inline(always)]
     pub fn position(&self, k: usize) -> Vector<D> {
-        Vector::<D>::from(self.pos[k])
+        Vector::<D>::from(self.slots[k].x)
+    }
+
+    /// [`VerletList::position`] and [`VerletList::tag`] of slot `k` at once.
+    #[inline(always)]
+    pub fn position_and_tag(&self, k: usize) -> (Vector<D>, u32) {
+        let s = &self.slots[k];
+        (Vector::<D>::from(s.x), s.tag)
     }
 
     /// The tag of slot `k` at the last update.
     #[inline(always)]
     pub fn tag(&self, k: usize) -> u32 {
-        self.tag[k]
+        self.slots[k].tag
     }
 
     /// The slots of every point within `r_c + r_skin` of slot `k` at the
@@ -573,8 +603,9 @@ impl<const D: usize> VerletList<D> {
             .map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * (b.near.capacity() + b.keys.capacity()))
             .sum();
         self.grid.bytes()
-            + 4 * (self.slot_of.capacity() + self.tag.capacity())
-            + 8 * (self.x_ref.capacity() + D * self.pos.capacity())
+            + 4 * self.slot_of.capacity()
+            + 8 * self.x_ref.capacity()
+            + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }
 }

@@ -107,6 +107,9 @@ pub struct PairPotential {
     cap_gap: f64,
     /// `h r_2`.
     h_r2: f64,
+    /// `½ + h/(1 − h)` and `1/(r_2 (1 − h))`: `u = ½ − t = bump_u0 − z bump_u1`.
+    bump_u0: f64,
+    bump_u1: f64,
     action_cap: f64,
     potential_cap: f64,
     potential_r1: f64,
@@ -194,6 +197,8 @@ impl PairPotential {
             z_cap,
             cap_gap: z_cap - r0,
             h_r2: h * r2,
+            bump_u0: 0.5 + h / (1.0 - h),
+            bump_u1: 1.0 / (r2 * (1.0 - h)),
             action_cap: 0.0,
             potential_cap: 0.0,
             potential_r1: 0.0,
@@ -328,8 +333,8 @@ impl PairPotential {
         let zc = select_max(d, self.z_cap);
         let b = q * (p * r);
         let f = self.k * (self.a2 - b * b);
-        let t = select_min(select_max((zc * self.inv_r2 - self.h) * self.inv_bump, 0.0), 1.0);
-        let u = 0.5 - t;
+        // u = ½ − t with t = (zc/r_2 − h)/(1 − h), clamped to [−½, ½].
+        let u = select_max(select_min(self.bump_u0 - zc * self.bump_u1, 0.5), -0.5);
         let u2 = u * u;
         let mut acc = BUMP_POLY[7];
         for c in BUMP_POLY[..7].iter().rev() {
@@ -537,7 +542,10 @@ mod tests {
             PairPotential::new(3.0, 0.7, 0.3, 0.2, 1.5, 6.0, 0.02).unwrap(),
             PairPotential::new(1.0, 1.0, 0.2, 0.2, 1.0, 2.5, 0.01).unwrap(),
         ] {
-            let scale = p.action(p.z_cap()).abs();
+            // Relative to the value, floored at the size k/(r_1 − r_0)² of
+            // φ_a' away from the cap (where φ_a' crosses 0 at r_1 only an
+            // absolute error is meaningful).
+            let floor = p.k * p.a2;
             let mut worst: f64 = 0.0;
             for k in 0..=200_000 {
                 let len = p.range * k as f64 / 200_000.0 * (1.0 - 1e-12);
@@ -545,12 +553,10 @@ mod tests {
                 let s = (1.0 + p.sigma * z2).sqrt();
                 let reference = p.action(z2 / (s + 1.0)) / s;
                 let w = p.pair_weight(z2);
-                // A few ulp of the value, and of the cap's size where φ_a' crosses 0 at r_1.
-                let err = (w - reference).abs() / (reference.abs() + 1e-3 * scale);
-                worst = worst.max(err);
+                worst = worst.max((w - reference).abs() / (reference.abs() + floor));
             }
-            // Worst (1.8e-15) just above the cap, where rounding in d is
-            // amplified by d/(d − r_0) ≈ 5 in both forms.
+            // Worst just above the cap, where rounding in d is amplified by
+            // d/(d − r_0) ≈ 5 in both forms.
             assert!(worst < 16.0 * f64::EPSILON, "worst relative difference {worst:e}");
             assert_eq!(p.pair_weight(p.range * p.range * (1.0 + 1e-15)), 0.0);
         }
