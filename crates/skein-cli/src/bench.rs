@@ -4,11 +4,15 @@
 //! m², range 2.5, proximity topology inside alliances of about 100,
 //! semi-implicit Euler at dt = 0.01) at N = 10² … 10⁵ on 1 and 2 threads and
 //! prints, per row: steps, wall time, agent-steps per second, pair
-//! interactions per second (ordered pairs within the interaction range,
-//! times right-hand-side evaluations, over the wall time), bytes per agent
-//! (state plus integrator workspace; the model's graph and grid separately),
-//! and the speed-up of the grid over the all-pairs loop on one right-hand
-//! side. The table is also written as JSON.
+//! interactions per second (ordered pairs within the interaction range
+//! summed over the right-hand-side evaluations, over the wall time; the
+//! pairs are counted at every step in a second, untimed run of the same
+//! trajectory, since the swarm contracts and the count grows along the run),
+//! the same figure from the pairs at `t = 0` only (the table's first
+//! definition), bytes per agent (state plus integrator workspace; the
+//! model's graph, Verlet lists and grid separately), the number of Verlet
+//! list builds, and the speed-up of the default search over the all-pairs
+//! loop on one right-hand side. The table is also written as JSON.
 
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -17,7 +21,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 use skein_core::integrate::{Integrator, OdeSystem, SemiImplicitEuler};
 use skein_core::model::SearchMode;
-use skein_core::simulate::{Observer, RunSettings, Sample, simulate};
+use skein_core::simulate::{Observer, RunSettings, Sample, StepInfo, simulate};
 
 use crate::presets;
 use crate::scenario::Scenario;
@@ -37,15 +41,23 @@ pub struct BenchRow {
     pub wall_s: f64,
     /// Agent-steps per second.
     pub agent_steps_per_s: f64,
-    /// Pair interactions per second in the right-hand side.
+    /// Pair interactions per second in the right-hand side: the ordered
+    /// pairs within range at each evaluation, summed, over the wall time.
     pub pair_interactions_per_s: f64,
-    /// Ordered pairs within range per agent (the density check).
+    /// The same with the pairs at `t = 0` for every evaluation.
+    pub pair_interactions_per_s_t0: f64,
+    /// Ordered pairs within range per agent at `t = 0` (the density check).
     pub pairs_per_agent: f64,
+    /// Ordered pairs within range per agent, mean over the evaluations.
+    pub pairs_per_agent_mean: f64,
+    /// Verlet list builds during the run.
+    pub list_builds: u64,
     /// State plus integrator workspace, bytes per agent.
     pub bytes_per_agent: f64,
-    /// Graph (CSR) plus neighbour grid, bytes per agent.
+    /// Graph (CSR) plus Verlet lists and neighbour grid, bytes per agent.
     pub model_bytes_per_agent: f64,
-    /// Wall time of one all-pairs right-hand side over one grid one (None where not measured).
+    /// Wall time of one all-pairs right-hand side over one by the default
+    /// search (Verlet lists, already built; None where not measured).
     pub speedup_over_all_pairs: Option<f64>,
 }
 
@@ -53,6 +65,28 @@ struct Nothing;
 
 impl<const D: usize> Observer<D> for Nothing {
     fn sample(&mut self, _: &Sample<'_, D>) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// Sums the ordered pairs within range at the start of every step (where
+/// semi-implicit Euler evaluates its one right-hand side).
+struct PairCount {
+    n: usize,
+    steps: u64,
+    total: u64,
+}
+
+impl<const D: usize> Observer<D> for PairCount {
+    fn sample(&mut self, _: &Sample<'_, D>) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+
+    fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
+        // The state at the end of this step starts the next one.
+        if s.stats.steps_accepted < self.steps {
+            self.total += s.model.pairs_in_range(&s.y[..self.n * D]);
+        }
         ControlFlow::Continue(())
     }
 }
@@ -80,8 +114,11 @@ fn best_of<F: FnMut()>(repeats: usize, mut f: F) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Measures one row: `steps` steps of semi-implicit Euler on `threads` threads.
-pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize) -> Result<BenchRow> {
+/// Measures one row: `steps` steps of semi-implicit Euler on `threads`
+/// threads. `pairs_total` is the sum of the ordered pairs within range over
+/// the run's right-hand sides, from [`count_pairs`] (the same for any
+/// number of threads: the trajectories are bit-identical).
+pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs_total: u64) -> Result<BenchRow> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let s = swarm_scenario(n)?;
     pool.install(|| {
@@ -91,17 +128,18 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize) -> Re
         let mut integ = SemiImplicitEuler::new(y0.len(), dt);
         model.resample_topology(&y0);
         let pairs = model.pairs_in_range(&y0[..n * 2]);
-        // One right-hand side by the grid and by all pairs, best of a few.
+        // One right-hand side by the default search and by all pairs, best of a few.
         let mut dy = vec![0.0; y0.len()];
         let speedup = if n <= all_pairs_max {
-            let grid = best_of(3, || model.rhs(0.0, &y0, &mut dy));
+            let fast = best_of(3, || model.rhs(0.0, &y0, &mut dy));
             model.neighbors.mode = SearchMode::AllPairs;
             let brute = best_of(1, || model.rhs(0.0, &y0, &mut dy));
             model.neighbors.mode = SearchMode::Auto;
-            Some(brute / grid)
+            Some(brute / fast)
         } else {
             None
         };
+        let builds_before = model.neighbors.verlet_builds();
         let t_end = steps as f64 * dt;
         let settings = RunSettings { t_end, output_dt: t_end };
         let start = Instant::now();
@@ -116,8 +154,11 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize) -> Re
             steps: report.stats.steps_accepted,
             wall_s,
             agent_steps_per_s: n as f64 * report.stats.steps_accepted as f64 / wall_s,
-            pair_interactions_per_s: pairs as f64 * evals / wall_s,
+            pair_interactions_per_s: pairs_total as f64 / wall_s,
+            pair_interactions_per_s_t0: pairs as f64 * evals / wall_s,
             pairs_per_agent: pairs as f64 / n as f64,
+            pairs_per_agent_mean: pairs_total as f64 / evals / n as f64,
+            list_builds: model.neighbors.verlet_builds() - builds_before,
             bytes_per_agent: (8 * y0.len() + integ.workspace_bytes()) as f64 / n as f64,
             model_bytes_per_agent: model_bytes as f64 / n as f64,
             speedup_over_all_pairs: speedup,
@@ -125,13 +166,33 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize) -> Re
     })
 }
 
+/// The ordered pairs within range summed over the right-hand sides of
+/// `steps` steps of the row's run (untimed; one evaluation per step).
+pub fn count_pairs(n: usize, steps: u64) -> Result<u64> {
+    let s = swarm_scenario(n)?;
+    let b = s.build::<2>()?;
+    let (mut model, y0) = (b.model, b.y0);
+    let mut integ = SemiImplicitEuler::new(y0.len(), s.sim.dt);
+    model.resample_topology(&y0);
+    let mut count = PairCount { n, steps, total: model.pairs_in_range(&y0[..n * 2]) };
+    let t_end = steps as f64 * s.sim.dt;
+    let report = simulate(&mut model, &mut integ, &y0, RunSettings { t_end, output_dt: t_end }, &mut count);
+    anyhow::ensure!(
+        report.stats.rhs_evaluations == steps,
+        "expected one right-hand side per step, found {} for {steps}",
+        report.stats.rhs_evaluations
+    );
+    Ok(count.total)
+}
+
 /// Runs the table for `sizes` on 1 and 2 threads.
 pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     for &n in sizes {
         let steps = (agent_steps / n as u64).clamp(20, 2000);
+        let pairs_total = count_pairs(n, steps)?;
         for threads in [1, 2] {
-            rows.push(measure(n, threads, steps, all_pairs_max)?);
+            rows.push(measure(n, threads, steps, all_pairs_max, pairs_total)?);
         }
     }
     Ok(rows)
@@ -140,11 +201,11 @@ pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<
 /// The table as Markdown.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pairs/agent | bytes/agent (state+integrator) | bytes/agent (graph+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pair interactions/s (pairs at t = 0) | pairs/agent at t = 0 | pairs/agent, mean | list builds | bytes/agent (state+integrator) | bytes/agent (graph+lists+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         out += &format!(
-            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.1} | {:.0} | {:.0} | {} |\n",
+            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {} | {:.0} | {:.0} | {} |\n",
             r.n,
             r.threads,
             r.integrator,
@@ -152,7 +213,10 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             r.wall_s,
             r.agent_steps_per_s,
             r.pair_interactions_per_s,
+            r.pair_interactions_per_s_t0,
             r.pairs_per_agent,
+            r.pairs_per_agent_mean,
+            r.list_builds,
             r.bytes_per_agent,
             r.model_bytes_per_agent,
             r.speedup_over_all_pairs.map_or("—".to_string(), |s| format!("{s:.1}×")),

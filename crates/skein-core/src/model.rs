@@ -144,13 +144,13 @@ impl<const D: usize> NeighborSearch<D> {
         cutoff: f64,
         near: f64,
         tag: impl Fn(usize) -> u32 + Sync,
-        f: impl FnOnce(&VerletList<D>) -> R,
+        f: impl FnOnce(&mut VerletList<D>) -> R,
     ) -> Option<R> {
         if !self.uses_verlet(n) {
             return None;
         }
         let mut list = self.verlet.lock().unwrap_or_else(|e| e.into_inner());
-        list.update(x, n, cutoff, near, self.skin * cutoff, tag).then(|| f(&list))
+        list.update(x, n, cutoff, near, self.skin * cutoff, tag).then(|| f(&mut list))
     }
 
     /// How many times the Verlet lists were built.
@@ -199,26 +199,25 @@ impl<const D: usize> Model<D> {
     /// `r_2`'s Euclidean `range`, close pairs within `d_safe`, alliance
     /// tags), or returns `None` where the search uses none. Every caller
     /// passes the same parameters, so that the lists are shared.
-    fn with_verlet<R>(&self, x: &[f64], f: impl FnOnce(&VerletList<D>) -> R) -> Option<R> {
+    fn with_verlet<R>(&self, x: &[f64], f: impl FnOnce(&mut VerletList<D>) -> R) -> Option<R> {
         let p = &self.law.pair;
         let tag = |i: usize| self.structure.alliance_of(i) as u32;
         self.neighbors.with_verlet(x, self.n(), p.range, p.d_safe, tag, f)
     }
 
-    /// The controller of agent `i` at `x_i` on what it senses.
+    /// The controller of agent `i` at `x_i` with velocity `v_i` on what it
+    /// senses and the velocities its neighbours send.
     #[inline(always)]
     fn agent_control(
         &self,
         i: usize,
-        x_i: Vector<D>,
-        v: &[f64],
+        own: AgentState<D>,
         l: &LeaderState<D>,
         sensed: impl IntoIterator<Item = Sensed<D>>,
+        neighbor_velocities: impl IntoIterator<Item = Vector<D>>,
     ) -> Vector<D> {
-        let own = AgentState { x: x_i, v: vector_at::<D>(v, i) };
-        let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
         let msg = self.leader_message(i, l);
-        self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+        self.law.control(&own, sensed, neighbor_velocities, msg.as_ref(), &l.u, &self.obstacles)
     }
 
     /// The control input `u_i(t)` of every agent at state `y`, into `u` (flat `N·D`).
@@ -228,7 +227,13 @@ impl<const D: usize> Model<D> {
         let l = self.leader.state(t);
         // Verlet lists: agents in slot (cell) order for cache reuse, each
         // sensing the others of its list in ascending index.
+        // Velocities and the communication graph are read in slot order too
+        // (an agent's neighbours are near it in space, so near it in slot
+        // order), not scattered over `v` and the graph's agent-order rows.
         let done = self.with_verlet(x, |list| {
+            list.copy_velocities(v);
+            list.sync_graph(self.topology.edges());
+            let list = &*list;
             let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
             sorted.resize(n * D, 0.0);
             for_each_agent::<D>(&mut sorted, |k, u_k| {
@@ -237,7 +242,15 @@ impl<const D: usize> Model<D> {
                     let (x_s, tag) = list.position_and_tag(s as usize);
                     Sensed { x: x_s, same_alliance: tag == a_tag }
                 });
-                u_k.copy_from_slice(self.agent_control(list.point(k), list.position(k), v, &l, sensed).as_slice());
+                // The same agents in the same order as `topology.neighbors(i)`.
+                let neighbors = list
+                    .graph_row(k)
+                    .iter()
+                    .filter(|&&[_, e]| self.topology.is_active(e as usize))
+                    .map(|&[s, _]| list.velocity(s as usize));
+                let own = AgentState { x: list.position(k), v: list.velocity(k) };
+                let u = self.agent_control(list.point(k), own, &l, sensed, neighbors);
+                u_k.copy_from_slice(u.as_slice());
             });
             let sorted = &*sorted;
             for_each_agent::<D>(u, |i, u_i| {
@@ -255,7 +268,8 @@ impl<const D: usize> Model<D> {
                 let a_i = self.structure.alliance_of(i);
                 let sensed =
                     |j: usize| Sensed { x: vector_at::<D>(x, j), same_alliance: self.structure.alliance_of(j) == a_i };
-                let x_i = vector_at::<D>(x, i);
+                let own = AgentState { x: vector_at::<D>(x, i), v: vector_at::<D>(v, i) };
+                let neighbors = self.topology.neighbors(i).map(|j| vector_at::<D>(v, j));
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;
@@ -263,9 +277,9 @@ impl<const D: usize> Model<D> {
                             let (j, x_j, tag) = g.sorted(k);
                             (j != i).then_some(Sensed { x: x_j, same_alliance: tag == a_tag })
                         });
-                        self.agent_control(i, x_i, v, &l, sensed)
+                        self.agent_control(i, own, &l, sensed, neighbors)
                     }
-                    None => self.agent_control(i, x_i, v, &l, (0..n).filter(|&j| j != i).map(sensed)),
+                    None => self.agent_control(i, own, &l, (0..n).filter(|&j| j != i).map(sensed), neighbors),
                 };
                 u_i.copy_from_slice(u.as_slice());
             };

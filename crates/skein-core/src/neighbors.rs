@@ -290,7 +290,8 @@ struct Block {
     /// Pairs of slots `[a, b]` (`a` in this block, `point(a) < point(b)`)
     /// within `r_near + r_skin` at the build.
     near: Vec<[u32; 2]>,
-    /// Scratch: `point << 32 | slot` of one slot's candidates, for the sort.
+    /// Scratch: `point << 32 | slot` of one slot's candidates, for the sort
+    /// (its length only grows).
     keys: Vec<u64>,
     /// The block went over [`VERLET_MAX_CANDIDATES`].
     full: bool,
@@ -321,6 +322,16 @@ pub struct VerletList<const D: usize> {
     /// Positions and tags at the last update, in slot order (side by side:
     /// one bounds check and one cache line per sensed agent in the hot loop).
     slots: Vec<Slot<D>>,
+    /// Velocities (or any other per-point vectors) in slot order, by
+    /// [`VerletList::copy_velocities`].
+    vel: Vec<[f64; D]>,
+    /// A graph on the points in slot order, by [`VerletList::sync_graph`]:
+    /// the edges it was built from, the build of the lists it was built
+    /// for, and per slot the rows `[slot of the other end, edge]`.
+    graph_edges: Vec<[u32; 2]>,
+    graph_build: Option<u64>,
+    graph_start: Vec<u32>,
+    graph_adj: Vec<[u32; 2]>,
     blocks: Vec<Block>,
     builds: u64,
 }
@@ -448,7 +459,11 @@ impl<const D: usize> VerletList<D> {
                 let rows = &rows[..count];
                 // Every candidate is written, and kept (`len` advanced)
                 // without a branch: about a third are within reach.
-                keys.resize(rows.iter().map(|r| r.len()).sum(), 0);
+                // Grown, never shrunk or cleared: only `keys[..len]` is read.
+                let total: usize = rows.iter().map(|r| r.len()).sum();
+                if keys.len() < total {
+                    keys.resize(total, 0);
+                }
                 let mut len = 0;
                 for r in rows {
                     let pos = &grid.pos[r.start * D..r.end * D];
@@ -470,9 +485,9 @@ impl<const D: usize> VerletList<D> {
                         }
                     }
                 }
-                keys.truncate(len);
-                keys.sort_unstable();
-                entries.extend(keys.iter().map(|&key| key as u32));
+                let kept = &mut keys[..len];
+                kept.sort_unstable();
+                entries.extend(kept.iter().map(|&key| key as u32));
                 start.push(entries.len() as u32);
                 if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
                     *full = true;
@@ -531,6 +546,90 @@ impl<const D: usize> VerletList<D> {
     pub fn position_and_tag(&self, k: usize) -> (Vector<D>, u32) {
         let s = &self.slots[k];
         (Vector::<D>::from(s.x), s.tag)
+    }
+
+    /// Copies the `D`-vectors `v` of the points (`N·D` numbers, point order)
+    /// into slot order, for [`VerletList::velocity`]: a caller that visits
+    /// points in slot order then reads them from memory next to their
+    /// neighbours'.
+    pub fn copy_velocities(&mut self, v: &[f64]) {
+        let n = self.len();
+        let order = &self.grid.order;
+        self.vel.resize(n, [0.0; D]);
+        let chunk = |first: usize, vel: &mut [[f64; D]]| {
+            for (m, out) in vel.iter_mut().enumerate() {
+                let i = order[first + m] as usize;
+                out.copy_from_slice(&v[i * D..(i + 1) * D]);
+            }
+        };
+        #[cfg(feature = "parallel")]
+        if n >= crate::model::PARALLEL_MIN_AGENTS {
+            use rayon::prelude::*;
+            self.vel.par_chunks_mut(BLOCK).enumerate().for_each(|(b, vel)| chunk(b * BLOCK, vel));
+            return;
+        }
+        chunk(0, &mut self.vel);
+    }
+
+    /// Brings the slot-order copy of the undirected graph `edges` (pairs of
+    /// points, each `< N`) up to date: rebuilt when `edges` differ from the
+    /// ones it was built from (one sequential comparison) or the lists were
+    /// rebuilt since (the slots changed). Row `k`
+    /// ([`VerletList::graph_row`]) lists the edges at slot `k` in ascending
+    /// index of the other point, the order of
+    /// [`crate::topology::Topology::neighbors`].
+    pub fn sync_graph(&mut self, edges: &[[u32; 2]]) {
+        if self.graph_build == Some(self.builds) && self.graph_edges == edges {
+            return;
+        }
+        let n = self.len();
+        self.graph_start.clear();
+        self.graph_start.resize(n + 1, 0);
+        for &[i, j] in edges {
+            self.graph_start[self.slot_of[i as usize] as usize + 1] += 1;
+            self.graph_start[self.slot_of[j as usize] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.graph_start[k + 1] += self.graph_start[k];
+        }
+        let mut fill = self.graph_start.clone();
+        self.graph_adj.clear();
+        self.graph_adj.resize(2 * edges.len(), [0, 0]);
+        for (e, &[i, j]) in edges.iter().enumerate() {
+            let (a, b) = (self.slot_of[i as usize], self.slot_of[j as usize]);
+            for (from, to) in [(a, b), (b, a)] {
+                let at = &mut fill[from as usize];
+                self.graph_adj[*at as usize] = [to, e as u32];
+                *at += 1;
+            }
+        }
+        // Edges sorted by their (smaller, larger) ends, as a proximity
+        // graph's are, fill every row in ascending order already.
+        let order = &self.grid.order;
+        let key = |&[to, e]: &[u32; 2]| (order[to as usize], e);
+        for k in 0..n {
+            let row = &mut self.graph_adj[self.graph_start[k] as usize..self.graph_start[k + 1] as usize];
+            if !row.is_sorted_by_key(key) {
+                row.sort_unstable_by_key(key);
+            }
+        }
+        self.graph_edges.clear();
+        self.graph_edges.extend_from_slice(edges);
+        self.graph_build = Some(self.builds);
+    }
+
+    /// The edges at slot `k` of the graph of the last
+    /// [`VerletList::sync_graph`], as `[slot of the other end, edge index]`,
+    /// in ascending index of the other point.
+    #[inline(always)]
+    pub fn graph_row(&self, k: usize) -> &[[u32; 2]] {
+        &self.graph_adj[self.graph_start[k] as usize..self.graph_start[k + 1] as usize]
+    }
+
+    /// The vector of slot `k` from the last [`VerletList::copy_velocities`].
+    #[inline(always)]
+    pub fn velocity(&self, k: usize) -> Vector<D> {
+        Vector::<D>::from(self.vel[k])
     }
 
     /// The tag of slot `k` at the last update.
@@ -604,7 +703,9 @@ impl<const D: usize> VerletList<D> {
             .sum();
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
-            + 8 * self.x_ref.capacity()
+            + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
+            + 8 * (self.graph_edges.capacity() + self.graph_adj.capacity())
+            + 4 * self.graph_start.capacity()
             + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }
