@@ -865,6 +865,55 @@ mod tests {
     }
 
     #[test]
+    fn slot_order_graph_rows_are_the_ascending_neighbours() {
+        let n = 600;
+        let mut x = cloud::<2>(11, n, 25.0);
+        let mut list = VerletList::<2>::new();
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        let mut u = crate::initial::Uniform::new(12);
+        let mut edges: Vec<[u32; 2]> = (0..1500)
+            .map(|_| {
+                let (i, j) = ((u.unit() * n as f64) as u32, (u.unit() * n as f64) as u32);
+                [i.min(j), i.max(j)]
+            })
+            .filter(|[i, j]| i != j)
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        // Unsorted (a fixed topology's order) and sorted (a proximity graph's).
+        let mut shuffled = edges.clone();
+        shuffled.reverse();
+        shuffled.swap(3, 700);
+        let check = |list: &VerletList<2>, edges: &[[u32; 2]]| {
+            for i in 0..n {
+                let mut expected: Vec<(u32, u32)> = edges
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(e, &[a, b])| {
+                        (a as usize == i).then_some((b, e as u32)).or(((b as usize) == i).then_some((a, e as u32)))
+                    })
+                    .collect();
+                expected.sort_unstable();
+                let row: Vec<(u32, u32)> =
+                    list.graph_row(list.slot(i)).iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
+                assert_eq!(row, expected, "agent {i}");
+            }
+        };
+        for e in [&shuffled, &edges] {
+            list.sync_graph(e);
+            check(&list, e);
+        }
+        // New slots after a rebuild.
+        x.iter_mut().for_each(|c| *c = 25.0 - *c);
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        assert_eq!(list.builds(), 2);
+        list.sync_graph(&edges);
+        check(&list, &edges);
+        list.copy_velocities(&x);
+        assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
+    }
+
+    #[test]
     fn verlet_list_rebuilds_only_when_needed() {
         let n = 2000;
         let mut x = cloud::<3>(7, n, 15.0);

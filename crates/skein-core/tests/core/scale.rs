@@ -55,6 +55,8 @@ fn trajectories_are_identical_for_1_2_and_4_threads() {
             let mut integ = SemiImplicitEuler::new(y0.len(), 0.01);
             let mut last = Last(Vec::new());
             simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last);
+            // The default search at this size: Verlet lists, rebuilt along the run.
+            assert!(m.neighbors.verlet_builds() >= 2, "{} builds", m.neighbors.verlet_builds());
             last.0
         })
     };
