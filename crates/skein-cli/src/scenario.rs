@@ -118,10 +118,10 @@ impl Default for OutputSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum NeighborSearchKey {
-    /// Cell grid from 64 agents on, all pairs below.
+    /// Verlet lists from 64 agents on, all pairs below.
     #[default]
     Auto,
-    /// Always the cell grid.
+    /// Always the cell grid, rebuilt at every evaluation.
     Grid,
     /// Always all pairs.
     AllPairs,

@@ -232,7 +232,7 @@ impl<const D: usize> Model<D> {
         // order), not scattered over `v` and the graph's agent-order rows.
         let done = self.with_verlet(x, |list| {
             list.copy_velocities(v);
-            list.sync_graph(self.topology.edges());
+            list.sync_graph(self.topology.edges(), |e| self.topology.is_active(e));
             let list = &*list;
             let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
             sorted.resize(n * D, 0.0);
@@ -243,11 +243,8 @@ impl<const D: usize> Model<D> {
                     Sensed { x: x_s, same_alliance: tag == a_tag }
                 });
                 // The same agents in the same order as `topology.neighbors(i)`.
-                let neighbors = list
-                    .graph_row(k)
-                    .iter()
-                    .filter(|&&[_, e]| self.topology.is_active(e as usize))
-                    .map(|&[s, _]| list.velocity(s as usize));
+                let (row, on) = list.graph_row(k);
+                let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&[s, _], _)| list.velocity(s as usize));
                 let own = AgentState { x: list.position(k), v: list.velocity(k) };
                 let u = self.agent_control(list.point(k), own, &l, sensed, neighbors);
                 u_k.copy_from_slice(u.as_slice());

@@ -332,6 +332,11 @@ pub struct VerletList<const D: usize> {
     graph_build: Option<u64>,
     graph_start: Vec<u32>,
     graph_adj: Vec<[u32; 2]>,
+    /// Per entry of `graph_adj`, whether its edge is on; per edge, the flag
+    /// and the edge's two entries (so that a flip is two writes).
+    graph_on: Vec<bool>,
+    graph_flags: Vec<bool>,
+    graph_entries: Vec<[u32; 2]>,
     blocks: Vec<Block>,
     builds: u64,
 }
@@ -572,14 +577,24 @@ impl<const D: usize> VerletList<D> {
     }
 
     /// Brings the slot-order copy of the undirected graph `edges` (pairs of
-    /// points, each `< N`) up to date: rebuilt when `edges` differ from the
-    /// ones it was built from (one sequential comparison) or the lists were
-    /// rebuilt since (the slots changed). Row `k`
-    /// ([`VerletList::graph_row`]) lists the edges at slot `k` in ascending
-    /// index of the other point, the order of
-    /// [`crate::topology::Topology::neighbors`].
-    pub fn sync_graph(&mut self, edges: &[[u32; 2]]) {
+    /// points, each `< N`) and its edge flags `on(e)` up to date. The rows
+    /// are rebuilt when `edges` differ from the ones they were built from
+    /// (one sequential comparison) or the lists were rebuilt since (the
+    /// slots changed); otherwise only the flags that changed are written
+    /// (one sequential pass over `on`). Row `k` ([`VerletList::graph_row`])
+    /// lists the edges at slot `k` in ascending index of the other point,
+    /// the order of [`crate::topology::Topology::neighbors`].
+    pub fn sync_graph(&mut self, edges: &[[u32; 2]], on: impl Fn(usize) -> bool) {
         if self.graph_build == Some(self.builds) && self.graph_edges == edges {
+            for (e, flag) in self.graph_flags.iter_mut().enumerate() {
+                let now = on(e);
+                if now != *flag {
+                    *flag = now;
+                    for entry in self.graph_entries[e] {
+                        self.graph_on[entry as usize] = now;
+                    }
+                }
+            }
             return;
         }
         let n = self.len();
@@ -613,6 +628,18 @@ impl<const D: usize> VerletList<D> {
                 row.sort_unstable_by_key(key);
             }
         }
+        self.graph_entries.clear();
+        self.graph_entries.resize(edges.len(), [0, 0]);
+        let mut seen = vec![0u8; edges.len()];
+        for (at, &[_, e]) in self.graph_adj.iter().enumerate() {
+            let e = e as usize;
+            self.graph_entries[e][seen[e] as usize] = at as u32;
+            seen[e] += 1;
+        }
+        self.graph_flags.clear();
+        self.graph_flags.extend((0..edges.len()).map(&on));
+        self.graph_on.clear();
+        self.graph_on.extend(self.graph_adj.iter().map(|&[_, e]| self.graph_flags[e as usize]));
         self.graph_edges.clear();
         self.graph_edges.extend_from_slice(edges);
         self.graph_build = Some(self.builds);
@@ -620,10 +647,11 @@ impl<const D: usize> VerletList<D> {
 
     /// The edges at slot `k` of the graph of the last
     /// [`VerletList::sync_graph`], as `[slot of the other end, edge index]`,
-    /// in ascending index of the other point.
+    /// in ascending index of the other point, and whether each is on.
     #[inline(always)]
-    pub fn graph_row(&self, k: usize) -> &[[u32; 2]] {
-        &self.graph_adj[self.graph_start[k] as usize..self.graph_start[k + 1] as usize]
+    pub fn graph_row(&self, k: usize) -> (&[[u32; 2]], &[bool]) {
+        let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
+        (&self.graph_adj[r.clone()], &self.graph_on[r])
     }
 
     /// The vector of slot `k` from the last [`VerletList::copy_velocities`].
@@ -704,8 +732,10 @@ impl<const D: usize> VerletList<D> {
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
             + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
-            + 8 * (self.graph_edges.capacity() + self.graph_adj.capacity())
+            + 8 * (self.graph_edges.capacity() + self.graph_adj.capacity() + self.graph_entries.capacity())
             + 4 * self.graph_start.capacity()
+            + self.graph_on.capacity()
+            + self.graph_flags.capacity()
             + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }
@@ -894,20 +924,26 @@ mod tests {
                     })
                     .collect();
                 expected.sort_unstable();
-                let row: Vec<(u32, u32)> =
-                    list.graph_row(list.slot(i)).iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
+                let (row, on) = list.graph_row(list.slot(i));
+                let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
                 assert_eq!(row, expected, "agent {i}");
+                let flags: Vec<bool> = row.iter().map(|&(_, e)| e % 3 != 0).collect();
+                assert_eq!(on, &flags[..], "agent {i}");
             }
         };
         for e in [&shuffled, &edges] {
-            list.sync_graph(e);
+            list.sync_graph(e, |e| e % 3 != 0);
             check(&list, e);
         }
+        // Flags flipped with the same edges: written in place.
+        list.sync_graph(&edges, |e| e % 3 == 0);
+        list.sync_graph(&edges, |e| e % 3 != 0);
+        check(&list, &edges);
         // New slots after a rebuild.
         x.iter_mut().for_each(|c| *c = 25.0 - *c);
         assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
         assert_eq!(list.builds(), 2);
-        list.sync_graph(&edges);
+        list.sync_graph(&edges, |e| e % 3 != 0);
         check(&list, &edges);
         list.copy_velocities(&x);
         assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
