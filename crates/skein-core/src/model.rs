@@ -29,7 +29,7 @@ use crate::control::{AgentState, ControlLaw, LeaderMessage, Sensed};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
-use crate::neighbors::{CellGrid, VerletList};
+use crate::neighbors::{CellGrid, PARALLEL_COPY_MIN, VerletList};
 use crate::obstacle::Obstacles;
 use crate::structure::Structure;
 use crate::topology::Topology;
@@ -250,10 +250,15 @@ impl<const D: usize> Model<D> {
                 u_k.copy_from_slice(u.as_slice());
             });
             let sorted = &*sorted;
-            for_each_agent::<D>(u, |i, u_i| {
+            let gather = |i: usize, u_i: &mut [f64]| {
                 let k = list.slot(i);
                 u_i.copy_from_slice(&sorted[k * D..(k + 1) * D]);
-            });
+            };
+            if n >= PARALLEL_COPY_MIN {
+                for_each_agent::<D>(u, gather);
+            } else {
+                u.chunks_mut(D).enumerate().for_each(|(i, u_i)| gather(i, u_i));
+            }
         });
         if done.is_some() {
             return;

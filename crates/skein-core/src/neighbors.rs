@@ -263,6 +263,11 @@ const BLOCK: usize = 1 << BLOCK_SHIFT;
 /// `4 · 256` bytes per point. A swarm at the presets' density keeps about 30.
 pub const VERLET_MAX_CANDIDATES: usize = 256;
 
+/// Points from which the per-evaluation copies into slot order
+/// (positions, tags, velocities, and the controls back to point order) run
+/// in parallel: below, a pass takes less than waking the other threads.
+pub const PARALLEL_COPY_MIN: usize = 1 << 15;
+
 /// The displacement that triggers a build, as a fraction of `r_skin/2`: a
 /// little below 1, so that rounding in the distances can never hide a pair.
 const TRIGGER: f64 = 0.99;
@@ -398,7 +403,7 @@ impl<const D: usize> VerletList<D> {
             ok
         };
         #[cfg(feature = "parallel")]
-        if self.n >= crate::model::PARALLEL_MIN_AGENTS {
+        if self.n >= PARALLEL_COPY_MIN {
             use rayon::prelude::*;
             return self
                 .slots
@@ -568,7 +573,7 @@ impl<const D: usize> VerletList<D> {
             }
         };
         #[cfg(feature = "parallel")]
-        if n >= crate::model::PARALLEL_MIN_AGENTS {
+        if n >= PARALLEL_COPY_MIN {
             use rayon::prelude::*;
             self.vel.par_chunks_mut(BLOCK).enumerate().for_each(|(b, vel)| chunk(b * BLOCK, vel));
             return;
