@@ -308,7 +308,7 @@ struct Block {
 /// that neighbours in space are neighbours in memory); [`VerletList::update`]
 /// copies the current positions into slot order at every call and rebuilds
 /// the lists only when some point has moved more than `r_skin/2` since the
-/// last build (more exactly, [`TRIGGER`]` · r_skin/2`), or when `N`, `r_c`,
+/// last build (more exactly, `0.99 · r_skin/2`), or when `N`, `r_c`,
 /// `r_near` or `r_skin` changed. Besides the lists at `r_c`, it keeps the
 /// pairs within a second, smaller cut-off `r_near` (the collision distance)
 /// for [`VerletList::close_pairs`].
