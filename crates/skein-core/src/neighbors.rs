@@ -615,31 +615,33 @@ impl<const D: usize> VerletList<D> {
         let mut fill = self.graph_start.clone();
         self.graph_adj.clear();
         self.graph_adj.resize(2 * edges.len(), [0, 0]);
+        self.graph_entries.clear();
+        self.graph_entries.resize(edges.len(), [0, 0]);
         for (e, &[i, j]) in edges.iter().enumerate() {
             let (a, b) = (self.slot_of[i as usize], self.slot_of[j as usize]);
-            for (from, to) in [(a, b), (b, a)] {
+            for (end, (from, to)) in [(a, b), (b, a)].into_iter().enumerate() {
                 let at = &mut fill[from as usize];
                 self.graph_adj[*at as usize] = [to, e as u32];
+                self.graph_entries[e][end] = *at;
                 *at += 1;
             }
         }
         // Edges sorted by their (smaller, larger) ends, as a proximity
-        // graph's are, fill every row in ascending order already.
+        // graph's are, fill every row in ascending order already; other
+        // rows are sorted, and their edges' entries found again.
         let order = &self.grid.order;
         let key = |&[to, e]: &[u32; 2]| (order[to as usize], e);
         for k in 0..n {
-            let row = &mut self.graph_adj[self.graph_start[k] as usize..self.graph_start[k + 1] as usize];
+            let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
+            let row = &mut self.graph_adj[r.clone()];
             if !row.is_sorted_by_key(key) {
                 row.sort_unstable_by_key(key);
+                for (at, &[to, e]) in r.zip(row.iter()) {
+                    // The end of edge e at slot k is the one whose other end is `to`.
+                    let end = usize::from(self.slot_of[edges[e as usize][0] as usize] == to);
+                    self.graph_entries[e as usize][end] = at as u32;
+                }
             }
-        }
-        self.graph_entries.clear();
-        self.graph_entries.resize(edges.len(), [0, 0]);
-        let mut seen = vec![0u8; edges.len()];
-        for (at, &[_, e]) in self.graph_adj.iter().enumerate() {
-            let e = e as usize;
-            self.graph_entries[e][seen[e] as usize] = at as u32;
-            seen[e] += 1;
         }
         self.graph_flags.clear();
         self.graph_flags.extend((0..edges.len()).map(&on));
@@ -939,11 +941,12 @@ mod tests {
         for e in [&shuffled, &edges] {
             list.sync_graph(e, |e| e % 3 != 0);
             check(&list, e);
+            // Flags flipped with the same edges: written in place, through
+            // each edge's two entries.
+            list.sync_graph(e, |e| e % 3 == 0);
+            list.sync_graph(e, |e| e % 3 != 0);
+            check(&list, e);
         }
-        // Flags flipped with the same edges: written in place.
-        list.sync_graph(&edges, |e| e % 3 == 0);
-        list.sync_graph(&edges, |e| e % 3 != 0);
-        check(&list, &edges);
         // New slots after a rebuild.
         x.iter_mut().for_each(|c| *c = 25.0 - *c);
         assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
