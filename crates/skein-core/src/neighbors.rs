@@ -14,11 +14,22 @@
 //! put everything into one cell (the integrator rejects such a state; the
 //! query must merely not panic).
 //!
+//! **Verlet lists** ([`VerletList`]): each point keeps the points within
+//! `r_c + r_skin` of it, found by a grid of that width, and the lists are
+//! reused until some point has moved more than `r_skin/2` since they were
+//! built. Then no pair within `r_c` is missing: their distance at the build
+//! was at most `r_c + 2·(r_skin/2)`. Each point's list is sorted by point
+//! index, so a sum over it runs in the order of the all-pairs loop, whatever
+//! the skin and whenever the lists were built.
+//!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
-//!   Oxford 2017, §5.3 (cell lists), doi:10.1093/oso/9780198803195.001.0001.
+//!   Oxford 2017, §5.3 (cell lists), §5.3.1 (Verlet lists with a skin),
+//!   doi:10.1093/oso/9780198803195.001.0001.
+//! - L. Verlet, "Computer 'experiments' on classical fluids. I.", Phys. Rev.
+//!   159 (1967) 98–103, doi:10.1103/PhysRev.159.98.
 
-use crate::math::vector_at;
+use crate::math::{Vector, vector_at};
 
 /// A uniform cell grid over `N` points in `R^D`.
 #[derive(Debug, Clone)]
@@ -129,7 +140,7 @@ impl<const D: usize> CellGrid<D> {
 
     /// The point at sorted index `k`: its index, position and tag.
     #[inline(always)]
-    pub fn sorted(&self, k: usize) -> (usize, crate::math::Vector<D>, u32) {
+    pub fn sorted(&self, k: usize) -> (usize, Vector<D>, u32) {
         (self.order[k] as usize, vector_at::<D>(&self.pos, k), self.tag[k])
     }
 
@@ -139,6 +150,15 @@ impl<const D: usize> CellGrid<D> {
     /// contiguous, visited in a fixed order.
     #[inline]
     pub fn sorted_candidates(&self, x_i: &[f64]) -> impl Iterator<Item = usize> + '_ {
+        let (rows, count) = self.candidate_rows(x_i);
+        rows.into_iter().take(count).flatten()
+    }
+
+    /// The contiguous ranges of sorted indices behind
+    /// [`CellGrid::sorted_candidates`]: one per combination of the other
+    /// coordinates (at most `3^(D−1) ≤ 9`), and how many there are.
+    #[inline]
+    fn candidate_rows(&self, x_i: &[f64]) -> ([std::ops::Range<usize>; 9], usize) {
         let c = self.coords(x_i, 0);
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
@@ -146,7 +166,6 @@ impl<const D: usize> CellGrid<D> {
             lo[k] = c[k].saturating_sub(1);
             hi[k] = (c[k] + 1).min(self.dims[k] - 1);
         }
-        // One contiguous range per combination of the other coordinates.
         let mut rows: [std::ops::Range<usize>; 9] = std::array::from_fn(|_| 0..0);
         let mut count = 0;
         let mut cur = lo;
@@ -160,7 +179,7 @@ impl<const D: usize> CellGrid<D> {
             let mut k = 1;
             loop {
                 if k >= D {
-                    return rows.into_iter().take(count).flatten();
+                    return (rows, count);
                 }
                 if cur[k] < hi[k] {
                     cur[k] += 1;
@@ -229,6 +248,503 @@ impl<const D: usize> CellGrid<D> {
     pub fn bytes(&self) -> usize {
         4 * (self.cell_start.capacity() + self.order.capacity() + self.cell_of.capacity() + self.tag.capacity())
             + 8 * self.pos.capacity()
+    }
+}
+
+/// Slots per block of a [`VerletList`] as a power of two: a block is the
+/// unit of work of a (parallel) build.
+const BLOCK_SHIFT: u32 = 10;
+const BLOCK: usize = 1 << BLOCK_SHIFT;
+
+/// Most candidates per point, on average over a block of points, that a
+/// [`VerletList`] keeps. A denser cloud (a collapsed swarm) gets no list
+/// ([`VerletList::update`] returns `false`, the caller uses a
+/// [`CellGrid`]), so that the lists never take O(N²) memory: at most
+/// `4 · 256` bytes per point. A swarm at the presets' density keeps about 30.
+pub const VERLET_MAX_CANDIDATES: usize = 256;
+
+/// Points from which the per-evaluation copies into slot order
+/// (positions, tags, velocities, and the controls back to point order) run
+/// in parallel: below, a pass takes less than waking the other threads.
+pub const PARALLEL_COPY_MIN: usize = 1 << 15;
+
+/// The displacement that triggers a build, as a fraction of `r_skin/2`: a
+/// little below 1, so that rounding in the distances can never hide a pair.
+const TRIGGER: f64 = 0.99;
+
+/// A point's position and tag at the last update.
+#[derive(Debug, Clone, Copy)]
+struct Slot<const D: usize> {
+    x: [f64; D],
+    tag: u32,
+}
+
+impl<const D: usize> Default for Slot<D> {
+    fn default() -> Self {
+        Self { x: [0.0; D], tag: 0 }
+    }
+}
+
+/// The lists of one block of slots.
+#[derive(Debug, Clone, Default)]
+struct Block {
+    /// `start[m]..start[m + 1]`: the candidates of slot `first + m` in `entries`.
+    start: Vec<u32>,
+    /// Candidate slots; each slot's run is sorted by point index.
+    entries: Vec<u32>,
+    /// Pairs of slots `[a, b]` (`a` in this block, `point(a) < point(b)`)
+    /// within `r_near + r_skin` at the build.
+    near: Vec<[u32; 2]>,
+    /// Scratch: `point << 32 | slot` of one slot's candidates, for the sort
+    /// (its length only grows).
+    keys: Vec<u64>,
+    /// The block went over [`VERLET_MAX_CANDIDATES`].
+    full: bool,
+}
+
+/// Verlet neighbour lists with a skin over `N` points in `R^D`.
+///
+/// Points are renumbered into *slots* in the cell order of the build (so
+/// that neighbours in space are neighbours in memory); [`VerletList::update`]
+/// copies the current positions into slot order at every call and rebuilds
+/// the lists only when some point has moved more than `r_skin/2` since the
+/// last build (more exactly, `0.99 · r_skin/2`), or when `N`, `r_c`,
+/// `r_near` or `r_skin` changed. Besides the lists at `r_c`, it keeps the
+/// pairs within a second, smaller cut-off `r_near` (the collision distance)
+/// for [`VerletList::close_pairs`].
+#[derive(Debug, Clone, Default)]
+pub struct VerletList<const D: usize> {
+    grid: CellGrid<D>,
+    cutoff: f64,
+    near_cutoff: f64,
+    skin: f64,
+    n: usize,
+    valid: bool,
+    /// Point → slot (the inverse of the grid's `order`).
+    slot_of: Vec<u32>,
+    /// Positions at the build, in slot order.
+    x_ref: Vec<f64>,
+    /// Positions and tags at the last update, in slot order (side by side:
+    /// one bounds check and one cache line per sensed agent in the hot loop).
+    slots: Vec<Slot<D>>,
+    /// Velocities (or any other per-point vectors) in slot order, by
+    /// [`VerletList::copy_velocities`].
+    vel: Vec<[f64; D]>,
+    /// A graph on the points in slot order, by [`VerletList::sync_graph`]:
+    /// the edges it was built from, the build of the lists it was built
+    /// for, and per slot the rows `[slot of the other end, edge]`.
+    graph_edges: Vec<[u32; 2]>,
+    graph_build: Option<u64>,
+    graph_start: Vec<u32>,
+    graph_adj: Vec<[u32; 2]>,
+    /// Per entry of `graph_adj`, whether its edge is on; per edge, the flag
+    /// and the edge's two entries (so that a flip is two writes).
+    graph_on: Vec<bool>,
+    graph_flags: Vec<bool>,
+    graph_entries: Vec<[u32; 2]>,
+    blocks: Vec<Block>,
+    builds: u64,
+}
+
+impl<const D: usize> VerletList<D> {
+    /// An empty list; [`VerletList::update`] builds it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Brings the lists up to date for the `n` points of `x` (`n·D`
+    /// numbers): pairs within `cutoff` (`r_c`) and within `near_cutoff`
+    /// (`r_near ≤ r_c`, clamped), with skin `skin > 0`; `tag(i)` is kept per
+    /// point as with [`CellGrid::rebuild_tagged`]. Rebuilds only when needed
+    /// (see the type). Returns `false`, and leaves no list, for non-finite
+    /// positions or parameters and for clouds denser than
+    /// [`VERLET_MAX_CANDIDATES`]: the caller then searches another way.
+    pub fn update(
+        &mut self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        near_cutoff: f64,
+        skin: f64,
+        tag: impl Fn(usize) -> u32 + Sync,
+    ) -> bool {
+        let near_cutoff = near_cutoff.min(cutoff);
+        let same =
+            self.valid && n == self.n && cutoff == self.cutoff && near_cutoff == self.near_cutoff && skin == self.skin;
+        if same && self.refresh(x, &tag) {
+            return true;
+        }
+        self.build(x, n, cutoff, near_cutoff, skin, &tag)
+    }
+
+    /// Copies positions and tags into slot order; whether every point is
+    /// still within the trigger distance of its position at the build.
+    fn refresh(&mut self, x: &[f64], tag: &(impl Fn(usize) -> u32 + Sync)) -> bool {
+        let limit = TRIGGER * 0.5 * self.skin;
+        let limit2 = limit * limit;
+        let order = &self.grid.order;
+        let x_ref = &self.x_ref;
+        let chunk = |first: usize, slots: &mut [Slot<D>]| {
+            let mut ok = true;
+            for (m, slot) in slots.iter_mut().enumerate() {
+                let k = first + m;
+                let i = order[k] as usize;
+                let mut d2 = 0.0;
+                for c in 0..D {
+                    let xc = x[i * D + c];
+                    slot.x[c] = xc;
+                    let d = xc - x_ref[k * D + c];
+                    d2 += d * d;
+                }
+                slot.tag = tag(i);
+                // `!(d2 <= limit2)` also catches NaN.
+                ok &= d2 <= limit2;
+            }
+            ok
+        };
+        #[cfg(feature = "parallel")]
+        if self.n >= PARALLEL_COPY_MIN {
+            use rayon::prelude::*;
+            return self
+                .slots
+                .par_chunks_mut(BLOCK)
+                .enumerate()
+                .map(|(b, slots)| chunk(b * BLOCK, slots))
+                .reduce(|| true, |a, b| a && b);
+        }
+        chunk(0, &mut self.slots)
+    }
+
+    fn build(
+        &mut self,
+        x: &[f64],
+        n: usize,
+        cutoff: f64,
+        near_cutoff: f64,
+        skin: f64,
+        tag: &(impl Fn(usize) -> u32 + Sync),
+    ) -> bool {
+        self.valid = false;
+        let length = |v: f64| v.is_finite() && v >= 0.0;
+        let usable = length(cutoff)
+            && cutoff > 0.0
+            && length(near_cutoff)
+            && length(skin)
+            && skin > 0.0
+            && x[..n * D].iter().all(|c| c.is_finite());
+        if !usable {
+            return false;
+        }
+        let reach = cutoff + skin;
+        self.grid.rebuild(x, n, reach);
+        let (cutoff_near, reach2) = (near_cutoff + skin, reach * reach);
+        let near2 = cutoff_near * cutoff_near;
+        let grid = &self.grid;
+        self.x_ref.clear();
+        self.x_ref.extend_from_slice(&grid.pos);
+        self.slots.clear();
+        self.slots.extend(
+            grid.pos
+                .chunks_exact(D)
+                .zip(&grid.order)
+                .map(|(p, &i)| Slot { x: std::array::from_fn(|c| p[c]), tag: tag(i as usize) }),
+        );
+        self.slot_of.resize(n, 0);
+        for (k, &i) in grid.order.iter().enumerate() {
+            self.slot_of[i as usize] = k as u32;
+        }
+        self.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
+        let fill = |b: usize, block: &mut Block| {
+            let (reach2, near2) = (reach2, near2);
+            let Block { start, entries, near, keys, full } = block;
+            start.clear();
+            entries.clear();
+            near.clear();
+            *full = false;
+            start.push(0);
+            for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                let xk = vector_at::<D>(&grid.pos, k);
+                let pk = grid.order[k];
+                let (rows, count) = grid.candidate_rows(xk.as_slice());
+                let rows = &rows[..count];
+                // Every candidate is written, and kept (`len` advanced)
+                // without a branch: about a third are within reach.
+                // Grown, never shrunk or cleared: only `keys[..len]` is read.
+                let total: usize = rows.iter().map(|r| r.len()).sum();
+                if keys.len() < total {
+                    keys.resize(total, 0);
+                }
+                let mut len = 0;
+                for r in rows {
+                    let pos = &grid.pos[r.start * D..r.end * D];
+                    let order = &grid.order[r.clone()];
+                    for ((p, &ps), s) in pos.chunks_exact(D).zip(order).zip(r.clone()) {
+                        let mut d2 = 0.0;
+                        for c in 0..D {
+                            let d = p[c] - xk[c];
+                            d2 += d * d;
+                        }
+                        if let Some(key) = keys.get_mut(len) {
+                            *key = (ps as u64) << 32 | s as u64;
+                        }
+                        len += ((d2 < reach2) & (s != k)) as usize;
+                        // One branch, rarely taken (`&&` would branch on the
+                        // unpredictable `pk < ps` first).
+                        if (d2 < near2) & (pk < ps) {
+                            near.push([k as u32, s as u32]);
+                        }
+                    }
+                }
+                let kept = &mut keys[..len];
+                kept.sort_unstable();
+                entries.extend(kept.iter().map(|&key| key as u32));
+                start.push(entries.len() as u32);
+                if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
+                    *full = true;
+                    return;
+                }
+            }
+        };
+        #[cfg(feature = "parallel")]
+        if n >= crate::model::PARALLEL_MIN_AGENTS {
+            use rayon::prelude::*;
+            self.blocks.par_iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        } else {
+            self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        }
+        #[cfg(not(feature = "parallel"))]
+        self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        if self.blocks.iter().any(|b| b.full) {
+            return false;
+        }
+        (self.n, self.cutoff, self.near_cutoff, self.skin) = (n, cutoff, near_cutoff, skin);
+        self.builds += 1;
+        self.valid = true;
+        true
+    }
+
+    /// Number of points (slots) of the last successful update.
+    pub fn len(&self) -> usize {
+        if self.valid { self.n } else { 0 }
+    }
+
+    /// Whether the list holds no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The point in slot `k`.
+    #[inline(always)]
+    pub fn point(&self, k: usize) -> usize {
+        self.grid.order[k] as usize
+    }
+
+    /// The slot of point `i`.
+    #[inline(always)]
+    pub fn slot(&self, i: usize) -> usize {
+        self.slot_of[i] as usize
+    }
+
+    /// The position of slot `k` at the last update (the same numbers as in `x`).
+    #[inline(always)]
+    pub fn position(&self, k: usize) -> Vector<D> {
+        Vector::<D>::from(self.slots[k].x)
+    }
+
+    /// [`VerletList::position`] and [`VerletList::tag`] of slot `k` at once.
+    #[inline(always)]
+    pub fn position_and_tag(&self, k: usize) -> (Vector<D>, u32) {
+        let s = &self.slots[k];
+        (Vector::<D>::from(s.x), s.tag)
+    }
+
+    /// Copies the `D`-vectors `v` of the points (`N·D` numbers, point order)
+    /// into slot order, for [`VerletList::velocity`]: a caller that visits
+    /// points in slot order then reads them from memory next to their
+    /// neighbours'.
+    pub fn copy_velocities(&mut self, v: &[f64]) {
+        let n = self.len();
+        let order = &self.grid.order;
+        self.vel.resize(n, [0.0; D]);
+        let chunk = |first: usize, vel: &mut [[f64; D]]| {
+            for (m, out) in vel.iter_mut().enumerate() {
+                let i = order[first + m] as usize;
+                out.copy_from_slice(&v[i * D..(i + 1) * D]);
+            }
+        };
+        #[cfg(feature = "parallel")]
+        if n >= PARALLEL_COPY_MIN {
+            use rayon::prelude::*;
+            self.vel.par_chunks_mut(BLOCK).enumerate().for_each(|(b, vel)| chunk(b * BLOCK, vel));
+            return;
+        }
+        chunk(0, &mut self.vel);
+    }
+
+    /// Brings the slot-order copy of the undirected graph `edges` (pairs of
+    /// points, each `< N`) and its edge flags `on(e)` up to date. The rows
+    /// are rebuilt when `edges` differ from the ones they were built from
+    /// (one sequential comparison) or the lists were rebuilt since (the
+    /// slots changed); otherwise only the flags that changed are written
+    /// (one sequential pass over `on`). Row `k` ([`VerletList::graph_row`])
+    /// lists the edges at slot `k` in ascending index of the other point,
+    /// the order of [`crate::topology::Topology::neighbors`].
+    pub fn sync_graph(&mut self, edges: &[[u32; 2]], on: impl Fn(usize) -> bool) {
+        if self.graph_build == Some(self.builds) && self.graph_edges == edges {
+            for (e, flag) in self.graph_flags.iter_mut().enumerate() {
+                let now = on(e);
+                if now != *flag {
+                    *flag = now;
+                    for entry in self.graph_entries[e] {
+                        self.graph_on[entry as usize] = now;
+                    }
+                }
+            }
+            return;
+        }
+        let n = self.len();
+        self.graph_start.clear();
+        self.graph_start.resize(n + 1, 0);
+        for &[i, j] in edges {
+            self.graph_start[self.slot_of[i as usize] as usize + 1] += 1;
+            self.graph_start[self.slot_of[j as usize] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.graph_start[k + 1] += self.graph_start[k];
+        }
+        let mut fill = self.graph_start.clone();
+        self.graph_adj.clear();
+        self.graph_adj.resize(2 * edges.len(), [0, 0]);
+        self.graph_entries.clear();
+        self.graph_entries.resize(edges.len(), [0, 0]);
+        for (e, &[i, j]) in edges.iter().enumerate() {
+            let (a, b) = (self.slot_of[i as usize], self.slot_of[j as usize]);
+            for (end, (from, to)) in [(a, b), (b, a)].into_iter().enumerate() {
+                let at = &mut fill[from as usize];
+                self.graph_adj[*at as usize] = [to, e as u32];
+                self.graph_entries[e][end] = *at;
+                *at += 1;
+            }
+        }
+        // Edges sorted by their (smaller, larger) ends, as a proximity
+        // graph's are, fill every row in ascending order already; other
+        // rows are sorted, and their edges' entries found again.
+        let order = &self.grid.order;
+        let key = |&[to, e]: &[u32; 2]| (order[to as usize], e);
+        for k in 0..n {
+            let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
+            let row = &mut self.graph_adj[r.clone()];
+            if !row.is_sorted_by_key(key) {
+                row.sort_unstable_by_key(key);
+                for (at, &[to, e]) in r.zip(row.iter()) {
+                    // The end of edge e at slot k is the one whose other end is `to`.
+                    let end = usize::from(self.slot_of[edges[e as usize][0] as usize] == to);
+                    self.graph_entries[e as usize][end] = at as u32;
+                }
+            }
+        }
+        self.graph_flags.clear();
+        self.graph_flags.extend((0..edges.len()).map(&on));
+        self.graph_on.clear();
+        self.graph_on.extend(self.graph_adj.iter().map(|&[_, e]| self.graph_flags[e as usize]));
+        self.graph_edges.clear();
+        self.graph_edges.extend_from_slice(edges);
+        self.graph_build = Some(self.builds);
+    }
+
+    /// The edges at slot `k` of the graph of the last
+    /// [`VerletList::sync_graph`], as `[slot of the other end, edge index]`,
+    /// in ascending index of the other point, and whether each is on.
+    #[inline(always)]
+    pub fn graph_row(&self, k: usize) -> (&[[u32; 2]], &[bool]) {
+        let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
+        (&self.graph_adj[r.clone()], &self.graph_on[r])
+    }
+
+    /// The vector of slot `k` from the last [`VerletList::copy_velocities`].
+    #[inline(always)]
+    pub fn velocity(&self, k: usize) -> Vector<D> {
+        Vector::<D>::from(self.vel[k])
+    }
+
+    /// The tag of slot `k` at the last update.
+    #[inline(always)]
+    pub fn tag(&self, k: usize) -> u32 {
+        self.slots[k].tag
+    }
+
+    /// The slots of every point within `r_c + r_skin` of slot `k` at the
+    /// build, `k` excluded, in ascending point index: a superset of those
+    /// within `r_c` now.
+    #[inline(always)]
+    pub fn candidates(&self, k: usize) -> &[u32] {
+        let b = &self.blocks[k >> BLOCK_SHIFT];
+        let m = k & (BLOCK - 1);
+        &b.entries[b.start[m] as usize..b.start[m + 1] as usize]
+    }
+
+    /// Calls `f(i, j, |x_i − x_j|²)` for every pair `i < j` within `cutoff`
+    /// (at most the `r_c` of the update) at the last update, in the order of
+    /// the all-pairs loop (`i`, then `j`, ascending).
+    pub fn for_each_pair_within(&self, cutoff: f64, mut f: impl FnMut(usize, usize, f64)) {
+        let r2 = cutoff * cutoff;
+        for i in 0..self.len() {
+            let k = self.slot(i);
+            let x_i = self.position(k);
+            for &s in self.candidates(k) {
+                let s = s as usize;
+                let j = self.point(s);
+                let d2 = (self.position(s) - x_i).norm_squared();
+                if j > i && d2 < r2 {
+                    f(i, j, d2);
+                }
+            }
+        }
+    }
+
+    /// Every pair `[i, j]`, `i < j`, with `|x_i − x_j| ≤ cutoff` (note: `≤`)
+    /// at the last update, ascending, into `out` (cleared first), from the
+    /// close pairs kept at the build; `false` (and nothing in `out`) where
+    /// `cutoff` exceeds the `r_near` of the update or there is no list.
+    pub fn close_pairs(&self, cutoff: f64, out: &mut Vec<[u32; 2]>) -> bool {
+        out.clear();
+        if !self.valid || cutoff.partial_cmp(&self.near_cutoff).is_none_or(|o| o.is_gt()) {
+            return false;
+        }
+        let r2 = cutoff * cutoff;
+        for b in &self.blocks {
+            for &[a, s] in &b.near {
+                let (a, s) = (a as usize, s as usize);
+                if (self.position(a) - self.position(s)).norm_squared() <= r2 {
+                    out.push([self.point(a) as u32, self.point(s) as u32]);
+                }
+            }
+        }
+        out.sort_unstable();
+        true
+    }
+
+    /// How many times the lists were built.
+    pub fn builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Bytes held by the lists, their grid and their copies of the positions.
+    pub fn bytes(&self) -> usize {
+        let blocks: usize = self
+            .blocks
+            .iter()
+            .map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * (b.near.capacity() + b.keys.capacity()))
+            .sum();
+        self.grid.bytes()
+            + 4 * self.slot_of.capacity()
+            + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
+            + 8 * (self.graph_edges.capacity() + self.graph_adj.capacity() + self.graph_entries.capacity())
+            + 4 * self.graph_start.capacity()
+            + self.graph_on.capacity()
+            + self.graph_flags.capacity()
+            + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
+            + blocks
     }
 }
 
@@ -357,6 +873,140 @@ mod tests {
         assert_eq!(pairs_within(&mut g, &x, 4, 1e-9), vec![[2, 3]]);
         assert_eq!(pairs_within_brute::<2>(&x, 4, 1e-9), vec![[2, 3]]);
         assert!(pairs_within(&mut g, &[], 0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn verlet_candidates_are_sorted_supersets_of_the_pairs_in_range() {
+        for seed in 0..5 {
+            let n = 3000;
+            let x = cloud::<2>(seed, n, 50.0);
+            let mut list = VerletList::<2>::new();
+            assert!(list.update(&x, n, 1.3, 0.2, 0.4, |i| i as u32 % 3));
+            let brute = pairs_within_brute::<2>(&x, n, 1.3 + 0.4);
+            let mut from_lists = Vec::new();
+            for k in 0..n {
+                let i = list.point(k);
+                assert_eq!(list.slot(i), k);
+                assert_eq!(list.position(k).as_slice(), &x[2 * i..2 * i + 2]);
+                assert_eq!(list.tag(k), i as u32 % 3);
+                let c: Vec<usize> = list.candidates(k).iter().map(|&s| list.point(s as usize)).collect();
+                assert!(c.windows(2).all(|w| w[0] < w[1]), "ascending point index");
+                assert!(!c.contains(&i));
+                from_lists.extend(c.iter().filter(|&&j| j > i).map(|&j| [i as u32, j as u32]));
+            }
+            from_lists.sort_unstable();
+            // Built exactly at r_c + r_skin.
+            assert_eq!(from_lists, brute);
+            assert!(list.bytes() > 0 && list.builds() == 1);
+        }
+    }
+
+    #[test]
+    fn slot_order_graph_rows_are_the_ascending_neighbours() {
+        let n = 600;
+        let mut x = cloud::<2>(11, n, 25.0);
+        let mut list = VerletList::<2>::new();
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        let mut u = crate::initial::Uniform::new(12);
+        let mut edges: Vec<[u32; 2]> = (0..1500)
+            .map(|_| {
+                let (i, j) = ((u.unit() * n as f64) as u32, (u.unit() * n as f64) as u32);
+                [i.min(j), i.max(j)]
+            })
+            .filter(|[i, j]| i != j)
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        // Unsorted (a fixed topology's order) and sorted (a proximity graph's).
+        let mut shuffled = edges.clone();
+        shuffled.reverse();
+        shuffled.swap(3, 700);
+        let check = |list: &VerletList<2>, edges: &[[u32; 2]]| {
+            for i in 0..n {
+                let mut expected: Vec<(u32, u32)> = edges
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(e, &[a, b])| {
+                        (a as usize == i).then_some((b, e as u32)).or(((b as usize) == i).then_some((a, e as u32)))
+                    })
+                    .collect();
+                expected.sort_unstable();
+                let (row, on) = list.graph_row(list.slot(i));
+                let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
+                assert_eq!(row, expected, "agent {i}");
+                let flags: Vec<bool> = row.iter().map(|&(_, e)| e % 3 != 0).collect();
+                assert_eq!(on, &flags[..], "agent {i}");
+            }
+        };
+        for e in [&shuffled, &edges] {
+            list.sync_graph(e, |e| e % 3 != 0);
+            check(&list, e);
+            // Flags flipped with the same edges: written in place, through
+            // each edge's two entries.
+            list.sync_graph(e, |e| e % 3 == 0);
+            list.sync_graph(e, |e| e % 3 != 0);
+            check(&list, e);
+        }
+        // New slots after a rebuild.
+        x.iter_mut().for_each(|c| *c = 25.0 - *c);
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        assert_eq!(list.builds(), 2);
+        list.sync_graph(&edges, |e| e % 3 != 0);
+        check(&list, &edges);
+        list.copy_velocities(&x);
+        assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
+    }
+
+    #[test]
+    fn verlet_list_rebuilds_only_when_needed() {
+        let n = 2000;
+        let mut x = cloud::<3>(7, n, 15.0);
+        let mut list = VerletList::<3>::new();
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        // 0.99 · skin/2 is the trigger: just below it nothing is rebuilt.
+        x[0] += 0.245;
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        assert_eq!(list.builds(), 1);
+        assert_eq!(list.position(list.slot(0))[0], x[0]);
+        x[0] += 0.01;
+        assert!(list.update(&x, n, 1.0, 0.1, 0.5, |_| 0));
+        assert_eq!(list.builds(), 2);
+        // A new skin, cut-off or size rebuilds too.
+        assert!(list.update(&x, n, 1.0, 0.1, 0.6, |_| 0));
+        assert!(list.update(&x, n, 1.1, 0.1, 0.6, |_| 0));
+        assert!(list.update(&x, n - 1, 1.1, 0.1, 0.6, |_| 0));
+        assert_eq!(list.builds(), 5);
+        assert_eq!(list.len(), n - 1);
+    }
+
+    #[test]
+    fn verlet_list_gives_up_on_non_finite_and_collapsed_clouds() {
+        let mut list = VerletList::<2>::new();
+        let mut x = cloud::<2>(8, 500, 20.0);
+        assert!(list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        x[17] = f64::NAN;
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        assert!(list.is_empty());
+        let mut out = vec![[1, 2]];
+        assert!(!list.close_pairs(0.0, &mut out));
+        assert!(out.is_empty());
+        x[17] = f64::INFINITY;
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        x[17] = 3.0;
+        assert!(!list.update(&x, 500, f64::NAN, 0.0, 0.2, |_| 0));
+        assert!(!list.update(&x, 500, 1.0, 0.0, 0.0, |_| 0));
+        assert!(list.update(&x, 500, 1.0, 0.0, 0.2, |_| 0));
+        // 2000 points in a 1 × 1 box, cut-off 1: about 2000 candidates each,
+        // more than VERLET_MAX_CANDIDATES.
+        let x = cloud::<2>(9, 2000, 1.0);
+        assert!(!list.update(&x, 2000, 1.0, 0.0, 0.2, |_| 0));
+        // Close pairs need r_near ≥ the asked cut-off.
+        let x = cloud::<2>(10, 500, 20.0);
+        assert!(list.update(&x, 500, 1.0, 0.3, 0.2, |_| 0));
+        assert!(!list.close_pairs(0.31, &mut out));
+        assert!(list.close_pairs(0.3, &mut out));
+        let brute: Vec<[u32; 2]> = pairs_within_brute::<2>(&x, 500, 0.3 + 1e-12);
+        assert_eq!(out, brute);
     }
 
     proptest! {

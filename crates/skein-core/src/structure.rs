@@ -257,6 +257,11 @@ impl<const D: usize> Structure<D> {
         self.shaped[a]
     }
 
+    /// Whether any alliance flies a shape.
+    pub fn any_shaped(&self) -> bool {
+        self.shaped.iter().any(|&s| s)
+    }
+
     /// The slot of agent `i` in the formation frame, if its alliance flies a shape.
     #[inline(always)]
     pub fn slot(&self, i: usize) -> Option<&Vector<D>> {
