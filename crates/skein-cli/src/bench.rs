@@ -9,7 +9,8 @@
 //! pairs are counted at every step in a second, untimed run of the same
 //! trajectory, since the swarm contracts and the count grows along the run),
 //! the same figure from the pairs at `t = 0` only (the table's first
-//! definition), bytes per agent (state plus integrator workspace; the
+//! definition), the right-hand side's own rate (the pairs at the final
+//! state over the median time of one evaluation there), bytes per agent (state plus integrator workspace; the
 //! model's graph, Verlet lists and grid separately), the number of Verlet
 //! list builds, and the speed-up of the default search over the all-pairs
 //! loop on one right-hand side. The table is also written as JSON.
@@ -46,6 +47,11 @@ pub struct BenchRow {
     pub pair_interactions_per_s: f64,
     /// The same with the pairs at `t = 0` for every evaluation.
     pub pair_interactions_per_s_t0: f64,
+    /// Pair interactions per second of the right-hand side alone: the
+    /// ordered pairs within range at the run's final state over the median
+    /// wall time of one right-hand side there (lists up to date, as between
+    /// two builds in the run).
+    pub rhs_pair_interactions_per_s: f64,
     /// Ordered pairs within range per agent at `t = 0` (the density check).
     pub pairs_per_agent: f64,
     /// Ordered pairs within range per agent, mean over the evaluations.
@@ -104,6 +110,21 @@ pub fn swarm_scenario(n: usize) -> Result<Scenario> {
     Ok(s)
 }
 
+/// Right-hand sides timed at the final state, for their median.
+const RHS_REPEATS: usize = 7;
+
+fn median_of<F: FnMut()>(repeats: usize, mut f: F) -> f64 {
+    let mut t: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[repeats / 2]
+}
+
 fn best_of<F: FnMut()>(repeats: usize, mut f: F) -> f64 {
     (0..repeats)
         .map(|_| {
@@ -146,6 +167,9 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
         let report = simulate(&mut model, &mut integ, &y0, settings, &mut Nothing);
         let wall_s = start.elapsed().as_secs_f64();
         let evals = report.stats.rhs_evaluations as f64;
+        let y_end = integ.y().to_vec();
+        let rhs_s = median_of(RHS_REPEATS, || model.rhs(t_end, &y_end, &mut dy));
+        let pairs_end = model.pairs_in_range(&y_end[..n * 2]);
         let model_bytes = 8 * model.topology.edges().len() * 2 + model.neighbors.bytes();
         Ok(BenchRow {
             n,
@@ -156,6 +180,7 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
             agent_steps_per_s: n as f64 * report.stats.steps_accepted as f64 / wall_s,
             pair_interactions_per_s: pairs_total as f64 / wall_s,
             pair_interactions_per_s_t0: pairs as f64 * evals / wall_s,
+            rhs_pair_interactions_per_s: pairs_end as f64 / rhs_s,
             pairs_per_agent: pairs as f64 / n as f64,
             pairs_per_agent_mean: pairs_total as f64 / evals / n as f64,
             list_builds: model.neighbors.verlet_builds() - builds_before,
@@ -201,11 +226,11 @@ pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<
 /// The table as Markdown.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pair interactions/s (pairs at t = 0) | pairs/agent at t = 0 | pairs/agent, mean | list builds | bytes/agent (state+integrator) | bytes/agent (graph+lists+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pair interactions/s (pairs at t = 0) | pair interactions/s, RHS alone | pairs/agent at t = 0 | pairs/agent, mean | list builds | bytes/agent (state+integrator) | bytes/agent (graph+lists+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         out += &format!(
-            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {} | {:.0} | {:.0} | {} |\n",
+            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {} | {:.0} | {:.0} | {} |\n",
             r.n,
             r.threads,
             r.integrator,
@@ -214,6 +239,7 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             r.agent_steps_per_s,
             r.pair_interactions_per_s,
             r.pair_interactions_per_s_t0,
+            r.rhs_pair_interactions_per_s,
             r.pairs_per_agent,
             r.pairs_per_agent_mean,
             r.list_builds,

@@ -283,8 +283,11 @@ fn main() -> ExitCode {
             if let Some(dir) = json.parent() {
                 std::fs::create_dir_all(dir)?;
             }
-            std::fs::write(&json, serde_json::to_string_pretty(&rows)? + "\n")
-                .with_context(|| format!("writing {}", json.display()))?;
+            // Written beside, then renamed: an earlier table is never half-overwritten.
+            let staging = json.with_extension("json.partial");
+            std::fs::write(&staging, serde_json::to_string_pretty(&rows)? + "\n")
+                .with_context(|| format!("writing {}", staging.display()))?;
+            std::fs::rename(&staging, &json).with_context(|| format!("writing {}", json.display()))?;
             eprintln!("table written to {}", json.display());
             Ok(ExitCode::SUCCESS)
         })(),

@@ -457,24 +457,29 @@ impl<const D: usize> Model<D> {
         self.with_verlet(x, |list| {
             if plain {
                 list.copy_velocities(v);
-                list.sync_graph(self.topology.edges(), |e| self.topology.is_active(e));
+                list.sync_graph(self.topology.rows());
             }
             let list = &*list;
             let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
             sorted.resize(n * D, 0.0);
             for_each_agent::<D>(&mut sorted, |k, u_k| {
-                let i = list.point(k);
-                if s.is_failed(i) {
+                let (i, a_tag) = (list.point(k), list.tag(k));
+                if a_tag == FAILED_TAG {
                     u_k.fill(0.0);
                     return;
                 }
-                let a_tag = list.tag(k);
                 let shaped = s.is_shaped(a_tag as usize);
                 let sensed = list.candidates(k).iter().filter_map(|&c| {
                     let (x_c, tag) = list.position_and_tag(c as usize);
                     (tag != FAILED_TAG).then_some(Sensed { x: x_c, attract: self.law.attracts(tag == a_tag, shaped) })
                 });
-                let own = self.own_state(i, x, v, frame);
+                let own = match plain {
+                    // The same numbers, read in slot order.
+                    true => {
+                        AgentState { x: list.position(k), v: list.velocity(k), slot: None, limits: self.limits_of(i) }
+                    }
+                    false => self.own_state(i, x, v, frame),
+                };
                 let msg = self.leader_input(i, t, l, frame);
                 let u = if plain {
                     let (row, on) = list.graph_row(k);

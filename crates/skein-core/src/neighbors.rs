@@ -30,6 +30,7 @@
 //!   159 (1967) 98–103, doi:10.1103/PhysRev.159.98.
 
 use crate::math::{Vector, vector_at};
+use crate::topology::GraphRows;
 
 /// A uniform cell grid over `N` points in `R^D`.
 #[derive(Debug, Clone)]
@@ -331,17 +332,14 @@ pub struct VerletList<const D: usize> {
     /// [`VerletList::copy_velocities`].
     vel: Vec<[f64; D]>,
     /// A graph on the points in slot order, by [`VerletList::sync_graph`]:
-    /// the edges it was built from, the build of the lists it was built
-    /// for, and per slot the rows `[slot of the other end, edge]`.
-    graph_edges: Vec<[u32; 2]>,
-    graph_build: Option<u64>,
+    /// the (list build, graph version) it was built for, per slot the rows
+    /// `[slot of the other end, edge]` and per entry whether its edge is
+    /// on, and the edge flags it was last synced with.
+    graph_key: Option<(u64, u64)>,
     graph_start: Vec<u32>,
     graph_adj: Vec<[u32; 2]>,
-    /// Per entry of `graph_adj`, whether its edge is on; per edge, the flag
-    /// and the edge's two entries (so that a flip is two writes).
     graph_on: Vec<bool>,
-    graph_flags: Vec<bool>,
-    graph_entries: Vec<[u32; 2]>,
+    graph_active: Vec<bool>,
     blocks: Vec<Block>,
     builds: u64,
 }
@@ -581,75 +579,83 @@ impl<const D: usize> VerletList<D> {
         chunk(0, &mut self.vel);
     }
 
-    /// Brings the slot-order copy of the undirected graph `edges` (pairs of
-    /// points, each `< N`) and its edge flags `on(e)` up to date. The rows
-    /// are rebuilt when `edges` differ from the ones they were built from
-    /// (one sequential comparison) or the lists were rebuilt since (the
-    /// slots changed); otherwise only the flags that changed are written
-    /// (one sequential pass over `on`). Row `k` ([`VerletList::graph_row`])
-    /// lists the edges at slot `k` in ascending index of the other point,
-    /// the order of [`crate::topology::Topology::neighbors`].
-    pub fn sync_graph(&mut self, edges: &[[u32; 2]], on: impl Fn(usize) -> bool) {
-        if self.graph_build == Some(self.builds) && self.graph_edges == edges {
-            for (e, flag) in self.graph_flags.iter_mut().enumerate() {
-                let now = on(e);
-                if now != *flag {
-                    *flag = now;
-                    for entry in self.graph_entries[e] {
-                        self.graph_on[entry as usize] = now;
+    /// Brings the slot-order copy of the graph `g` (rows over the points,
+    /// `N + 1` offsets) up to date. The rows are rebuilt when `g.version`
+    /// changed or the lists were rebuilt since (the slots changed), each
+    /// slot's row gathered from its point's row in parallel; otherwise, if
+    /// any flag changed (one sequential comparison), the entries' flags are
+    /// gathered again. Row `k` ([`VerletList::graph_row`]) is the row of
+    /// point `point(k)` in its order, the order of
+    /// [`crate::topology::Topology::neighbors`].
+    pub fn sync_graph(&mut self, g: GraphRows<'_>) {
+        if self.graph_key == Some((self.builds, g.version)) {
+            if self.graph_active[..] != *g.active {
+                self.graph_active.copy_from_slice(g.active);
+                let (adj, active) = (&self.graph_adj, g.active);
+                let flags = |on: &mut [bool], adj: &[[u32; 2]]| {
+                    for (on, &[_, e]) in on.iter_mut().zip(adj) {
+                        *on = active[e as usize];
                     }
+                };
+                #[cfg(feature = "parallel")]
+                if self.n >= PARALLEL_COPY_MIN {
+                    use rayon::prelude::*;
+                    let chunk = 8 * BLOCK;
+                    self.graph_on.par_chunks_mut(chunk).zip(adj.par_chunks(chunk)).for_each(|(on, a)| flags(on, a));
+                    return;
                 }
+                flags(&mut self.graph_on, adj);
             }
             return;
         }
         let n = self.len();
-        self.graph_start.clear();
-        self.graph_start.resize(n + 1, 0);
-        for &[i, j] in edges {
-            self.graph_start[self.slot_of[i as usize] as usize + 1] += 1;
-            self.graph_start[self.slot_of[j as usize] as usize + 1] += 1;
-        }
-        for k in 0..n {
-            self.graph_start[k + 1] += self.graph_start[k];
-        }
-        let mut fill = self.graph_start.clone();
-        self.graph_adj.clear();
-        self.graph_adj.resize(2 * edges.len(), [0, 0]);
-        self.graph_entries.clear();
-        self.graph_entries.resize(edges.len(), [0, 0]);
-        for (e, &[i, j]) in edges.iter().enumerate() {
-            let (a, b) = (self.slot_of[i as usize], self.slot_of[j as usize]);
-            for (end, (from, to)) in [(a, b), (b, a)].into_iter().enumerate() {
-                let at = &mut fill[from as usize];
-                self.graph_adj[*at as usize] = [to, e as u32];
-                self.graph_entries[e][end] = *at;
-                *at += 1;
-            }
-        }
-        // Edges sorted by their (smaller, larger) ends, as a proximity
-        // graph's are, fill every row in ascending order already; other
-        // rows are sorted, and their edges' entries found again.
         let order = &self.grid.order;
-        let key = |&[to, e]: &[u32; 2]| (order[to as usize], e);
-        for k in 0..n {
-            let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
-            let row = &mut self.graph_adj[r.clone()];
-            if !row.is_sorted_by_key(key) {
-                row.sort_unstable_by_key(key);
-                for (at, &[to, e]) in r.zip(row.iter()) {
-                    // The end of edge e at slot k is the one whose other end is `to`.
-                    let end = usize::from(self.slot_of[edges[e as usize][0] as usize] == to);
-                    self.graph_entries[e as usize][end] = at as u32;
+        let degree = |i: usize| g.offsets[i + 1] - g.offsets[i];
+        self.graph_start.clear();
+        self.graph_start.push(0);
+        let mut total = 0;
+        self.graph_start.extend(order.iter().map(|&i| {
+            total += degree(i as usize);
+            total
+        }));
+        self.graph_adj.resize(total as usize, [0, 0]);
+        self.graph_on.resize(total as usize, false);
+        let (start, slot_of) = (&self.graph_start, &self.slot_of);
+        // The entries of the slots of block b, from its points' rows.
+        let fill = |b: usize, adj: &mut [[u32; 2]], on: &mut [bool]| {
+            let mut p = 0;
+            for &i in &order[b * BLOCK..((b + 1) * BLOCK).min(n)] {
+                let row = &g.adjacency[g.offsets[i as usize] as usize..g.offsets[i as usize + 1] as usize];
+                for (&(j, e), (a, o)) in row.iter().zip(adj[p..].iter_mut().zip(&mut on[p..])) {
+                    *a = [slot_of[j as usize], e];
+                    *o = g.active[e as usize];
                 }
+                p += row.len();
             }
+        };
+        // Split at the blocks' first entries.
+        let blocks = n.div_ceil(BLOCK);
+        let mut parts = Vec::with_capacity(blocks);
+        let (mut adj, mut on) = (&mut self.graph_adj[..], &mut self.graph_on[..]);
+        for b in 0..blocks {
+            let len = (start[((b + 1) * BLOCK).min(n)] - start[b * BLOCK]) as usize;
+            let (a, rest_a) = adj.split_at_mut(len);
+            let (o, rest_o) = on.split_at_mut(len);
+            parts.push((b, a, o));
+            (adj, on) = (rest_a, rest_o);
         }
-        self.graph_flags.clear();
-        self.graph_flags.extend((0..edges.len()).map(&on));
-        self.graph_on.clear();
-        self.graph_on.extend(self.graph_adj.iter().map(|&[_, e]| self.graph_flags[e as usize]));
-        self.graph_edges.clear();
-        self.graph_edges.extend_from_slice(edges);
-        self.graph_build = Some(self.builds);
+        #[cfg(feature = "parallel")]
+        if n >= PARALLEL_COPY_MIN {
+            use rayon::prelude::*;
+            parts.into_par_iter().for_each(|(b, a, o)| fill(b, a, o));
+        } else {
+            parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+        }
+        #[cfg(not(feature = "parallel"))]
+        parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+        self.graph_active.clear();
+        self.graph_active.extend_from_slice(g.active);
+        self.graph_key = Some((self.builds, g.version));
     }
 
     /// The edges at slot `k` of the graph of the last
@@ -739,10 +745,10 @@ impl<const D: usize> VerletList<D> {
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
             + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
-            + 8 * (self.graph_edges.capacity() + self.graph_adj.capacity() + self.graph_entries.capacity())
+            + 8 * self.graph_adj.capacity()
             + 4 * self.graph_start.capacity()
             + self.graph_on.capacity()
-            + self.graph_flags.capacity()
+            + self.graph_active.capacity()
             + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }
@@ -809,6 +815,7 @@ mod tests {
     use super::*;
     use crate::initial::Uniform;
     use crate::math::Vector;
+    use crate::topology::Topology;
     use proptest::prelude::*;
 
     fn cloud<const D: usize>(seed: u64, n: usize, side: f64) -> Vec<f64> {
@@ -921,7 +928,13 @@ mod tests {
         let mut shuffled = edges.clone();
         shuffled.reverse();
         shuffled.swap(3, 700);
-        let check = |list: &VerletList<2>, edges: &[[u32; 2]]| {
+        let graph = |edges: &[[u32; 2]]| {
+            let pairs: Vec<[usize; 2]> = edges.iter().map(|&[i, j]| [i as usize, j as usize]).collect();
+            let mut t = Topology::fixed(n, &pairs).unwrap();
+            (0..edges.len()).filter(|e| e % 3 == 0).for_each(|e| t.toggle(e));
+            t
+        };
+        let check = |list: &VerletList<2>, edges: &[[u32; 2]], on_if: fn(usize) -> bool| {
             for i in 0..n {
                 let mut expected: Vec<(u32, u32)> = edges
                     .iter()
@@ -934,25 +947,25 @@ mod tests {
                 let (row, on) = list.graph_row(list.slot(i));
                 let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
                 assert_eq!(row, expected, "agent {i}");
-                let flags: Vec<bool> = row.iter().map(|&(_, e)| e % 3 != 0).collect();
+                let flags: Vec<bool> = row.iter().map(|&(_, e)| on_if(e as usize)).collect();
                 assert_eq!(on, &flags[..], "agent {i}");
             }
         };
         for e in [&shuffled, &edges] {
-            list.sync_graph(e, |e| e % 3 != 0);
-            check(&list, e);
-            // Flags flipped with the same edges: written in place, through
-            // each edge's two entries.
-            list.sync_graph(e, |e| e % 3 == 0);
-            list.sync_graph(e, |e| e % 3 != 0);
-            check(&list, e);
+            let mut t = graph(e);
+            list.sync_graph(t.rows());
+            check(&list, e, |e| e % 3 != 0);
+            // Flags flipped with the same rows: gathered again.
+            (0..e.len()).for_each(|e| t.toggle(e));
+            list.sync_graph(t.rows());
+            check(&list, e, |e| e % 3 == 0);
         }
         // New slots after a rebuild.
         x.iter_mut().for_each(|c| *c = 25.0 - *c);
         assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
         assert_eq!(list.builds(), 2);
-        list.sync_graph(&edges, |e| e % 3 != 0);
-        check(&list, &edges);
+        list.sync_graph(graph(&edges).rows());
+        check(&list, &edges, |e| e % 3 != 0);
         list.copy_velocities(&x);
         assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
     }

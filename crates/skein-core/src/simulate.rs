@@ -328,29 +328,37 @@ fn locate_crossing<const D: usize>(
     buf: &mut [f64],
     crossed: &mut Vec<usize>,
 ) -> Option<f64> {
-    crossed.clear();
     let topo = &model.topology;
     let nd = model.n() * D;
     let (t0, t1) = (integrator.t_prev(), integrator.t());
-    let mut candidates = Vec::new();
-    for e in 0..topo.edges().len() {
-        if topo.switching_value::<D>(e, &integrator.y()[..nd]) >= 0.0 {
-            candidates.push(e);
-        }
+    // The candidates, ascending (in parallel for large graphs, in order).
+    let y = &integrator.y()[..nd];
+    let crossing = |e: &usize| topo.switching_value::<D>(*e, y) >= 0.0;
+    let edges = 0..topo.edges().len();
+    crossed.clear();
+    #[cfg(feature = "parallel")]
+    let scanned = edges.len() >= crate::model::PARALLEL_MIN_AGENTS && {
+        use rayon::prelude::*;
+        crossed.par_extend(edges.clone().into_par_iter().filter(crossing));
+        true
+    };
+    #[cfg(not(feature = "parallel"))]
+    let scanned = false;
+    if !scanned {
+        crossed.extend(edges.filter(crossing));
     }
-    if candidates.is_empty() {
+    if crossed.is_empty() {
         return None;
     }
     if let TopologyMode::Proximity(p) = topo.mode
         && p.crossings == Crossings::StepEnd
     {
-        crossed.extend(candidates);
         return Some(t1);
     }
     // Earliest root over the candidates; ties within the tolerance switch together.
     let tol = 4.0 * f64::EPSILON * t1.abs().max(1.0);
-    let mut roots = Vec::with_capacity(candidates.len());
-    for &e in &candidates {
+    let mut roots = Vec::with_capacity(crossed.len());
+    for &e in crossed.iter() {
         // Only the two agents' positions are interpolated, not the whole state.
         let [i, j] = topo.edges()[e].map(|k| k as usize);
         let (a, b) = buf.split_at_mut(D);
@@ -367,11 +375,11 @@ fn locate_crossing<const D: usize>(
         roots.push(root);
     }
     let t_cross = roots.iter().copied().fold(f64::INFINITY, f64::min);
-    for (&e, &r) in candidates.iter().zip(&roots) {
-        if r <= t_cross + tol {
-            crossed.push(e);
-        }
-    }
+    let mut k = 0;
+    crossed.retain(|_| {
+        k += 1;
+        roots[k - 1] <= t_cross + tol
+    });
     Some(t_cross)
 }
 

@@ -100,6 +100,28 @@ pub struct Topology {
     crossings: u64,
     sampled: bool,
     failed: Vec<bool>,
+    version: u64,
+}
+
+/// The next [`GraphRows::version`]: unique over all graphs of the process,
+/// so that a reader never takes a new graph for the one it copied.
+static ROWS_VERSION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+/// The communication graph's rows in CSR form, for readers that keep
+/// copies of them: row `i` is `adjacency[offsets[i]..offsets[i + 1]]`, one
+/// `(j, edge)` per edge at `i`, in ascending `j`, active or not;
+/// `active[edge]` is the edge's flag. `version` changes whenever the rows
+/// do (not when only the flags do), and differs between graphs.
+#[derive(Debug, Clone, Copy)]
+pub struct GraphRows<'a> {
+    /// Row starts, `N + 1` of them.
+    pub offsets: &'a [u32],
+    /// `(j, edge)` per entry.
+    pub adjacency: &'a [(u32, u32)],
+    /// The active flag per edge.
+    pub active: &'a [bool],
+    /// Changes whenever `offsets` or `adjacency` do.
+    pub version: u64,
 }
 
 impl Topology {
@@ -138,6 +160,7 @@ impl Topology {
             crossings: 0,
             sampled: false,
             failed: vec![false; n],
+            version: 0,
         };
         t.rebuild_adjacency();
         Ok(t)
@@ -156,6 +179,7 @@ impl Topology {
             crossings: 0,
             sampled: false,
             failed: vec![false; n],
+            version: 0,
         };
         t.rebuild_adjacency();
         t
@@ -191,6 +215,12 @@ impl Topology {
         for i in 0..self.n {
             self.adjacency[self.offsets[i] as usize..self.offsets[i + 1] as usize].sort_unstable();
         }
+        self.version = ROWS_VERSION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The graph's rows and flags ([`GraphRows`]).
+    pub fn rows(&self) -> GraphRows<'_> {
+        GraphRows { offsets: &self.offsets, adjacency: &self.adjacency, active: &self.active, version: self.version }
     }
 
     /// Re-samples `N_i(t_k)` at a dwell instant from positions `x` (flat,

@@ -181,3 +181,37 @@ fn bad_scenarios_are_refused_clearly() {
         assert!(!o.status.success() && !tmp.path().join("o").exists(), "case {k} wrote output");
     }
 }
+
+#[test]
+fn bench_prints_and_writes_its_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["bench", "--max-n", "1000", "--agent-steps", "20000", "--json", "b/bench.json"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.starts_with("| N | threads | integrator |"), "{out}");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&fs::read_to_string(tmp.path().join("b/bench.json")).unwrap()).unwrap();
+    // N = 100 and 1000, each on 1 and 2 threads; steps = agent-steps / N, at least 20.
+    let keys: Vec<(u64, u64, u64)> = rows
+        .iter()
+        .map(|r| (r["n"].as_u64().unwrap(), r["threads"].as_u64().unwrap(), r["steps"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(keys, [(100, 1, 200), (100, 2, 200), (1000, 1, 20), (1000, 2, 20)]);
+    for r in &rows {
+        let n = r["n"].as_f64().unwrap();
+        // Semi-implicit Euler: the state (4 numbers) and its four workspace vectors (y, y_prev, y_tmp, f).
+        assert_eq!(r["bytes_per_agent"].as_f64(), Some(160.0));
+        // Density 1 agent/m², range 2.5: about π·2.5² ≈ 19.6 others within range inside the box,
+        // fewer at its borders.
+        let density = r["pairs_per_agent"].as_f64().unwrap();
+        assert!((10.0..19.6).contains(&density), "{density} pairs per agent at N = {n}");
+        for key in ["wall_s", "agent_steps_per_s", "pair_interactions_per_s", "rhs_pair_interactions_per_s"] {
+            assert!(r[key].as_f64().is_some_and(|v| v.is_finite() && v > 0.0), "{key}: {}", r[key]);
+        }
+        let rate = r["agent_steps_per_s"].as_f64().unwrap() * r["wall_s"].as_f64().unwrap();
+        assert!((rate - n * r["steps"].as_f64().unwrap()).abs() < 1e-6 * rate);
+        assert!(r["speedup_over_all_pairs"].as_f64().is_some_and(|s| s > 0.0));
+    }
+    // Two runs of the same trajectory count the same pairs.
+    assert_eq!(rows[0]["pairs_per_agent_mean"], rows[1]["pairs_per_agent_mean"]);
+}
