@@ -622,6 +622,8 @@ pub enum NeighborSearchKey {
     /// Verlet lists from 64 agents on, all pairs below.
     #[default]
     Auto,
+    /// Always Verlet lists.
+    Verlet,
     /// Always the cell grid, rebuilt at every evaluation.
     Grid,
     /// Always all pairs.
@@ -661,9 +663,17 @@ pub struct Sim {
     /// Step of the fixed-step integrators (default 0.01 s).
     #[serde(default = "default_dt")]
     pub dt: f64,
-    /// How sensed agents are found: `auto` (default), `grid`, `all-pairs`.
+    /// How sensed agents are found: `auto` (default), `verlet`, `grid`, `all-pairs`.
     #[serde(default)]
     pub neighbor_search: NeighborSearchKey,
+    /// Verlet skin as a fraction of `potential.range` (default 0.2): speed
+    /// only, the results do not depend on it.
+    #[serde(default = "default_verlet_skin")]
+    pub verlet_skin: f64,
+}
+
+fn default_verlet_skin() -> f64 {
+    skein_core::model::DEFAULT_SKIN
 }
 
 fn default_rtol() -> f64 {
@@ -1682,11 +1692,13 @@ impl Scenario {
             IntegratorKind::Rk4 => Box::new(Rk4::new(len, positive(sim.dt, "sim.dt")?)),
             IntegratorKind::SemiImplicitEuler => Box::new(SemiImplicitEuler::new(len, positive(sim.dt, "sim.dt")?)),
         };
-        let neighbors = NeighborSearch::new(match sim.neighbor_search {
+        let mut neighbors = NeighborSearch::new(match sim.neighbor_search {
             NeighborSearchKey::Auto => SearchMode::Auto,
+            NeighborSearchKey::Verlet => SearchMode::Verlet,
             NeighborSearchKey::Grid => SearchMode::Grid,
             NeighborSearchKey::AllPairs => SearchMode::AllPairs,
         });
+        neighbors.skin = positive(sim.verlet_skin, "sim.verlet_skin")?;
         let f = self.formation.clone().unwrap_or_default();
         positive_or_zero(f.takeover_delay, "formation.takeover_delay")?;
         let formation = Formation {

@@ -1268,7 +1268,8 @@ const SIM: &[Field] = &[
     opt("rtol", POS),
     opt("atol", POS),
     opt("dt", POS),
-    opt("neighbor_search", Kind::Choice(&["auto", "grid", "all-pairs"])),
+    opt("neighbor_search", Kind::Choice(&["auto", "verlet", "grid", "all-pairs"])),
+    opt("verlet_skin", POS),
 ];
 
 const POTENTIAL: &[Field] = &[

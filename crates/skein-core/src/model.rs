@@ -18,7 +18,10 @@
 //! or from the all-pairs loop for small swarms ([`NeighborSearch`]). The
 //! Verlet lists hand each agent the others in ascending index, as the
 //! all-pairs loop does, so both give the same bits; the grid's order is its
-//! cell order (the same sum to rounding). Each agent's sum runs over its
+//! cell order (the same sum to rounding). With sampled sensing (held
+//! positions, [`crate::comm`]) the grid serves instead of the lists, whose
+//! skin bounds the distances between listed positions only, while an
+//! agent's own position is its true one. Each agent's sum runs over its
 //! candidates in a fixed order, so agents can be computed in parallel
 //! (feature `parallel`, rayon) with results bit-identical for any number of
 //! threads.

@@ -215,3 +215,40 @@ fn bench_prints_and_writes_its_table() {
     // Two runs of the same trajectory count the same pairs.
     assert_eq!(rows[0]["pairs_per_agent_mean"], rows[1]["pairs_per_agent_mean"]);
 }
+
+#[test]
+fn every_neighbour_search_and_skin_give_the_same_trajectory() {
+    // 400 agents of the swarm set-up for 1 s: Verlet lists (two skins) and
+    // the all-pairs loop sum each agent's pair terms in the same order, so
+    // the files agree byte for byte; the grid sums in cell order, the same
+    // to rounding (not compared here).
+    let tmp = tempfile::tempdir().unwrap();
+    let o = skein(&["preset", "swarm-10k"], tmp.path());
+    assert!(o.status.success(), "{}", text(&o));
+    let base = String::from_utf8(o.stdout)
+        .unwrap()
+        .replace("t_end = 10.0", "t_end = 1.0")
+        .replace("output_dt = 1.0", "output_dt = 0.1")
+        .replace("count = 10000", "count = 400")
+        .replace("[[0.0, 0.0], [100.0, 100.0]]", "[[0.0, 0.0], [20.0, 20.0]]")
+        .replace("position = [50.0, 50.0]", "position = [10.0, 10.0]")
+        .replace("alliance_size = 100", "alliance_size = 50")
+        .replace("trajectory_agents = 1000", "trajectory_agents = 400");
+    let mut files = Vec::new();
+    for (name, search) in [
+        ("verlet", "neighbor_search = \"verlet\""),
+        ("wide-skin", "neighbor_search = \"verlet\"\nverlet_skin = 0.6"),
+        ("all-pairs", "neighbor_search = \"all-pairs\""),
+    ] {
+        let body = base.replace("\ndt = 0.01\n", &format!("\ndt = 0.01\n{search}\n"));
+        assert!(body.contains(search), "{body}");
+        fs::write(tmp.path().join(format!("{name}.toml")), &body).unwrap();
+        let o = skein(&["run", &format!("{name}.toml"), "--out", name, "--quiet"], tmp.path());
+        assert!(o.status.success(), "{name}: {}", text(&o));
+        files.push(fs::read(tmp.path().join(name).join("trajectory.csv")).unwrap());
+    }
+    // 11 samples of the leader and 400 agents.
+    assert_eq!(files[0].iter().filter(|&&b| b == b'\n').count(), 1 + 11 * 401);
+    assert!(files[0] == files[1], "the skin changed the trajectory");
+    assert!(files[0] == files[2], "Verlet lists and all pairs differ");
+}

@@ -124,6 +124,13 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
         ("rtol zero", edit("rtol = 1e-6", "rtol = 0.0"), "sim.rtol", "expected a number > 0"),
         ("atol negative", edit("atol = 1e-9", "atol = -1e-9"), "sim.atol", "expected a number > 0"),
         ("dt zero", edit("dt = 0.01", "dt = 0.0"), "sim.dt", "expected a number > 0"),
+        ("skin zero", edit("dt = 0.01", "dt = 0.01\nverlet_skin = 0.0"), "sim.verlet_skin", "expected a number > 0"),
+        (
+            "search mode",
+            edit("dt = 0.01", "dt = 0.01\nneighbor_search = \"verlett\""),
+            "sim.neighbor_search",
+            "did you mean \"verlet\"?",
+        ),
         ("h one", edit("h = 0.2", "h = 1.0"), "potential.h", "expected a number in (0, 1)"),
         ("h zero", edit("h = 0.2", "h = 0.0"), "potential.h", "expected a number in (0, 1)"),
         // ‖10‖_σ = 9.05, cap = ‖0.9‖_σ + 0.01 (‖1‖_σ − ‖0.9‖_σ) = 0.3461: h must exceed 0.0382.
