@@ -1191,6 +1191,7 @@ impl Bound {
 }
 
 /// What a key holds.
+#[derive(Clone, Copy)]
 enum Kind {
     /// A whole number ≥ 0.
     Int,
@@ -1245,6 +1246,7 @@ impl Kind {
     }
 }
 
+#[derive(Clone, Copy)]
 struct Field {
     name: &'static str,
     kind: Kind,
@@ -1400,15 +1402,20 @@ const COMM_LINK: &[Field] = &[
     opt("outages", Kind::Windows),
 ];
 
-const COMM: &[Field] = &[
-    opt("rate", INF_OK),
-    opt("latency", Kind::Num(Bound::NonNegative)),
-    opt("jitter", Kind::Num(Bound::NonNegative)),
-    opt("loss", Kind::Num(Bound::Unit)),
-    opt("loss_start", Kind::Num(Bound::NonNegative)),
-    opt("loss_range", INF_OK),
-    opt("staleness", INF_OK),
-    opt("outages", Kind::Windows),
+/// `a` then `b` as one table, at compile time (`N` = both lengths).
+const fn concat<const N: usize>(a: &[Field], b: &[Field]) -> [Field; N] {
+    assert!(a.len() + b.len() == N);
+    let mut out = [opt("", Kind::Int); N];
+    let mut k = 0;
+    while k < N {
+        out[k] = if k < a.len() { a[k] } else { b[k - a.len()] };
+        k += 1;
+    }
+    out
+}
+
+/// `[comm]`'s own keys; beside them, every [`COMM_LINK`] key as the tiers' default.
+const COMM_OWN: &[Field] = &[
     opt("hold", Kind::Choice(&["zoh", "extrapolate"])),
     opt("sensing", Kind::Choice(&["exact", "sampled"])),
     opt("sensing_rate", POS),
@@ -1417,6 +1424,8 @@ const COMM: &[Field] = &[
     opt("intra", Kind::Table(COMM_LINK)),
     opt("inter", Kind::Table(COMM_LINK)),
 ];
+
+const COMM: &[Field] = &concat::<{ COMM_LINK.len() + COMM_OWN.len() }>(COMM_LINK, COMM_OWN);
 
 const SCENARIO: &[Field] = &[
     req("name", Kind::Text),

@@ -163,18 +163,23 @@ fn sigterm_leaves_a_readable_marked_partial_result() {
     interrupt_with("-TERM");
 }
 
-/// Peak RSS (kB) of `skein run` on paper-fig4 with RK4 over `t_end`,
-/// output every 0.01 s, as the child reports it from `/proc/self/status`.
-fn peak_rss(dir: &Path, t_end: f64) -> (u64, u64) {
+/// Peak RSS (kB) of `skein [args] run` on paper-fig4 with RK4 over
+/// `t_end`, output every 0.01 s, `extra` appended to the scenario, as the
+/// child reports it from `/proc/self/status`; and the size of its output
+/// file `file`.
+pub fn peak_rss(dir: &Path, t_end: f64, extra: &str, args: &[&str], file: &str) -> (u64, u64) {
     let name = format!("m{t_end}");
     let body =
         fig4(&[("t_end = 50.0", &format!("t_end = {t_end:?}")), ("integrator = \"dopri5\"", "integrator = \"rk4\"")]);
-    fs::write(dir.join(format!("{name}.toml")), body).unwrap();
-    let o = skein(&["run", &format!("{name}.toml"), "--out", &name, "--report-peak-rss"], dir);
+    fs::write(dir.join(format!("{name}.toml")), body + extra).unwrap();
+    let toml = format!("{name}.toml");
+    let mut argv = args.to_vec();
+    argv.extend(["run", &toml, "--out", &name, "--report-peak-rss"]);
+    let o = skein(&argv, dir);
     assert!(o.status.success(), "{}", text(&o));
     let err = String::from_utf8_lossy(&o.stderr);
     let kb = err.lines().find_map(|l| l.strip_prefix("peak RSS: ")?.strip_suffix(" kB")?.parse().ok());
-    let bytes = fs::metadata(dir.join(&name).join("trajectory.csv")).unwrap().len();
+    let bytes = fs::metadata(dir.join(&name).join(file)).unwrap().len();
     (kb.unwrap_or_else(|| panic!("no peak RSS in {err}")), bytes)
 }
 
@@ -185,8 +190,8 @@ fn memory_stays_flat_over_a_ten_times_longer_run() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let (short, short_bytes) = peak_rss(tmp.path(), 20.0);
-    let (long, long_bytes) = peak_rss(tmp.path(), 200.0);
+    let (short, short_bytes) = peak_rss(tmp.path(), 20.0, "", &[], "trajectory.csv");
+    let (long, long_bytes) = peak_rss(tmp.path(), 200.0, "", &[], "trajectory.csv");
     eprintln!(
         "peak RSS: {short} kB for t_end = 20 ({short_bytes} bytes of trajectory), {long} kB for t_end = 200 ({long_bytes} bytes)"
     );

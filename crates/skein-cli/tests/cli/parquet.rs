@@ -17,7 +17,7 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use skein_cli::rundata::RunData;
 
 use crate::command::{THREE_D, skein, text};
-use crate::faults::{blow_up, fig4};
+use crate::faults::{blow_up, fig4, peak_rss};
 
 /// A Parquet file, read whole: its batches and row-group sizes.
 struct Read {
@@ -293,22 +293,11 @@ fn an_interrupted_parquet_run_is_valid_and_keeps_its_rows() {
     assert_eq!(read_parquet(&out.join("metrics.parquet")).row_groups.iter().sum::<i64>() as usize, rows.len() / 5);
 }
 
-/// Peak RSS (kB) of a Parquet-only `skein run` on paper-fig4 with RK4 over
-/// `t_end`, output every 0.01 s, in row groups of 2048 rows, on one
-/// thread; and the size of its `trajectory.parquet`.
-fn peak_rss(dir: &Path, t_end: f64) -> (u64, u64) {
-    let name = format!("m{t_end}");
-    let body =
-        fig4(&[("t_end = 50.0", &format!("t_end = {t_end:?}")), ("integrator = \"dopri5\"", "integrator = \"rk4\"")]);
-    fs::write(dir.join(format!("{name}.toml")), body + "\n[output]\nformat = \"parquet\"\nrow_group_rows = 2048\n")
-        .unwrap();
-    // One thread: one malloc arena, so peak RSS varies less between runs.
-    let o = skein(&["--threads", "1", "run", &format!("{name}.toml"), "--out", &name, "--report-peak-rss"], dir);
-    assert!(o.status.success(), "{}", text(&o));
-    let err = String::from_utf8_lossy(&o.stderr);
-    let kb = err.lines().find_map(|l| l.strip_prefix("peak RSS: ")?.strip_suffix(" kB")?.parse().ok());
-    let bytes = fs::metadata(dir.join(&name).join("trajectory.parquet")).unwrap().len();
-    (kb.unwrap_or_else(|| panic!("no peak RSS in {err}")), bytes)
+/// [`peak_rss`] of a Parquet-only run in row groups of 2048 rows, on one
+/// thread (one malloc arena, so peak RSS varies less between runs).
+fn parquet_peak_rss(dir: &Path, t_end: f64) -> (u64, u64) {
+    let output = "\n[output]\nformat = \"parquet\"\nrow_group_rows = 2048\n";
+    peak_rss(dir, t_end, output, &["--threads", "1"], "trajectory.parquet")
 }
 
 #[test]
@@ -320,8 +309,8 @@ fn parquet_memory_stays_flat_over_a_ten_times_longer_run() {
     let tmp = tempfile::tempdir().unwrap();
     // 25 s: 2501 samples, so both tables already fill a row group (2048
     // rows) and the short run reaches the writer's steady state.
-    let (short, short_bytes) = peak_rss(tmp.path(), 25.0);
-    let (long, long_bytes) = peak_rss(tmp.path(), 250.0);
+    let (short, short_bytes) = parquet_peak_rss(tmp.path(), 25.0);
+    let (long, long_bytes) = parquet_peak_rss(tmp.path(), 250.0);
     eprintln!(
         "peak RSS: {short} kB for t_end = 25 ({short_bytes} bytes of trajectory.parquet), {long} kB for t_end = 250 ({long_bytes} bytes)"
     );
