@@ -69,23 +69,25 @@ fn collapse(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
-/// Whether `text` contains `pattern`, where each `{*}` in the pattern
-/// matches one word: a non-empty run of non-space characters.
-fn matches(text: &str, pattern: &str) -> bool {
+/// How many times `text` contains `pattern`, where each `{*}` in the
+/// pattern matches one word: a non-empty run of non-space characters.
+fn occurrences(text: &str, pattern: &str) -> usize {
     let mut parts = pattern.split("{*}");
     let first = parts.next().unwrap();
     let others: Vec<&str> = parts.collect();
-    text.match_indices(first).any(|(start, _)| {
-        let mut rest = &text[start + first.len()..];
-        for part in &others {
-            let word = rest.find(char::is_whitespace).unwrap_or(rest.len());
-            if word == 0 || !rest[word..].starts_with(part) {
-                return false;
+    text.match_indices(first)
+        .filter(|&(start, _)| {
+            let mut rest = &text[start + first.len()..];
+            for part in &others {
+                let word = rest.find(char::is_whitespace).unwrap_or(rest.len());
+                if word == 0 || !rest[word..].starts_with(part) {
+                    return false;
+                }
+                rest = &rest[word + part.len()..];
             }
-            rest = &rest[word + part.len()..];
-        }
-        true
-    })
+            true
+        })
+        .count()
 }
 
 /// The failures found so far; [`Claims::finish`] reports them all.
@@ -98,6 +100,12 @@ impl Claims {
     /// `template` with each `{}` replaced by the next of `values` must be in
     /// `doc`; `how` is the command that shows the values.
     fn phrase(&mut self, doc: &Doc, template: &str, values: &[String], how: &str) {
+        self.phrase_times(doc, template, values, 1, how);
+    }
+
+    /// [`Claims::phrase`] for a phrase that the document says `times`
+    /// times (in two tables, say), each of which must hold.
+    fn phrase_times(&mut self, doc: &Doc, template: &str, values: &[String], times: usize, how: &str) {
         let holes = template.matches("{}").count();
         assert_eq!(holes, values.len(), "claim {template:?}: {holes} places, {} values", values.len());
         let mut phrase = String::new();
@@ -108,8 +116,10 @@ impl Claims {
             phrase.push_str(part);
         }
         let phrase = collapse(&phrase);
-        if !matches(&doc.flat, &phrase) {
-            self.failures.push(format!("{} does not say\n    {phrase}\n  (see: {how})", doc.name));
+        let found = occurrences(&doc.flat, &phrase);
+        if found < times {
+            self.failures
+                .push(format!("{} does not say ({found} of {times} times)\n    {phrase}\n  (see: {how})", doc.name));
         }
     }
 
@@ -217,7 +227,7 @@ fn grouped(n: u64) -> String {
     let s = n.to_string();
     let mut out = String::new();
     for (i, c) in s.chars().enumerate() {
-        if i > 0 && (s.len() - i) % 3 == 0 {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
             out.push(',');
         }
         out.push(c);
@@ -816,7 +826,8 @@ fn readme_and_presets_figures_of_the_obstacle_presets() {
         &[fix(r.f("min_obstacle_clearance"), 3), sci(r.f("final_max_velocity_error"), 1)],
         how,
     );
-    let rows: [(&str, String); 9] = [
+    let fig7_collisions = [r.u("obstacle_collision_count").to_string(), r.u("collision_count").to_string()];
+    let rows: [(&str, String); 7] = [
         ("| `min_obstacle_clearance` | {} m | > 0.5 |", fix(r.f("min_obstacle_clearance"), 3)),
         ("| `final_max_velocity_error` (50 s) | {} | < 5e-3 |", sci(r.f("final_max_velocity_error"), 2)),
         ("| `final_aa_position_error` | {} | < 0.25 |", fix(r.f("final_aa_position_error"), 3)),
@@ -824,8 +835,6 @@ fn readme_and_presets_figures_of_the_obstacle_presets() {
         ("| `velocity_settling_time` (1e-2) | {} s | < 35 s |", time(r.f("velocity_settling_time"))),
         ("| `min_pair_distance` | {} | |", fix(r.f("min_pair_distance"), 3)),
         ("`energy_max_increase` is {}:", fix(r.f("energy_max_increase"), 3)),
-        ("| obstacle collisions, collisions | {}, 0 | 0 |", r.u("obstacle_collision_count").to_string()),
-        ("| obstacle collisions, collisions | 0, {} | 0 |", r.u("collision_count").to_string()),
     ];
     for (template, value) in rows {
         c.phrase(&presets, template, &[value], how);
@@ -881,12 +890,21 @@ fn readme_and_presets_figures_of_the_obstacle_presets() {
     for (template, values) in rows {
         c.phrase(&presets, template, &values, how);
     }
-    c.fact(
-        &presets,
-        r.u("obstacle_collision_count") + r.u("collision_count") == 0,
-        "no collision of hierarchy-3d",
-        how,
-    );
+    // Both tables have this row: with the same values, the row is there twice.
+    let collisions = [r.u("obstacle_collision_count").to_string(), r.u("collision_count").to_string()];
+    let template = "| obstacle collisions, collisions | {}, {} | 0 |";
+    if collisions == fig7_collisions {
+        c.phrase_times(
+            &presets,
+            template,
+            &collisions,
+            2,
+            "skein run --preset paper-fig7 and hierarchy-3d; summary.json",
+        );
+    } else {
+        c.phrase(&presets, template, &fig7_collisions, "skein run --preset paper-fig7; summary.json");
+        c.phrase(&presets, template, &collisions, how);
+    }
     c.finish();
 }
 
@@ -1002,11 +1020,12 @@ fn communication_doc_latency_points() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect()).collect();
-    for (latency, label) in [(0.0, "0"), (0.5, "0.5")] {
+    // The row of latency 0 is also the first row of the loss table.
+    for (latency, label, times) in [(0.0, "0", 2), (0.5, "0.5", 1)] {
         let of = |name: &str| rows.iter().filter(|r| r[0] == latency).map(|r| r[col(name)]).collect::<Vec<f64>>();
         let velocity = of("final_max_velocity_error");
         let converged = velocity.iter().filter(|&&v| v < 1e-2).count();
-        c.phrase(
+        c.phrase_times(
             &doc,
             &format!("| {label} | {{}} | {{}} | {{}} | {{}} | "),
             &[
@@ -1015,6 +1034,7 @@ fn communication_doc_latency_points() {
                 fix(median(of("min_pair_distance")), 2),
                 format!("{converged}/{}", velocity.len()),
             ],
+            times,
             &format!("skein sweep docs/comm/paper-fig4-10hz.toml --param comm.latency --values {label} --seeds 0..10: medians"),
         );
     }
@@ -1033,9 +1053,10 @@ fn a_changed_figure_fails_its_claim() {
     assert!(c.failures.is_empty(), "{:?}", c.failures);
     c.phrase(&doc, "final velocity error {}, AA error {} at", &[sci(1.56e-3, 2), fix(0.146, 3)], "");
     assert_eq!(c.failures.len(), 1);
-    assert!(matches("ideal 3.5 ms (783 steps), at", "ideal {*} ms ({} steps)".replace("{}", "783").as_str()));
-    assert!(!matches("ideal 3.5 ms (784 steps), at", "ideal {*} ms (783 steps)"));
-    assert!(!matches("ideal ms (783 steps), at", "ideal {*} ms (783 steps)"));
+    assert_eq!(occurrences("ideal 3.5 ms (783 steps), at", "ideal {*} ms (783 steps)"), 1);
+    assert_eq!(occurrences("ideal 3.5 ms (784 steps), at", "ideal {*} ms (783 steps)"), 0);
+    assert_eq!(occurrences("ideal ms (783 steps), at", "ideal {*} ms (783 steps)"), 0);
+    assert_eq!(occurrences("| 0 | 1 | and | 0 | 1 |", "| 0 | 1 |"), 2);
     assert_eq!((sig(0.0671, 2), sig(0.1, 2), sig(0.79, 2)), ("0.067".into(), "0.10".into(), "0.79".into()));
     assert_eq!((grouped(783), grouped(5500), grouped(38601)), ("783".into(), "5,500".into(), "38,601".into()));
     assert_eq!((time(0.1 + 0.2), time(15.0), time(18.55 - 15.0)), ("0.3".into(), "15".into(), "3.55".into()));
