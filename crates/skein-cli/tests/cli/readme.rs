@@ -562,7 +562,9 @@ fn readme_command_output_blocks_and_messages() {
     let reached = r.metric("lambda_min_La").iter().any(|&(t, l)| t > 0.0 && l > 0.0);
     c.fact(&readme, reached, "a later re-sampling reaches the cut-off agents", "metrics.csv lambda_min_La of that run");
 
-    // The validation example: proximity-2x6 with four edits.
+    // The validation example: proximity-2x6 with four edits. When the
+    // validator's wording changes, the failure prints the new output: it
+    // replaces the block in README.md as it is.
     let text = stdout(&skein(dir, &["preset", "proximity-2x6"]));
     let mut edited = text.clone();
     for (from, to) in [
