@@ -212,11 +212,21 @@ pub fn count_pairs(n: usize, steps: u64) -> Result<u64> {
 
 /// Runs the table for `sizes` on 1 and 2 threads.
 pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<Vec<BenchRow>> {
+    table_on(sizes, &[1, 2], agent_steps, all_pairs_max)
+}
+
+/// Runs the table for `sizes` on each of `thread_counts`.
+pub fn table_on(
+    sizes: &[usize],
+    thread_counts: &[usize],
+    agent_steps: u64,
+    all_pairs_max: usize,
+) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     for &n in sizes {
         let steps = (agent_steps / n as u64).clamp(20, 2000);
         let pairs_total = count_pairs(n, steps)?;
-        for threads in [1, 2] {
+        for &threads in thread_counts {
             rows.push(measure(n, threads, steps, all_pairs_max, pairs_total)?);
         }
     }

@@ -8,6 +8,7 @@
 
 pub mod analyze;
 pub mod bench;
+pub mod outdir;
 pub mod plot;
 pub mod presets;
 pub mod progress;

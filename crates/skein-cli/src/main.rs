@@ -6,8 +6,9 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_cli::analyze::{analyze_scenario, report, to_json};
+use skein_cli::outdir::{self, EXIT_FAILED, EXIT_IO, Placed, Target};
 use skein_cli::presets::{self, PRESETS};
-use skein_cli::run::{RunOptions, describe, run, stop_on_signals};
+use skein_cli::run::{describe, run_to, stop_on_signals};
 use skein_cli::scenario::Scenario;
 use skein_cli::validate::{ValidateOptions, validate};
 
@@ -28,36 +29,81 @@ macro_rules! out_raw {
     }};
 }
 
+/// Most worker threads `--threads` accepts. More threads than cores only
+/// adds switching; the bound keeps a typo (`--threads 1000000`) from
+/// exhausting the machine before anything runs, and is the same on every
+/// machine so a script that works on one works on all.
+const MAX_THREADS: usize = 1024;
+
+/// The exit statuses, as `--help` shows them.
+const EXIT_STATUS_HELP: &str = "\
+Exit status:
+  0  completed; the result is where the output line says
+  1  the run (or a run of the sweep) failed or was interrupted; its output is written, summary.json says why
+  2  bad input: scenario, arguments, or an output folder that may not be replaced; nothing was written
+  3  output error: the file system refused a write (disk full, read-only, permission), or the output
+     folder was taken during the run (the result is then kept beside it, under the name printed)";
+
 /// UAV swarm formation control: virtual leader, active agents, alliances.
 #[derive(Parser)]
-#[command(name = "skein", version, about)]
+#[command(name = "skein", version, about, arg_required_else_help = true, after_help = EXIT_STATUS_HELP)]
 struct Cli {
-    /// Worker threads for the right-hand side (default: all cores). Results
-    /// are bit-identical for any number.
-    #[arg(long, global = true)]
+    /// `skein --threads N run …`: the same as `skein run --threads N …`.
+    #[arg(long, hide = true, value_parser = parse_threads)]
     threads: Option<usize>,
     #[command(subcommand)]
-    command: Option<Command>,
+    command: Command,
+}
+
+/// `--threads`, on the commands that run simulations.
+#[derive(clap::Args, Clone, Copy)]
+struct Threads {
+    /// Worker threads, 1 to 1024 (default: all cores). Results are
+    /// bit-identical for any number.
+    #[arg(long, value_parser = parse_threads)]
+    threads: Option<usize>,
+}
+
+/// `--threads N`: a whole number from 1 to [`MAX_THREADS`].
+fn parse_threads(s: &str) -> Result<usize, String> {
+    let n: usize = s.parse().map_err(|_| format!("expected a whole number of threads from 1 to {MAX_THREADS}"))?;
+    if (1..=MAX_THREADS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("expected 1 to {MAX_THREADS} worker threads, found {n}"))
+    }
+}
+
+/// Sizes rayon's global pool to `threads` (default: all cores). Called only
+/// by the commands that run simulations, so the others start no pool.
+fn start_pool(threads: Option<usize>) {
+    if let Some(threads) = threads {
+        // Only fails if a pool exists already, which nothing here creates first.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    }
 }
 
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario (default: the paper-fig4 preset).
+    #[command(after_help = EXIT_STATUS_HELP)]
     Run {
         /// Scenario file (TOML, format v1).
         scenario: Option<PathBuf>,
         /// Run a built-in preset instead of a file.
         #[arg(long, conflicts_with = "scenario")]
         preset: Option<String>,
-        /// Output folder (default: `out/<name>/`).
+        /// Output folder (default: a fresh `out/<name>/<stamp>`, with `out/<name>/latest` linking to it).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Replace an existing output folder.
-        #[arg(long)]
+        /// Replace an existing `--out` folder, only if skein wrote it (it holds `.skein-output.json`).
+        #[arg(long, requires = "out")]
         force: bool,
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        #[command(flatten)]
+        threads: Threads,
         /// Treat validation warnings (connectivity at t0) as errors.
         #[arg(long)]
         strict: bool,
@@ -78,6 +124,7 @@ enum Command {
         quiet: bool,
     },
     /// Run a scenario over a list of values of one key (and seeds), in parallel; one summary row per run.
+    #[command(after_help = EXIT_STATUS_HELP)]
     Sweep {
         /// Scenario file (TOML, format v1).
         scenario: Option<PathBuf>,
@@ -93,30 +140,39 @@ enum Command {
         /// Seeds: A..B (B left out), A..=B or a list; default: the scenario's seed.
         #[arg(long)]
         seeds: Option<String>,
-        /// Output folder (default: `out/<name>-sweep/`).
+        /// Output folder (default: a fresh `out/<name>-sweep/<stamp>`, with `latest` linking to it).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Replace an existing output folder.
-        #[arg(long)]
+        /// Replace an existing `--out` folder, only if skein wrote it (it holds `.skein-output.json`).
+        #[arg(long, requires = "out")]
         force: bool,
         /// Print sweep.json instead of the table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        threads: Threads,
     },
     /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG); a sweep folder gives plots/sweep.*.
     Plot {
-        /// Output folder of `skein run` or `skein sweep`.
+        /// Output folder of `skein run` or `skein sweep` (`out/<name>` reads `out/<name>/latest`).
         outdir: PathBuf,
     },
     /// Write OUTDIR/view.html, a self-contained animated viewer of a run.
     View {
-        /// Output folder of `skein run`.
+        /// Output folder of `skein run` (`out/<name>` reads `out/<name>/latest`).
         outdir: PathBuf,
     },
     /// Check a scenario file and report every problem in it (exit 2 if any error).
     Validate {
         /// Scenario file (TOML, format v1).
-        file: PathBuf,
+        #[arg(required_unless_present = "preset")]
+        file: Option<PathBuf>,
+        /// Check a built-in preset instead of a file.
+        #[arg(long, conflicts_with = "file")]
+        preset: Option<String>,
+        /// Override the scenario's seed (the connectivity at t0 depends on it).
+        #[arg(long)]
+        seed: Option<u64>,
         /// Treat warnings (connectivity at t0) as errors.
         #[arg(long)]
         strict: bool,
@@ -138,6 +194,9 @@ enum Command {
         /// Where to write the table as JSON.
         #[arg(long, default_value = "out/bench.json")]
         json: PathBuf,
+        /// Time only this many threads (default: 1 and 2), 1 to 1024.
+        #[arg(long, value_parser = parse_threads)]
+        threads: Option<usize>,
     },
     /// Analyse a scenario at t0: graph spectra, the theorems' conditions, energy.
     Analyze {
@@ -159,6 +218,12 @@ enum Command {
     Preset {
         /// Preset name.
         name: String,
+    },
+    /// Remove the staging folders that killed runs left (`.NAME.skein-staging-PID` whose process is gone).
+    Clean {
+        /// Folders to search, with two levels below each (default: the current folder).
+        #[arg(default_value = ".")]
+        dirs: Vec<PathBuf>,
     },
 }
 
@@ -209,36 +274,38 @@ fn report_plots(files: &[PathBuf]) {
     }
 }
 
+/// `dir`, or `dir/latest` when `dir` is a default-layout folder (said on stderr).
+fn result_folder(dir: &std::path::Path) -> PathBuf {
+    let resolved = outdir::resolve_latest(dir);
+    if resolved != dir {
+        let target = std::fs::read_link(&resolved).map(|t| t.display().to_string()).unwrap_or_default();
+        eprintln!("reading {} (-> {target}), the newest result in {}", resolved.display(), dir.display());
+    }
+    resolved
+}
+
+/// Prints where a result went; for one kept beside a folder that was taken
+/// during the run, an error saying so. The exit status that implies, if any.
+fn report_placed(placed: &Placed, what: &str) -> Option<ExitCode> {
+    let Placed::Kept { wanted, kept, why } = placed else { return None };
+    eprintln!(
+        "error: {} was taken during the {what} by {why} and was left as it is; this {what}'s result is in {}",
+        wanted.display(),
+        kept.display()
+    );
+    Some(ExitCode::from(EXIT_IO))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(threads) = cli.threads {
-        if threads == 0 {
-            eprintln!("error: --threads: expected at least 1, found 0");
-            return ExitCode::from(2);
-        }
-        // Only fails if a pool exists already, which nothing here creates first.
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
-    }
-    let default = Command::Run {
-        scenario: None,
-        preset: None,
-        out: None,
-        force: false,
-        seed: None,
-        strict: false,
-        allow_large: false,
-        report_peak_rss: false,
-        plot: false,
-        view: false,
-        quiet: false,
-    };
-    let result = match cli.command.unwrap_or(default) {
+    let result = match cli.command {
         Command::Run {
             scenario,
             preset,
             out,
             force,
             seed,
+            threads,
             strict,
             allow_large,
             report_peak_rss,
@@ -251,43 +318,55 @@ fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return Ok(code),
             };
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
+            start_pool(threads.threads.or(cli.threads));
+            let target = Target::new(out, force, PathBuf::from("out").join(&s.name));
             stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
-            let summary = run(&s, &RunOptions { out: out.clone(), force, quiet })?;
-            out!("{}", describe(&summary, &out));
+            let (summary, placed) = run_to(&s, &target, quiet)?;
+            let out = placed.path();
+            out!("{}", describe(&summary, out));
+            if let Some(code) = report_placed(&placed, "run") {
+                return Ok(code);
+            }
             if plot {
-                report_plots(&skein_cli::plot::plot(&out)?);
+                report_plots(&skein_cli::plot::plot(out)?);
             }
             if view {
-                out!("  viewer: {}", skein_cli::view::view(&out)?.display());
+                out!("  viewer: {}", skein_cli::view::view(out)?.display());
             }
             if report_peak_rss && let Some(kb) = peak_rss_kb() {
                 eprintln!("peak RSS: {kb} kB");
             }
-            Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
         })(),
-        Command::Sweep { scenario, preset, param, values, seeds, out, force, json } => (|| {
+        Command::Sweep { scenario, preset, param, values, seeds, out, force, json, threads } => (|| {
             let (text, origin) = load(scenario, preset)?;
+            start_pool(threads.threads.or(cli.threads));
             let opts = skein_cli::sweep::SweepOptions { param, values, seeds, out, force, json };
             skein_cli::sweep::sweep(&text, &origin, &opts)
         })(),
-        Command::Bench { max_n, agent_steps, all_pairs_max, json } => (|| {
+        Command::Bench { max_n, agent_steps, all_pairs_max, json, threads } => (|| {
             let mut sizes = Vec::new();
             let mut n = 100;
             while n <= max_n {
                 sizes.push(n);
                 n *= 10;
             }
-            let rows = skein_cli::bench::table(&sizes, agent_steps, all_pairs_max)?;
+            let counts = match threads.or(cli.threads) {
+                Some(t) => vec![t],
+                None => vec![1, 2],
+            };
+            let rows = skein_cli::bench::table_on(&sizes, &counts, agent_steps, all_pairs_max)?;
             out_raw!("{}", skein_cli::bench::format_table(&rows));
             if let Some(dir) = json.parent() {
-                std::fs::create_dir_all(dir)?;
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| outdir::io_failure(e, format!("creating {}", dir.display())))?;
             }
             // Written beside, then renamed: an earlier table is never half-overwritten.
             let staging = json.with_extension("json.partial");
             std::fs::write(&staging, serde_json::to_string_pretty(&rows)? + "\n")
-                .with_context(|| format!("writing {}", staging.display()))?;
-            std::fs::rename(&staging, &json).with_context(|| format!("writing {}", json.display()))?;
+                .map_err(|e| outdir::io_failure(e, format!("writing {}", staging.display())))?;
+            std::fs::rename(&staging, &json)
+                .map_err(|e| outdir::io_failure(e, format!("writing {}", json.display())))?;
             eprintln!("table written to {}", json.display());
             Ok(ExitCode::SUCCESS)
         })(),
@@ -306,10 +385,9 @@ fn main() -> ExitCode {
             }
             Ok(ExitCode::SUCCESS)
         })(),
-        Command::Validate { file, strict, allow_large } => (|| {
-            let text = std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
-            let origin = file.display().to_string();
-            Ok(match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed: None }) {
+        Command::Validate { file, preset, seed, strict, allow_large } => (|| {
+            let (text, origin) = load(file, preset)?;
+            Ok(match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
                 Ok(s) => {
                     let w = s.agent_count();
                     out!("{origin}: valid ({w} agent{}, dim {})", plural(w), s.dim);
@@ -318,11 +396,11 @@ fn main() -> ExitCode {
                 Err(code) => code,
             })
         })(),
-        Command::Plot { outdir } => skein_cli::plot::plot(&outdir).map(|files| {
+        Command::Plot { outdir } => skein_cli::plot::plot(&result_folder(&outdir)).map(|files| {
             report_plots(&files);
             ExitCode::SUCCESS
         }),
-        Command::View { outdir } => skein_cli::view::view(&outdir).map(|path| {
+        Command::View { outdir } => skein_cli::view::view(&result_folder(&outdir)).map(|path| {
             out!("viewer: {} (open it in a browser)", path.display());
             ExitCode::SUCCESS
         }),
@@ -339,12 +417,25 @@ fn main() -> ExitCode {
             }
             None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
         },
+        Command::Clean { dirs } => (|| {
+            let mut found = 0;
+            for dir in &dirs {
+                for line in outdir::clean_stale(dir)? {
+                    eprintln!("{line}");
+                    found += 1;
+                }
+            }
+            if found == 0 {
+                eprintln!("no staging folders left by killed runs");
+            }
+            Ok(ExitCode::SUCCESS)
+        })(),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            ExitCode::from(outdir::exit_status(&e))
         }
     }
 }

@@ -22,13 +22,22 @@
 //! A progress bar ([`crate::progress::Progress`]) runs beside the writer
 //! on stderr unless `quiet` or stderr is not a terminal.
 //!
+//! - `.skein-output.json`: the folder's marker ([`crate::outdir::Marker`]).
+//!
 //! Rows are streamed as the run goes, so memory does not grow with its
-//! length. Everything is written into a temporary folder beside the target
-//! and moved into place when the run ends — completed, failed (non-finite
-//! state, step size below its floor: the rows before the fault are kept) or
+//! length. Everything is written into a staging folder beside the target
+//! and published when the run ends — completed, failed (non-finite state,
+//! step size below its floor: the rows before the fault are kept) or
 //! interrupted (SIGINT/SIGTERM after [`stop_on_signals`]: the rows so far
-//! are flushed) — so an existing result is never half-overwritten;
-//! replacing one needs `force`.
+//! are flushed) — by the rules of [`crate::outdir`]: nothing is ever
+//! replaced but, with `force`, a folder skein wrote.
+//!
+//! A run is **converged** ([`Summary::converged`]) when it completed, some
+//! agent is alive, the final velocity error `max_i |v_i − v_l|` is below
+//! [`CONVERGED_VELOCITY_ERROR`] and no agent met another agent or an
+//! obstacle: velocity consensus with the leader, safely. It says nothing
+//! of positions: the AA position error and its settling time are reported
+//! beside it ([`describe`]).
 
 use std::fs;
 use std::ops::ControlFlow;
@@ -47,16 +56,18 @@ use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
 
+use crate::outdir::{Marker, Placed, Staging, Target, io_failure};
 use crate::progress::{Progress, Tee};
 use crate::scenario::Scenario;
 use crate::table::{Column, Table};
 
-/// Where and how to write a run.
+/// Where and how to write a run into one folder ([`run`]; [`run_to`] takes
+/// any [`Target`]).
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     /// Output folder.
     pub out: PathBuf,
-    /// Replace an existing output folder.
+    /// Replace an existing output folder that skein wrote.
     pub force: bool,
     /// No progress bar.
     pub quiet: bool,
@@ -210,7 +221,9 @@ pub struct Summary {
     pub rhs_evaluations: u64,
     /// Wall time of the run (s).
     pub wall_time_s: f64,
-    /// Final velocity error below 1e-2, no collision and no obstacle collision.
+    /// Completed, some agent alive, final velocity error below
+    /// [`CONVERGED_VELOCITY_ERROR`], no collision and no obstacle collision
+    /// (velocity consensus; positions are not part of it).
     pub converged: bool,
     /// Messages and information ages, with a `[comm]` section only.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -424,17 +437,40 @@ impl<const D: usize> Observer<D> for Writer {
     }
 }
 
-/// The `reason` of a failed run: time, agent and cause.
-fn failure_reason(e: &SimError) -> String {
+/// A time as printed in messages: at most 9 decimals, trailing zeros
+/// dropped (`3.67`, not `3.6699999999999964`).
+pub fn format_time(t: f64) -> String {
+    let s = format!("{t:.9}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// Magnitude above which a state is out of the range the model can compute
+/// with: squared distances overflow `f64` (largest ≈ 1.8e308) beyond ≈ 1.3e154.
+const REPRESENTABLE: f64 = 1e150;
+
+/// The `reason` of a failed run: time, agent and cause. `largest` is the
+/// largest magnitude seen (leader position and velocity at the failure,
+/// agent speeds at the samples): beyond [`REPRESENTABLE`] the cause is said
+/// to be the state leaving the representable range, whatever the
+/// integrator noticed first.
+fn failure_reason(e: &SimError, largest: f64) -> String {
     let (agent, quantity, source) = match e {
         SimError::Integrator { agent, quantity, source, .. } => (agent, quantity, source),
         SimError::Event { .. } => return e.to_string(),
     };
+    let t = match source {
+        IntegrateError::NonFinite { t, .. } | IntegrateError::StepTooSmall { t, .. } => format_time(*t),
+    };
+    if largest.is_nan() || largest > REPRESENTABLE {
+        return format!(
+            "at t = {t}: the state left the range a 64-bit float can represent (a position or velocity of magnitude {largest:.3e}; squared distances overflow beyond about 1.3e154): check the scenario's magnitudes (leader velocity, positions, gains)"
+        );
+    }
     match source {
-        IntegrateError::NonFinite { t, index } => format!(
+        IntegrateError::NonFinite { index, .. } => format!(
             "at t = {t}: the {quantity} of agent {agent} became non-finite (NaN or infinite) in the step that starts there (state component {index}): the state diverged, or the gains are too large for this step size"
         ),
-        IntegrateError::StepTooSmall { t, h, h_min } => format!(
+        IntegrateError::StepTooSmall { h, h_min, .. } => format!(
             "at t = {t}: the step size {h:e} fell below its floor {h_min:e} (the problem is stiff or singular there; no single agent is to blame)"
         ),
     }
@@ -472,30 +508,45 @@ fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column>
     columns
 }
 
-/// Runs `scenario` and writes its output folder; returns the summary.
+/// Runs `scenario` and writes its output folder `opts.out`; returns the
+/// summary. A folder that appeared at `opts.out` during the run is an error
+/// (the result is then kept beside it, under the name the error gives).
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
+    let target = Target::Exact { path: opts.out.clone(), force: opts.force };
+    match run_to(scenario, &target, opts.quiet)? {
+        (summary, Placed::At(_)) => Ok(summary),
+        (_, Placed::Kept { wanted, kept, why }) => Err(io_failure(
+            anyhow::anyhow!(
+                "{} was taken during the run by {why}; the result is in {}",
+                wanted.display(),
+                kept.display()
+            ),
+            "publishing the run",
+        )),
+    }
+}
+
+/// Runs `scenario` into `target` ([`crate::outdir`]): the summary and where
+/// the result was placed. Errors before the run (the target may not be
+/// written, the scenario does not build) write nothing; an error writing
+/// the output removes the staging folder and carries [`crate::outdir::IoFailure`].
+pub fn run_to(scenario: &Scenario, target: &Target, quiet: bool) -> Result<(Summary, Placed)> {
     match scenario.dim {
-        2 => run_dim::<2>(scenario, opts),
-        3 => run_dim::<3>(scenario, opts),
+        2 => run_dim::<2>(scenario, target, quiet),
+        3 => run_dim::<3>(scenario, target, quiet),
         d => bail!("dim: expected 2 or 3, found {d}"),
     }
 }
 
-fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
+fn run_dim<const D: usize>(scenario: &Scenario, target: &Target, quiet: bool) -> Result<(Summary, Placed)> {
     let built = scenario.build::<D>()?;
-    if opts.out.exists() && !opts.force {
-        bail!("{} exists: pass --force to replace it (nothing was written)", opts.out.display());
-    }
-    let staging = staging_dir(&opts.out)?;
-    let result = run_into::<D>(scenario, built, &staging, opts.quiet);
-    match result {
-        Ok(summary) => {
-            publish(&staging, &opts.out)?;
-            Ok(summary)
-        }
+    let staging = Staging::begin(target, &Marker::now("run", &scenario.name, &scenario.sha256))?;
+    match run_into::<D>(scenario, built, staging.dir(), quiet) {
+        Ok(summary) => Ok((summary, staging.publish()?)),
         Err(e) => {
-            let _ = fs::remove_dir_all(&staging);
-            Err(e)
+            let what = format!("writing the run's output in {}", staging.dir().display());
+            staging.discard();
+            Err(io_failure(e, what))
         }
     }
 }
@@ -646,13 +697,20 @@ fn summarize<const D: usize>(
     wall_time_s: f64,
 ) -> Summary {
     let last = run.last.expect("the initial sample is always written");
+    let t = format_time(report.t);
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),
         Outcome::Stopped if interrupted => {
-            ("interrupted", Some(format!("interrupted by SIGINT or SIGTERM at t = {}", report.t)))
+            ("interrupted", Some(format!("interrupted by SIGINT or SIGTERM at t = {t}")))
         }
-        Outcome::Stopped => ("interrupted", Some(format!("stopped by an observer at t = {}", report.t))),
-        Outcome::Failed(e) => ("failed", Some(failure_reason(e))),
+        Outcome::Stopped => ("interrupted", Some(format!("stopped by an observer at t = {t}"))),
+        Outcome::Failed(e) => {
+            let leader = model.leader.state(report.t);
+            let largest = [leader.x.amax(), leader.v.amax(), tracker.max_speed]
+                .into_iter()
+                .fold(0.0, |m: f64, x| if x.is_nan() || m.is_nan() { f64::NAN } else { m.max(x) });
+            ("failed", Some(failure_reason(e, largest)))
+        }
     };
     let collisions: Vec<CollisionRecord> = report
         .collisions
@@ -728,6 +786,7 @@ fn summarize<const D: usize>(
         takeovers,
         collision_count: collisions.len(),
         converged: status == "ok"
+            && model.structure.alive() > 0
             && last.max_velocity_error < CONVERGED_VELOCITY_ERROR
             && collisions.is_empty()
             && obstacle_collisions.is_empty(),
@@ -754,50 +813,41 @@ fn initial_lambda_min<const D: usize>(model: &mut Model<D>, y0: &[f64]) -> Optio
     Some(probe.lambda_min_la(DENSE_MAX).value).filter(|v| v.is_finite())
 }
 
-/// A fresh temporary folder beside `target`.
-pub(crate) fn staging_dir(target: &Path) -> Result<PathBuf> {
-    let parent = match target.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    fs::create_dir_all(&parent).with_context(|| format!("creating {}", parent.display()))?;
-    let base = target.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let dir = parent.join(format!(".{base}.partial-{}", std::process::id()));
-    if dir.exists() {
-        fs::remove_dir_all(&dir)?;
-    }
-    fs::create_dir(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    Ok(dir)
-}
-
-/// Moves a finished staging folder onto `target`, replacing what was there.
-pub(crate) fn publish(staging: &Path, target: &Path) -> Result<()> {
-    if target.exists() {
-        let old = staging.with_extension("old");
-        fs::rename(target, &old).with_context(|| format!("moving aside {}", target.display()))?;
-        fs::rename(staging, target).with_context(|| format!("moving the result to {}", target.display()))?;
-        fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-    } else {
-        fs::rename(staging, target).with_context(|| format!("moving the result to {}", target.display()))?;
-    }
-    Ok(())
-}
-
-/// The short human summary printed after a run.
+/// The short human summary printed after a run: the verdict and what it
+/// measured (the velocity error against [`CONVERGED_VELOCITY_ERROR`], its
+/// settling time, the AA position error against its tolerance), or in
+/// words why the run did not converge.
 pub fn describe(s: &Summary, out: &Path) -> String {
     let verdict = if s.status != "ok" {
         format!("{}: {}", s.status.to_uppercase(), s.reason.as_deref().unwrap_or(""))
     } else if s.converged {
-        "converged".to_string()
+        format!(
+            "converged (velocity consensus: final max velocity error {:.3e} < {CONVERGED_VELOCITY_ERROR:e}{}; no collision)",
+            s.final_max_velocity_error,
+            s.velocity_settling_time.map_or(String::new(), |t| format!(
+                ", below {:e} from t = {}",
+                s.settle_tolerance,
+                format_time(t)
+            )),
+        )
     } else {
-        "not converged".to_string()
+        format!("not converged: {}", not_converged_because(s))
+    };
+    let aa = match s.aa_position_settling_time {
+        Some(t) => format!("settled below {:e} from t = {}", s.aa_settle_tolerance, format_time(t)),
+        None => format!("not settled below its tolerance {:e}", s.aa_settle_tolerance),
+    };
+    let rise = if s.energy_max_increase > 0.0 {
+        format!("largest rise {:.2e}", s.energy_max_increase)
+    } else {
+        "never rose".to_string()
     };
     let roles = if s.agents == 1 { "agent" } else { "agents" };
     format!(
-        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e}\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} (largest rise {ji:.2e}){obs}\n  output: {out}",
+        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e} ({aa})\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} ({rise}){obs}\n  output: {out}",
         name = s.name,
         n = s.agents,
-        t = s.t_reached,
+        t = format_time(s.t_reached),
         integ = s.integrator,
         acc = s.steps_accepted,
         rej = s.steps_rejected,
@@ -809,13 +859,43 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         c = s.collision_count,
         j0 = s.energy_initial,
         j1 = s.energy_final,
-        ji = s.energy_max_increase,
         obs = match s.min_obstacle_clearance {
             Some(c) => format!("\n  min obstacle clearance {c:.4}, obstacle collisions {}", s.obstacle_collision_count),
             None => String::new(),
         },
         out = out.display(),
     ) + &describe_comm(s)
+}
+
+/// Why a completed run is not [`Summary::converged`], in words.
+fn not_converged_because(s: &Summary) -> String {
+    let mut why = Vec::new();
+    if s.agents_alive == 0 {
+        let last = s.failures.iter().map(|f| f.t).fold(f64::NAN, f64::max);
+        why.push(format!("every agent failed (the last at t = {})", format_time(last)));
+    } else if s.final_max_velocity_error.is_nan() || s.final_max_velocity_error >= CONVERGED_VELOCITY_ERROR {
+        let settle = if s.velocity_settling_time.is_none() {
+            format!("; it never stayed below {:e} in the {} s run", s.settle_tolerance, format_time(s.t_end))
+        } else {
+            String::new()
+        };
+        why.push(format!(
+            "the final max velocity error {:.3e} is above {CONVERGED_VELOCITY_ERROR:e}{settle}: the agents have not yet matched the leader's velocity (a longer t_end may let them)",
+            s.final_max_velocity_error
+        ));
+    }
+    if s.collision_count > 0 {
+        let first = s.collisions.first().map_or(String::new(), |c| format!(", the first at t = {}", format_time(c.t)));
+        why.push(format!("{} collision{}{first}", s.collision_count, if s.collision_count == 1 { "" } else { "s" }));
+    }
+    if s.obstacle_collision_count > 0 {
+        why.push(format!(
+            "{} obstacle collision{}",
+            s.obstacle_collision_count,
+            if s.obstacle_collision_count == 1 { "" } else { "s" }
+        ));
+    }
+    why.join("; ")
 }
 
 /// The radio line of [`describe`] (empty without `[comm]`).
@@ -840,7 +920,7 @@ mod tests {
             quantity: "velocity",
             source: IntegrateError::NonFinite { t: 0.31, index: 10 },
         };
-        let r = failure_reason(&nan);
+        let r = failure_reason(&nan, 10.0);
         assert!(r.starts_with("at t = 0.31: the velocity of agent 2 became non-finite"), "{r}");
         assert!(r.contains("state component 10"), "{r}");
         let small = SimError::Integrator {
@@ -849,7 +929,18 @@ mod tests {
             quantity: "state",
             source: IntegrateError::StepTooSmall { t: 1.5, h: 1e-16, h_min: 2e-15 },
         };
-        let r = failure_reason(&small);
+        let r = failure_reason(&small, 10.0);
         assert!(r.starts_with("at t = 1.5: the step size 1e-16 fell below its floor 2e-15"), "{r}");
+        let r = failure_reason(&small, 1e300);
+        assert!(r.starts_with("at t = 1.5: the state left the range"), "{r}");
+        assert!(r.contains("1.000e300"), "{r}");
+    }
+
+    #[test]
+    fn times_print_at_the_output_precision() {
+        assert_eq!(format_time(3.6699999999999964), "3.67");
+        assert_eq!(format_time(50.0), "50");
+        assert_eq!(format_time(0.0), "0");
+        assert_eq!(format_time(1.25e-3), "0.00125");
     }
 }

@@ -31,14 +31,17 @@
 //! (but for the wall time). Rows come out in the order of the values, then
 //! the seeds, whatever the order the runs finish in.
 //!
-//! Output folder (default `out/<name>-sweep/`), staged and published as
-//! `skein run` does (an existing one needs `force`):
+//! Output folder: `--out DIR`, or by default a fresh `out/<name>-sweep/<stamp>`
+//! with `out/<name>-sweep/latest` pointing at it; staged and published as
+//! `skein run` does, by the rules of [`crate::outdir`] (nothing replaced but,
+//! with `force`, a folder skein wrote):
 //!
 //! - `sweep.csv`: [`CSV_HEADER`] with the key's name first, one row per run,
 //!   streamed in order as the runs finish;
 //! - `sweep.json`: the same rows ([`Row`]), the key, the values, the seeds,
 //!   the SHA-256 of the scenario's text and the sweep's status;
-//! - `scenario.toml`: the scenario text the sweep started from.
+//! - `scenario.toml`: the scenario text the sweep started from;
+//! - `.skein-output.json`: the folder's marker ([`crate::outdir::Marker`]).
 //!
 //! A run that fails (non-finite state, step size below its floor) is a row
 //! with status `failed` and its reason, not the end of the sweep. SIGINT or
@@ -58,7 +61,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::run::{Summary, publish, run_summary, staging_dir, stop_on_signals, stop_requested};
+use crate::outdir::{EXIT_IO, Marker, Placed, Staging, Target, io_failure};
+use crate::run::{Summary, run_summary, stop_on_signals, stop_requested};
 use crate::scenario::{Scenario, sha256_hex};
 use crate::validate::{
     Diagnostic, PathSegment, Severity, ValidateOptions, check_key_path, display_key_path, parse_key_path, validate,
@@ -79,9 +83,9 @@ pub struct SweepOptions {
     pub values: String,
     /// The seeds (`--seeds`): `A..B`, `A..=B` or a list; none: the scenario's seed.
     pub seeds: Option<String>,
-    /// Output folder (default `out/<name>-sweep/`).
+    /// Output folder (default: a fresh `out/<name>-sweep/<stamp>`).
     pub out: Option<PathBuf>,
-    /// Replace an existing output folder.
+    /// Replace an existing output folder that skein wrote.
     pub force: bool,
     /// Print `sweep.json` to stdout instead of the table.
     pub json: bool,
@@ -604,7 +608,9 @@ pub fn format_table(key: &str, rows: &[Row]) -> String {
 
 /// `skein sweep`: checks the key and every point, runs them and writes the
 /// output folder. Exit status 0 when every run is `ok`, 1 when some run
-/// failed or the sweep was interrupted, 2 for bad input (nothing written).
+/// failed or the sweep was interrupted, 2 for bad input (nothing written),
+/// 3 ([`EXIT_IO`]) when the output folder was taken during the sweep (the
+/// result is kept beside it) or the file system refused a write.
 pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> {
     let path = parse_key_path(&opts.param).map_err(|e| anyhow::anyhow!("--param {:?}: {e}", opts.param))?;
     let key = display_key_path(&path);
@@ -628,17 +634,14 @@ pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> 
         return Ok(ExitCode::from(2));
     }
     let name = points[0].scenario.name.clone();
-    let out = opts.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-sweep")));
-    if out.exists() && !opts.force {
-        bail!("{} exists: pass --force to replace it (nothing was written)", out.display());
-    }
+    let target = Target::new(opts.out.clone(), opts.force, PathBuf::from("out").join(format!("{name}-sweep")));
     stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
     let threads = rayon::current_num_threads().min(points.len()).max(1);
-    let staging = staging_dir(&out)?;
-    let Written { rows, interrupted, wall_time_s } = match run_into(&staging, text, &key, &points, threads) {
+    let staging = Staging::begin(&target, &Marker::now("sweep", &name, &sha256_hex(text)))?;
+    let Written { rows, interrupted, wall_time_s } = match run_into(staging.dir(), text, &key, &points, threads) {
         Ok(w) => w,
         Err(e) => {
-            let _ = fs::remove_dir_all(&staging);
+            staging.discard();
             return Err(e);
         }
     };
@@ -668,11 +671,12 @@ pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> 
         rows: &rows,
     };
     let json = serde_json::to_string_pretty(&file)? + "\n";
-    if let Err(e) = fs::write(staging.join("sweep.json"), &json).context("writing sweep.json") {
-        let _ = fs::remove_dir_all(&staging);
-        return Err(e);
+    if let Err(e) = fs::write(staging.dir().join("sweep.json"), &json) {
+        staging.discard();
+        return Err(io_failure(e, "writing sweep.json"));
     }
-    publish(&staging, &out)?;
+    let placed = staging.publish()?;
+    let out = placed.path();
 
     let mut stdout = std::io::stdout().lock();
     // A closed pipe (`skein sweep … | head`) is the reader being done.
@@ -691,6 +695,14 @@ pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> 
             out.display(),
         )
     };
+    if let Placed::Kept { wanted, kept, why } = &placed {
+        eprintln!(
+            "error: {} was taken during the sweep by {why} and was left as it is; this sweep's result is in {}",
+            wanted.display(),
+            kept.display()
+        );
+        return Ok(ExitCode::from(EXIT_IO));
+    }
     Ok(if interrupted || failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }
 
@@ -707,11 +719,13 @@ struct Written {
 
 /// Runs the points, streaming `sweep.csv` into `dir` in order.
 fn run_into(dir: &Path, text: &str, key: &str, points: &[Point], threads: usize) -> Result<Written> {
-    fs::write(dir.join("scenario.toml"), text).context("writing scenario.toml")?;
+    fs::write(dir.join("scenario.toml"), text).map_err(|e| io_failure(e, "writing scenario.toml"))?;
     let path = dir.join("sweep.csv");
-    let mut csv = BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-    writeln!(csv, "{},{CSV_HEADER}", csv_field(key))?;
-    csv.flush()?;
+    let file = File::create(&path).map_err(|e| io_failure(e, format!("creating {}", path.display())))?;
+    let mut csv = BufWriter::new(file);
+    writeln!(csv, "{},{CSV_HEADER}", csv_field(key))
+        .and_then(|()| csv.flush())
+        .map_err(|e| io_failure(e, "writing sweep.csv"))?;
     let progress = std::io::stderr().is_terminal();
     let mut pending: BTreeMap<usize, Option<Row>> = BTreeMap::new();
     let mut rows = Vec::with_capacity(points.len());
@@ -749,7 +763,7 @@ fn run_into(dir: &Path, text: &str, key: &str, points: &[Point], threads: usize)
             rows.push(row);
         }
     }
-    io.and_then(|()| csv.flush()).context("writing sweep.csv")?;
+    io.and_then(|()| csv.flush()).map_err(|e| io_failure(e, "writing sweep.csv"))?;
     let interrupted = interrupted || ended < points.len();
     Ok(Written { rows, interrupted, wall_time_s })
 }

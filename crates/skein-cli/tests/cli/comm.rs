@@ -22,7 +22,7 @@ fn the_radio_preset_counts_its_messages_and_ages() {
     let tmp = tempfile::tempdir().unwrap();
     let o = skein(&["run", "--preset", "paper-fig4-radio", "--quiet"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
-    let out = tmp.path().join("out/paper-fig4-radio");
+    let out = tmp.path().join("out/paper-fig4-radio/latest");
     let s = summary(&out);
     assert_eq!(s["status"], "ok");
     let c = &s["comm"];
@@ -72,7 +72,7 @@ fn a_run_without_comm_writes_what_it_wrote_before() {
     let tmp = tempfile::tempdir().unwrap();
     let o = skein(&["run", "--quiet"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
-    let out = tmp.path().join("out/paper-fig4");
+    let out = tmp.path().join("out/paper-fig4/latest");
     let s = summary(&out);
     assert!(s.get("comm").is_none());
     assert!(s["max_speed"].as_f64().unwrap() > 0.0);

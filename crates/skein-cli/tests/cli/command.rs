@@ -1,5 +1,6 @@
 //! The `skein` binary end to end: output files, refusal to overwrite,
-//! presets, clear errors with exit status 2.
+//! presets, clear errors with exit status 2 (tests/cli/outdir.rs: the
+//! rules of output folders).
 
 use std::fs;
 use std::path::Path;
@@ -18,7 +19,8 @@ fn default_run_writes_the_three_files() {
     let tmp = tempfile::tempdir().unwrap();
     let o = skein(&["run"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
-    let out = tmp.path().join("out/paper-fig4");
+    // A fresh out/paper-fig4/<stamp>, which out/paper-fig4/latest links to.
+    let out = tmp.path().join("out/paper-fig4/latest");
     let traj = fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let mut lines = traj.lines();
     assert_eq!(lines.next(), Some("t,id,role,x,y,vx,vy"));

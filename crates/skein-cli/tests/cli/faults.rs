@@ -67,7 +67,9 @@ fn a_blown_up_run_is_failed_and_keeps_the_rows_before_the_fault() {
     let reason = s["reason"].as_str().unwrap();
     let t = s["t_reached"].as_f64().unwrap();
     assert!(t > 0.05 && t < 50.0, "{t}");
-    assert!(reason.starts_with(&format!("at t = {t}: the velocity of agent ")), "{reason}");
+    // Times in messages are printed to 9 decimals (0.31, not 0.31000000000000005).
+    let shown = skein_cli::run::format_time(t);
+    assert!(reason.starts_with(&format!("at t = {shown}: the velocity of agent ")), "{reason}");
     assert!(reason.contains("became non-finite"), "{reason}");
     assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("FAILED: {reason}")), "{}", text(&o));
     // Every output time up to the fault is there, for the leader and 4 agents.
@@ -116,7 +118,7 @@ fn interrupt_with(signal: &str) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let staging = tmp.path().join(format!(".o.partial-{}", child.id()));
+    let staging = tmp.path().join(format!(".o.skein-staging-{}", child.id()));
     let start = Instant::now();
     while !staging.join("trajectory.csv").exists() {
         assert!(start.elapsed() < Duration::from_secs(20), "the run never started");

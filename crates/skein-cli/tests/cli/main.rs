@@ -8,6 +8,7 @@ mod faults;
 mod fuzz;
 mod hierarchy;
 mod missions;
+mod outdir;
 mod parquet;
 mod pictures;
 mod presets;

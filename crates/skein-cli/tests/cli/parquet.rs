@@ -177,7 +177,7 @@ fn a_parquet_only_run_reads_back_as_its_csv_twin_and_plots() {
     let mut names: Vec<String> =
         fs::read_dir(&pq).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["metrics.parquet", "scenario.toml", "summary.json", "trajectory.parquet"]);
+    assert_eq!(names, [".skein-output.json", "metrics.parquet", "scenario.toml", "summary.json", "trajectory.parquet"]);
     // What plot and view read: every kept frame and metric, equal. 1001
     // samples; at most 100 frames: stride ⌈1001 / 99⌉ = 11, samples 0, 11,
     // …, 990 and the last, 92 frames.
@@ -262,7 +262,7 @@ fn an_interrupted_parquet_run_is_valid_and_keeps_its_rows() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let staging = tmp.path().join(format!(".o.partial-{}", child.id()));
+    let staging = tmp.path().join(format!(".o.skein-staging-{}", child.id()));
     let start = Instant::now();
     while !staging.join("trajectory.parquet").exists() {
         assert!(start.elapsed() < Duration::from_secs(20), "the run never started");

@@ -314,19 +314,36 @@ fn bad_input_names_the_problem_and_writes_nothing() {
 #[test]
 fn an_existing_folder_needs_force() {
     let tmp = tempfile::tempdir().unwrap();
-    let args = ["sweep", "--param", "gains.a", "--values", "10"];
+    // Default sweeps each get a fresh folder; `latest` links to the newest.
+    for value in ["10", "20"] {
+        let o = skein(&["sweep", "--param", "gains.a", "--values", value], tmp.path());
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let root = tmp.path().join("out/paper-fig4-sweep");
+    let mut firsts: Vec<String> = fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap() != "latest")
+        .map(|p| csv(&p).1[0][0].clone())
+        .collect();
+    firsts.sort();
+    assert_eq!(firsts, ["10", "20"]);
+    assert_eq!(csv(&root.join("latest")).1[0][0], "20");
+    // An explicit --out is replaced only with --force.
+    let args = ["sweep", "--param", "gains.a", "--values", "10", "--out", "s"];
     assert!(skein(&args, tmp.path()).status.success());
-    let out = tmp.path().join("out/paper-fig4-sweep");
+    let out = tmp.path().join("s");
     let before = fs::read(out.join("sweep.csv")).unwrap();
-    let o = skein(&["sweep", "--param", "gains.a", "--values", "5"], tmp.path());
+    let o = skein(&["sweep", "--param", "gains.a", "--values", "5", "--out", "s"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("pass --force"), "{}", text(&o));
     assert_eq!(fs::read(out.join("sweep.csv")).unwrap(), before);
-    let o = skein(&["sweep", "--param", "gains.a", "--values", "5", "--force"], tmp.path());
+    let o = skein(&["sweep", "--param", "gains.a", "--values", "5", "--out", "s", "--force"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(csv(&out).1[0][0], "5");
-    let names: Vec<_> = fs::read_dir(tmp.path().join("out")).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(names, vec![std::ffi::OsString::from("paper-fig4-sweep")]);
+    let mut names: Vec<_> = fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    names.sort();
+    assert_eq!(names, ["out", "s"]);
 }
 
 #[test]
@@ -367,7 +384,7 @@ fn sigint_keeps_the_finished_rows() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let partial = tmp.path().join(format!(".o.partial-{}", child.id())).join("sweep.csv");
+    let partial = tmp.path().join(format!(".o.skein-staging-{}", child.id())).join("sweep.csv");
     let start = Instant::now();
     while fs::read_to_string(&partial).map_or(true, |t| t.lines().count() < 2) {
         assert!(start.elapsed() < Duration::from_secs(30), "the first run never finished");
