@@ -13,7 +13,12 @@
 //! state over the median time of one evaluation there), bytes per agent (state plus integrator workspace; the
 //! model's graph, Verlet lists and grid separately), the number of Verlet
 //! list builds, and the speed-up of the default search over the all-pairs
-//! loop on one right-hand side. The table is also written as JSON.
+//! loop on one right-hand side. The terminal table keeps the main
+//! columns within [`TABLE_WIDTH`] characters; every column is written as
+//! JSON (`--json`).
+//!
+//! `--max-n` takes [`MIN_N`] ≤ N ≤ [`MAX_N`]: rows are the powers of ten
+//! from 10² up to it.
 
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -26,6 +31,28 @@ use skein_core::simulate::{Observer, RunSettings, Sample, StepInfo, simulate};
 
 use crate::presets;
 use crate::scenario::Scenario;
+
+/// The smallest `--max-n`: the first row is N = 10².
+pub const MIN_N: usize = 100;
+
+/// The largest `--max-n`: 10⁶ agents, the size of the swarm-1m preset (a
+/// row of 10⁷ would hold gigabytes and run for hours).
+pub const MAX_N: usize = 1_000_000;
+
+/// Most characters in a line of the terminal table.
+pub const TABLE_WIDTH: usize = 100;
+
+/// The rows' sizes: the powers of ten from [`MIN_N`] up to `max_n`, which
+/// must lie in `MIN_N..=MAX_N`.
+pub fn sizes(max_n: usize) -> Result<Vec<usize>> {
+    if max_n < MIN_N {
+        anyhow::bail!("--max-n: expected at least {MIN_N} (the smallest row is N = 10²), found {max_n}");
+    }
+    if max_n > MAX_N {
+        anyhow::bail!("--max-n: expected at most {MAX_N} (10⁶ agents, as the swarm-1m preset), found {max_n}");
+    }
+    Ok(std::iter::successors(Some(MIN_N), |n| Some(n * 10)).take_while(|&n| n <= max_n).collect())
+}
 
 /// One row of the table.
 #[derive(Debug, Clone, Serialize)]
@@ -223,30 +250,75 @@ pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<
     Ok(rows)
 }
 
-/// The table as Markdown.
+/// The main columns as a Markdown table within [`TABLE_WIDTH`]
+/// characters a line, and a line naming where the rest is.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "| N | threads | integrator | steps | wall (s) | agent-steps/s | pair interactions/s | pair interactions/s (pairs at t = 0) | pair interactions/s, RHS alone | pairs/agent at t = 0 | pairs/agent, mean | list builds | bytes/agent (state+integrator) | bytes/agent (graph+lists+grid) | speed-up over all-pairs |\n|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "|       N | thr | steps |  wall s | agent-steps/s | pairs/s, run | pairs/s, RHS | pairs/agent | vs all-pairs |\n\
+         |--------:|----:|------:|--------:|--------------:|-------------:|-------------:|------------:|-------------:|\n",
     );
     for r in rows {
+        let speedup = r.speedup_over_all_pairs.map_or("—".to_string(), |s| format!("{s:.1}×"));
         out += &format!(
-            "| {} | {} | {} | {} | {:.3} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {} | {:.0} | {:.0} | {} |\n",
+            "| {:>7} | {:>3} | {:>5} | {:>7.3} | {:>13.3e} | {:>12.3e} | {:>12.3e} | {:>11.1} | {:>12} |\n",
             r.n,
             r.threads,
-            r.integrator,
             r.steps,
             r.wall_s,
             r.agent_steps_per_s,
             r.pair_interactions_per_s,
-            r.pair_interactions_per_s_t0,
             r.rhs_pair_interactions_per_s,
-            r.pairs_per_agent,
             r.pairs_per_agent_mean,
-            r.list_builds,
-            r.bytes_per_agent,
-            r.model_bytes_per_agent,
-            r.speedup_over_all_pairs.map_or("—".to_string(), |s| format!("{s:.1}×")),
+            speedup,
         );
     }
+    out += "semi-implicit Euler; pairs/s over the run and of the right-hand side alone; every column (pairs at\n\
+            t = 0, list builds, bytes per agent) is in the --json file\n";
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_the_powers_of_ten_within_the_limits() {
+        assert_eq!(sizes(100).unwrap(), [100]);
+        assert_eq!(sizes(99_999).unwrap(), [100, 1000, 10_000]);
+        assert_eq!(sizes(MAX_N).unwrap(), [100, 1000, 10_000, 100_000, 1_000_000]);
+        let low = sizes(50).unwrap_err().to_string();
+        assert!(low.contains("at least 100") && low.contains("found 50"), "{low}");
+        let high = sizes(1_000_000_000_000).unwrap_err().to_string();
+        assert!(high.contains("at most 1000000"), "{high}");
+    }
+
+    #[test]
+    fn the_terminal_table_fits_in_100_columns_with_the_widest_figures() {
+        let row = BenchRow {
+            n: MAX_N,
+            threads: 2,
+            integrator: "semi-implicit-euler",
+            steps: 2000,
+            wall_s: 12345.678,
+            agent_steps_per_s: 1.234e12,
+            pair_interactions_per_s: 1.234e12,
+            pair_interactions_per_s_t0: 1.234e12,
+            rhs_pair_interactions_per_s: 1.234e12,
+            pairs_per_agent: 123.4,
+            pairs_per_agent_mean: 123.4,
+            list_builds: 2000,
+            bytes_per_agent: 1234.0,
+            model_bytes_per_agent: 1234.0,
+            speedup_over_all_pairs: Some(1234.5),
+        };
+        let table = format_table(&[row.clone(), BenchRow { speedup_over_all_pairs: None, ..row }]);
+        for line in table.lines() {
+            assert!(line.chars().count() <= TABLE_WIDTH, "{} characters: {line}", line.chars().count());
+        }
+        assert_eq!(table.lines().count(), 2 + 2 + 2);
+        // Every row has the header's number of cells.
+        let cells = |l: &str| l.matches('|').count();
+        let lines: Vec<&str> = table.lines().collect();
+        assert!(lines[..4].iter().all(|l| cells(l) == cells(lines[0])));
+    }
 }

@@ -126,7 +126,7 @@ enum Command {
     },
     /// Scale benchmark: N = 10² … max-n agents on 1 and 2 threads.
     Bench {
-        /// Largest swarm (powers of ten from 100 up to it).
+        /// Largest swarm, 100 to 1000000 (powers of ten from 100 up to it).
         #[arg(long, default_value_t = 100_000)]
         max_n: usize,
         /// Agent-steps per row (steps = this / N, between 20 and 2000).
@@ -272,12 +272,7 @@ fn main() -> ExitCode {
             skein_cli::sweep::sweep(&text, &origin, &opts)
         })(),
         Command::Bench { max_n, agent_steps, all_pairs_max, json } => (|| {
-            let mut sizes = Vec::new();
-            let mut n = 100;
-            while n <= max_n {
-                sizes.push(n);
-                n *= 10;
-            }
+            let sizes = skein_cli::bench::sizes(max_n)?;
             let rows = skein_cli::bench::table(&sizes, agent_steps, all_pairs_max)?;
             out_raw!("{}", skein_cli::bench::format_table(&rows));
             if let Some(dir) = json.parent() {

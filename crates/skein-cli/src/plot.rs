@@ -21,7 +21,20 @@
 //! Above [`LARGE_SWARM`] agents one line per agent is unreadable: the
 //! trajectory plot draws [`SAMPLED_PATHS`] sampled paths (every AA, then
 //! evenly spaced ids) and the end point of every agent, and the time plots
-//! draw the min–max envelope over the agents as a band with its mean.
+//! draw the min–max envelope over the agents as a band with its mean. A
+//! trajectory of some agents only (`[output] trajectory_agents`) is drawn
+//! as it is; a folder without one (`[output] trajectory = false`) gets
+//! the three metrics figures only.
+//!
+//! What cannot be drawn is left out and said: values that are not finite
+//! or beyond ±[`DRAWABLE`] (plotters computes spans and ticks in `f64`,
+//! which overflow past it), and on log axes values below [`LOG_MIN`]. Each
+//! figure lists, under its title, what it leaves out and what is partial
+//! about the run (failed, interrupted, a subset of agents).
+//!
+//! Drawing stops at the first SIGINT/SIGTERM once the run's handlers are
+//! installed ([`crate::run::stop_on_signals`]), so `skein run --plot` can be
+//! interrupted while it plots.
 //!
 //! Text is drawn with DejaVu Sans embedded in the binary (through
 //! `ab_glyph`), so plots render on a machine with no system fonts.
@@ -34,7 +47,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::rundata::RunData;
-use crate::scenario::{ObstacleSection, TopologyModeKey};
+use crate::scenario::ObstacleSection;
 
 /// Above this many agents, plots sample paths and draw envelope bands.
 pub const LARGE_SWARM: usize = 200;
@@ -47,6 +60,78 @@ pub const PLOT_FRAMES: usize = 2000;
 
 /// The figures, in the order they are written.
 pub const FIGURES: [&str; 6] = ["trajectories", "positions", "velocities", "energy", "errors", "distances"];
+
+/// The figures drawn from the metrics alone (a folder without a trajectory).
+pub const METRIC_FIGURES: [&str; 3] = ["energy", "errors", "distances"];
+
+/// Largest magnitude drawn.
+pub const DRAWABLE: f64 = 1e300;
+
+/// Smallest positive value drawn on a log axis.
+pub const LOG_MIN: f64 = 1e-300;
+
+/// Whether `v` can be placed on a linear axis.
+pub(crate) fn drawable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= DRAWABLE
+}
+
+/// Whether `v` can be placed on a log axis.
+pub(crate) fn log_drawable(v: f64) -> bool {
+    (LOG_MIN..=DRAWABLE).contains(&v)
+}
+
+/// The smallest and largest drawable values, if any.
+pub(crate) fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
+    values.into_iter().filter(|&v| drawable(v)).fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((f64::min(lo, v), f64::max(hi, v))),
+    })
+}
+
+/// `[lo, hi]` (drawable values) padded by 5 % of the span (1 when the span
+/// is 0), and by at least a millionth of the magnitude so that the axis
+/// has a span `f64` resolves.
+pub(crate) fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    let pad = if hi > lo { 0.05 * (hi - lo) } else { 1.0 };
+    let pad = pad.max(1e-6 * lo.abs().max(hi.abs()));
+    (lo - pad, hi + pad)
+}
+
+/// The time axis over the drawable times of `t` (`[0, 1]` with none; a
+/// single time gets a span around it).
+fn time_axis(t: &[f64]) -> (f64, f64) {
+    match extent(t.iter().copied()) {
+        Some((t0, t1)) if t1 - t0 > 1e-9 * t0.abs().max(t1.abs()) => (t0, t1),
+        Some((t0, t1)) => padded(t0, t1),
+        None => (0.0, 1.0),
+    }
+}
+
+/// The runs of consecutive drawable points of a path (gaps where a point
+/// is not drawable).
+fn drawable_runs(points: impl Iterator<Item = (f64, f64)>) -> Vec<Vec<(f64, f64)>> {
+    let mut runs = Vec::new();
+    let mut cur = Vec::new();
+    for q in points {
+        if drawable(q.0) && drawable(q.1) {
+            cur.push(q);
+        } else if !cur.is_empty() {
+            runs.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        runs.push(cur);
+    }
+    runs
+}
+
+/// Fails once a SIGINT/SIGTERM arrives that came after `before` was read.
+pub(crate) fn check_stop(before: bool) -> Result<()> {
+    if !before && crate::run::stop_requested() {
+        anyhow::bail!("interrupted by SIGINT or SIGTERM while drawing");
+    }
+    Ok(())
+}
 
 /// Font family name under which DejaVu Sans is registered.
 pub(crate) const FONT: &str = "sans-serif";
@@ -99,47 +184,52 @@ pub(crate) fn register_fonts() {
 /// Everything the figures need, read once.
 struct Ctx {
     d: RunData,
-    /// Alliance index of agent `i` (1-based id → `alliance[i - 1]`).
-    alliance: Vec<usize>,
     /// Communication edges of the final formation (1-based ids).
     edges: Vec<[usize; 2]>,
     obstacles: Vec<ObstacleSection>,
     d_safe: f64,
     /// Agents drawn one line each (1-based ids).
     shown: Vec<usize>,
+    /// The SIGINT/SIGTERM flag when drawing began.
+    stop_before: bool,
 }
 
 impl Ctx {
-    fn new(d: RunData) -> Result<Self> {
+    fn new(d: RunData) -> Self {
         let s = &d.scenario;
-        let mut alliance = vec![0; d.n];
-        for (a, al) in s.alliances.iter().enumerate() {
-            for &m in &al.members {
-                if (1..=d.n).contains(&m) {
-                    alliance[m - 1] = a;
-                }
-            }
-        }
-        let edges = final_edges(&d)?;
-        let shown = if d.n <= LARGE_SWARM {
-            (1..=d.n).collect()
+        let edges = if !d.has_trajectory {
+            Vec::new()
+        } else if d.proximity.is_some() {
+            d.proximity_edges(d.frames() - 1)
         } else {
-            let mut v: Vec<usize> = (1..=d.n).filter(|&i| d.is_aa(i)).take(SAMPLED_PATHS / 2).collect();
+            d.fixed_edges()
+        };
+        let shown = if d.traced <= LARGE_SWARM {
+            (1..=d.traced).collect()
+        } else {
+            let mut v: Vec<usize> = (1..=d.traced).filter(|&i| d.is_aa(i)).take(SAMPLED_PATHS / 2).collect();
             let rest = SAMPLED_PATHS - v.len();
-            v.extend((0..rest).map(|k| 1 + k * d.n / rest).filter(|i| !d.is_aa(*i)));
+            v.extend((0..rest).map(|k| 1 + k * d.traced / rest).filter(|i| !d.is_aa(*i)));
             v.sort_unstable();
             v.dedup();
             v
         };
-        Ok(Self { obstacles: s.obstacles.clone(), d_safe: s.potential.d_safe, alliance, edges, shown, d })
+        Self {
+            obstacles: s.obstacles.clone(),
+            d_safe: s.potential.d_safe,
+            edges,
+            shown,
+            stop_before: crate::run::stop_requested(),
+            d,
+        }
     }
 
     fn large(&self) -> bool {
-        self.d.n > LARGE_SWARM
+        self.d.traced > LARGE_SWARM
     }
 
     fn color(&self, i: usize) -> RGBColor {
-        if self.d.is_aa(i) { AA } else { PALETTE[self.alliance[i - 1] % PALETTE.len()] }
+        if self.d.is_aa(i) { AA } else { PALETTE[self.d.alliance[i - 1] as usize % PALETTE.len()] }
     }
 
     fn last(&self) -> usize {
@@ -147,71 +237,78 @@ impl Ctx {
     }
 }
 
-/// The final formation's edges: the fixed list, or the proximity graph
-/// re-sampled on the last positions.
-fn final_edges(d: &RunData) -> Result<Vec<[usize; 2]>> {
-    let s = &d.scenario;
-    match s.topology.mode {
-        TopologyModeKey::Fixed => {
-            Ok(s.topology.edges.clone().unwrap_or_default().iter().map(|&[i, j]| [i, j]).collect())
-        }
-        TopologyModeKey::Proximity => match d.dim {
-            2 => proximity_edges::<2>(d),
-            _ => proximity_edges::<3>(d),
-        },
-    }
-}
-
-/// The proximity graph `r_nb` sampled on frame `f`'s positions (1-based ids).
-pub(crate) fn proximity_edges_at<const D: usize>(
-    model: &mut skein_core::Model<D>,
-    d: &RunData,
-    f: usize,
-) -> Vec<[usize; 2]> {
-    let mut y = vec![0.0; 2 * d.n * D];
-    for i in 0..d.n {
-        for (k, &v) in d.position(f, i + 1).iter().enumerate() {
-            y[i * D + k] = v as f64;
-        }
-    }
-    model.resample_topology(&y);
-    model.topology.active_edges().map(|[i, j]| [i as usize + 1, j as usize + 1]).collect()
-}
-
-fn proximity_edges<const D: usize>(d: &RunData) -> Result<Vec<[usize; 2]>> {
-    let mut model = d.scenario.build::<D>()?.model;
-    Ok(proximity_edges_at(&mut model, d, d.frames() - 1))
+/// Whether both coordinates of a point can be drawn.
+fn drawable_point(q: &(f64, f64)) -> bool {
+    drawable(q.0) && drawable(q.1)
 }
 
 /// Writes every figure of the run in `dir` into `dir/plots/`; returns the
-/// files written (PNG then SVG of each figure).
+/// files written (PNG then SVG of each figure). A folder without a
+/// trajectory gets [`METRIC_FIGURES`] only.
 pub fn plot(dir: &Path) -> Result<Vec<PathBuf>> {
     if dir.join("sweep.json").is_file() {
         return crate::sweepplot::plot_sweep(dir);
     }
     register_fonts();
-    let ctx = Ctx::new(RunData::read(dir, PLOT_FRAMES)?)?;
+    let ctx = Ctx::new(RunData::read(dir, PLOT_FRAMES)?);
     let out = dir.join("plots");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = Vec::new();
-    for name in FIGURES {
+    let figures: &[&str] = if ctx.d.has_trajectory { &FIGURES } else { &METRIC_FIGURES };
+    for &name in figures {
         let size = figure_size(name, ctx.d.dim);
+        let notes = figure_notes(name, &ctx);
         let png = out.join(format!("{name}.png"));
+        check_stop(ctx.stop_before)?;
         {
             let root = BitMapBackend::new(&png, size).into_drawing_area();
-            draw(name, &ctx, &root).map_err(|e| anyhow!("drawing {}: {e}", png.display()))?;
+            draw(name, &ctx, &notes, &root).map_err(|e| anyhow!("drawing {}: {e}", png.display()))?;
             root.present().map_err(|e| anyhow!("writing {}: {e}", png.display()))?;
         }
         files.push(png);
         let svg = out.join(format!("{name}.svg"));
+        check_stop(ctx.stop_before)?;
         {
             let root = SVGBackend::new(&svg, size).into_drawing_area();
-            draw(name, &ctx, &root).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+            draw(name, &ctx, &notes, &root).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
             root.present().map_err(|e| anyhow!("writing {}: {e}", svg.display()))?;
         }
         files.push(svg);
     }
     Ok(files)
+}
+
+/// The metrics columns each time figure draws, and whether on a log axis.
+fn figure_columns(name: &str) -> (&'static [&'static str], bool) {
+    match name {
+        "energy" => (&["J", "V_a", "V_l", "H"], false),
+        "errors" => (&["max_velocity_error", "aa_position_error"], true),
+        "distances" => (&["min_pair_distance"], false),
+        _ => (&[], false),
+    }
+}
+
+/// The notes written under a figure's title: what is partial about the
+/// run, and what the figure leaves out.
+fn figure_notes(name: &str, ctx: &Ctx) -> Vec<String> {
+    let d = &ctx.d;
+    let mut notes: Vec<String> = d.notes.clone();
+    let (columns, log) = figure_columns(name);
+    for &c in columns {
+        let Some(v) = d.metric(c) else { continue };
+        let bad = v.iter().filter(|&&x| !drawable(x)).count();
+        let small = v.iter().filter(|&&x| drawable(x) && !log_drawable(x)).count();
+        if bad > 0 {
+            notes.push(format!("{c}: {bad} of {} values not finite or beyond ±{DRAWABLE:e}: not drawn", v.len()));
+        }
+        if log && small > 0 && small < v.len() {
+            notes.push(format!("{c}: {small} values below {LOG_MIN:e} leave gaps on the log axis"));
+        }
+    }
+    if !d.has_trajectory {
+        notes.push("trajectories, positions and velocities need a trajectory: not drawn".to_string());
+    }
+    notes
 }
 
 /// Pixel size of a figure: trajectories 1000×1000 (3-D: 1800×900, two
@@ -228,13 +325,19 @@ pub fn figure_size(name: &str, dim: usize) -> (u32, u32) {
     }
 }
 
-fn draw<DB: DrawingBackend>(name: &str, ctx: &Ctx, root: &DrawingArea<DB, Shift>) -> Draw
+/// Height of a note line under the title, in pixels.
+const NOTE_LINE: i32 = 20;
+
+/// Notes shown under a title (more are counted in the last line).
+const MAX_NOTES: usize = 4;
+
+fn draw<DB: DrawingBackend>(name: &str, ctx: &Ctx, notes: &[String], root: &DrawingArea<DB, Shift>) -> Draw
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
     let title = format!("{} — {}", figure_title(name), ctx.d.scenario.name);
-    let area = root.titled(&title, (FONT, 30).into_font().style(FontStyle::Bold))?;
+    let area = titled(root, &title, notes)?;
     match name {
         "trajectories" => {
             if ctx.d.dim == 3 {
@@ -252,6 +355,35 @@ where
         _ => distances_plot(ctx, &area)?,
     }
     Ok(())
+}
+
+/// Draws `title` centred, clear of the top edge, and the notes under it
+/// (in red, one line each); returns the area below them.
+pub(crate) fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    notes: &[String],
+) -> std::result::Result<DrawingArea<DB, Shift>, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = root.dim_in_pixel();
+    let style =
+        TextStyle::from((FONT, 30).into_font().style(FontStyle::Bold)).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Top,
+        ));
+    root.draw_text(title, &style, (w as i32 / 2, 12))?;
+    let mut lines: Vec<String> = notes.iter().take(MAX_NOTES).cloned().collect();
+    if notes.len() > MAX_NOTES {
+        lines[MAX_NOTES - 1] = format!("… and {} more", notes.len() - MAX_NOTES + 1);
+    }
+    let note_style = TextStyle::from((FONT, 15).into_font()).color(&AA);
+    for (k, line) in lines.iter().enumerate() {
+        root.draw_text(&format!("note: {line}"), &note_style, (20, 52 + k as i32 * NOTE_LINE))?;
+    }
+    let top = (52 + lines.len() as i32 * NOTE_LINE) as u32;
+    Ok(root.clone().shrink((0, top), (w, h.saturating_sub(top))))
 }
 
 fn figure_title(name: &str) -> &'static str {
@@ -404,12 +536,6 @@ fn thin(points: impl Iterator<Item = (f64, f64)>, to_px: impl Fn(&(f64, f64)) ->
     out
 }
 
-/// `[lo, hi]` padded by 5 % (1 when the span is 0).
-fn padded(lo: f64, hi: f64) -> (f64, f64) {
-    let pad = if hi > lo { 0.05 * (hi - lo) } else { 1.0 };
-    (lo - pad, hi + pad)
-}
-
 fn trajectory_panel<DB: DrawingBackend>(
     ctx: &Ctx,
     area: &DrawingArea<DB, Shift>,
@@ -422,31 +548,28 @@ where
 {
     let d = &ctx.d;
     let p = |f: usize, body: usize| (d.position(f, body)[a] as f64, d.position(f, body)[b] as f64);
+    let last = ctx.last();
     // Bounding box of everything drawn, then widened to equal axis scales.
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    let mut grow = |(x, y): (f64, f64)| {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    };
+    let mut pts: Vec<(f64, f64)> = Vec::new();
     for f in 0..d.frames() {
-        grow(p(f, 0));
-        for &i in &ctx.shown {
-            grow(p(f, i));
-        }
+        pts.push(p(f, 0));
+        pts.extend(ctx.shown.iter().map(|&i| p(f, i)));
     }
-    for i in 1..=d.n {
-        grow(p(ctx.last(), i));
-    }
+    pts.extend((1..=d.traced).map(|i| p(last, i)));
     for o in &ctx.obstacles {
-        obstacle_extent(o, d.dim, a, b).into_iter().for_each(&mut grow);
+        pts.extend(obstacle_extent(o, d.dim, a, b));
     }
-    let (mut x0, mut x1) = padded(x0, x1);
-    let (mut y0, mut y1) = padded(y0, y1);
+    pts.retain(drawable_point);
+    let xs = extent(pts.iter().map(|q| q.0)).unwrap_or((-1.0, 1.0));
+    let ys = extent(pts.iter().map(|q| q.1)).unwrap_or((-1.0, 1.0));
+    let (mut x0, mut x1) = padded(xs.0, xs.1);
+    let (mut y0, mut y1) = padded(ys.0, ys.1);
     let (label_x, label_y, margin) = (60u32, 80u32, 20u32);
     let (w, h) = area.dim_in_pixel();
-    let (pw, ph) = ((w - label_y - 2 * margin) as f64, (h - label_x - 2 * margin - 40) as f64);
+    let (pw, ph) = (
+        w.saturating_sub(label_y + 2 * margin).max(1) as f64,
+        h.saturating_sub(label_x + 2 * margin + 40).max(1) as f64,
+    );
     let (sx, sy) = ((x1 - x0) / pw, (y1 - y0) / ph);
     if sx > sy {
         let extra = (sx * ph - (y1 - y0)) / 2.0;
@@ -513,10 +636,11 @@ where
     }
 
     let edge_style = EDGE.mix(if ctx.large() { 0.3 } else { 0.9 }).stroke_width(if ctx.large() { 1 } else { 2 });
-    if !ctx.edges.is_empty() {
-        let last = ctx.last();
+    let edges: Vec<Vec<(f64, f64)>> =
+        ctx.edges.iter().map(|&[i, j]| vec![p(last, i), p(last, j)]).filter(|e| e.iter().all(drawable_point)).collect();
+    if !edges.is_empty() {
         chart
-            .draw_series(ctx.edges.iter().map(|&[i, j]| PathElement::new(vec![p(last, i), p(last, j)], edge_style)))?
+            .draw_series(edges.into_iter().map(|e| PathElement::new(e, edge_style)))?
             .label("final communication edges")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], edge_style));
     }
@@ -533,73 +657,91 @@ where
         } else {
             c.mix(if ctx.large() { 0.6 } else { 1.0 }).stroke_width(width)
         };
-        let path = thin((0..d.frames()).map(|f| p(f, i)), |q| chart.backend_coord(q));
-        let s = chart.draw_series(LineSeries::new(path, style))?;
-        if d.is_aa(i) && !aa_labelled {
-            aa_labelled = true;
-            s.label("active agent (AA)").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-        } else if !d.is_aa(i) && !follower_labelled {
-            follower_labelled = true;
-            let label = if ctx.large() {
-                format!("follower ({} of {} paths shown)", ctx.shown.len(), d.n)
-            } else {
-                "follower".to_string()
-            };
-            s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        for run in drawable_runs((0..d.frames()).map(|f| p(f, i))) {
+            let path = thin(run.into_iter(), |q| chart.backend_coord(q));
+            let s = chart.draw_series(LineSeries::new(path, style))?;
+            if d.is_aa(i) && !aa_labelled {
+                aa_labelled = true;
+                s.label("active agent (AA)").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            } else if !d.is_aa(i) && !follower_labelled {
+                follower_labelled = true;
+                let label = if ctx.large() {
+                    format!("follower ({} of {} paths shown)", ctx.shown.len(), d.traced)
+                } else {
+                    "follower".to_string()
+                };
+                s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            }
         }
     }
     let leader_style = LEADER.stroke_width(2);
-    chart
-        .draw_series(DashedLineSeries::new((0..d.frames()).map(|f| p(f, 0)), 10, 6, leader_style))?
-        .label("virtual leader")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], leader_style));
+    let mut leader_labelled = false;
+    for run in drawable_runs((0..d.frames()).map(|f| p(f, 0))) {
+        let s = chart.draw_series(DashedLineSeries::new(run, 10, 6, leader_style))?;
+        if !std::mem::replace(&mut leader_labelled, true) {
+            s.label("virtual leader").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], leader_style));
+        }
+    }
 
     let r = if ctx.large() { 2 } else { 5 };
+    let starts: Vec<(usize, (f64, f64))> =
+        ctx.shown.iter().map(|&i| (i, p(0, i))).filter(|(_, q)| drawable_point(q)).collect();
     chart
-        .draw_series(ctx.shown.iter().map(|&i| Circle::new(p(0, i), r, ctx.color(i).stroke_width(2))))?
+        .draw_series(starts.iter().map(|&(i, q)| Circle::new(q, r, ctx.color(i).stroke_width(2))))?
         .label("start")
         .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.stroke_width(2)));
+    let ends: Vec<(usize, (f64, f64))> =
+        (1..=d.traced).map(|i| (i, p(last, i))).filter(|(_, q)| drawable_point(q)).collect();
     chart
-        .draw_series((1..=d.n).map(|i| Circle::new(p(ctx.last(), i), r, ctx.color(i).filled())))?
+        .draw_series(ends.iter().map(|&(i, q)| Circle::new(q, r, ctx.color(i).filled())))?
         .label("end")
         .legend(|(x, y)| Circle::new((x + 10, y), 5, BLACK.filled()));
-    chart.draw_series(std::iter::once(TriangleMarker::new(p(0, 0), 8, LEADER.stroke_width(2))))?;
-    chart.draw_series(std::iter::once(TriangleMarker::new(p(ctx.last(), 0), 8, LEADER.filled())))?;
+    for (q, style) in [(p(0, 0), LEADER.stroke_width(2)), (p(last, 0), LEADER.filled())] {
+        if drawable_point(&q) {
+            chart.draw_series(std::iter::once(TriangleMarker::new(q, 8, style)))?;
+        }
+    }
 
     // The final formation is often a few pixels across: an inset shows it,
-    // in the plot corner that the paths cross least.
-    let last = ctx.last();
-    let (mut f0, mut f1, mut g0, mut g1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for i in 0..=d.n {
-        let (x, y) = p(last, i);
-        (f0, f1, g0, g1) = (f0.min(x), f1.max(x), g0.min(y), g1.max(y));
-    }
-    let extent = (f1 - f0).max(g1 - g0);
-    if !ctx.large() && extent < 0.15 * (x1 - x0) {
+    // in the place (a corner if as good) that covers least of the paths and
+    // none of their starts, the leader's ends and the obstacles if it can.
+    let formation: Vec<(f64, f64)> = (0..=d.traced).map(|i| p(last, i)).filter(drawable_point).collect();
+    let fx = extent(formation.iter().map(|q| q.0));
+    let fy = extent(formation.iter().map(|q| q.1));
+    if let (Some((f0, f1)), Some((g0, g1))) = (fx, fy)
+        && !ctx.large()
+        && (f1 - f0).max(g1 - g0) < 0.15 * (x1 - x0)
+    {
         let (xr, yr) = chart.plotting_area().get_pixel_range();
         let base = area.get_base_pixel();
         let side = ((xr.end - xr.start).min(yr.end - yr.start) as f64 * 0.32) as i32;
-        let corners = [
-            (xr.start + 10, yr.start + 10),
-            (xr.end - side - 10, yr.start + 10),
-            (xr.start + 10, yr.end - side - 10),
-            (xr.end - side - 10, yr.end - side - 10),
-        ];
-        let crowd = |&(cx, cy): &(i32, i32)| {
-            let mut count = 0;
-            for f in 0..d.frames() {
-                for body in std::iter::once(0).chain(ctx.shown.iter().copied()) {
-                    let (px, py) = chart.backend_coord(&p(f, body));
-                    if px >= cx && px <= cx + side && py >= cy && py <= cy + side {
-                        count += 1;
-                    }
-                }
-            }
-            count
-        };
+        // Candidate places: a 5 × 5 grid over the plot, corners first.
+        let step = |span: i32| (span - side - 20).max(0) / 4;
+        let (sx, sy) = (step(xr.end - xr.start), step(yr.end - yr.start));
+        let mut places: Vec<(i32, i32)> = [(0, 0), (4, 0), (0, 4), (4, 4)].to_vec();
+        places.extend((0..5).flat_map(|i| (0..5).map(move |j| (i, j))).filter(|&(i, j)| i % 4 != 0 || j % 4 != 0));
+        let places = places.into_iter().map(|(i, j)| (xr.start + 10 + i * sx, yr.start + 10 + j * sy));
         // The legend sits in the upper-left corner of the first panel.
-        let free = corners.iter().enumerate().filter(|(k, _)| !(legend && *k == 0)).min_by_key(|(_, c)| crowd(c));
-        if let Some((_, &(cx, cy))) = free {
+        let (legend_w, legend_h) = (270, 230);
+        let clear_of_legend =
+            |&(cx, cy): &(i32, i32)| !legend || cx >= xr.start + legend_w || cy >= yr.start + legend_h;
+        // Marks the inset must not hide, weighted far above path points.
+        let mut marks: Vec<(f64, f64)> = starts.iter().map(|&(_, q)| q).collect();
+        marks.extend([p(0, 0), p(last, 0)].into_iter().filter(drawable_point));
+        for o in &ctx.obstacles {
+            marks.extend(obstacle_extent(o, d.dim, a, b).into_iter().filter(drawable_point));
+        }
+        let px = |pts: &mut dyn Iterator<Item = (f64, f64)>| pts.map(|q| chart.backend_coord(&q)).collect::<Vec<_>>();
+        let path_px = px(&mut (0..d.frames())
+            .flat_map(|f| std::iter::once(0).chain(ctx.shown.iter().copied()).map(move |body| (f, body)))
+            .map(|(f, body)| p(f, body))
+            .filter(drawable_point));
+        let mark_px = px(&mut marks.into_iter());
+        let crowd = |&(cx, cy): &(i32, i32)| {
+            let inside = |&&(x, y): &&(i32, i32)| x >= cx && x <= cx + side && y >= cy && y <= cy + side;
+            path_px.iter().filter(inside).count() + 10_000 * mark_px.iter().filter(inside).count()
+        };
+        if let Some((cx, cy)) = places.filter(clear_of_legend).min_by_key(crowd) {
             let inset = area.clone().shrink(((cx - base.0) as u32, (cy - base.1) as u32), (side as u32, side as u32));
             formation_inset(ctx, &inset, a, b, (f0, f1, g0, g1))?;
         }
@@ -625,8 +767,8 @@ where
     let d = &ctx.d;
     let last = ctx.last();
     let p = |body: usize| (d.position(last, body)[a] as f64, d.position(last, body)[b] as f64);
-    let half = 0.6 * (x1 - x0).max(y1 - y0).max(1e-3);
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let half = (0.6 * (x1 - x0).max(y1 - y0)).max(1e-3).max(1e-6 * cx.abs().max(cy.abs()));
     area.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(area)
         .caption(format!("final formation, t = {:.4} s", d.t[last]), (FONT, 15))
@@ -635,9 +777,13 @@ where
         .y_label_area_size(44)
         .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
     chart.configure_mesh().disable_mesh().x_labels(4).y_labels(4).label_style((FONT, 12)).draw()?;
-    chart.draw_series(ctx.edges.iter().map(|&[i, j]| PathElement::new(vec![p(i), p(j)], EDGE.stroke_width(2))))?;
-    chart.draw_series((1..=d.n).map(|i| Circle::new(p(i), 5, ctx.color(i).filled())))?;
-    chart.draw_series(std::iter::once(TriangleMarker::new(p(0), 7, LEADER.filled())))?;
+    let edges = ctx.edges.iter().map(|&[i, j]| vec![p(i), p(j)]).filter(|e| e.iter().all(drawable_point));
+    chart.draw_series(edges.map(|e| PathElement::new(e, EDGE.stroke_width(2))))?;
+    let agents = (1..=d.traced).filter(|&i| drawable_point(&p(i)));
+    chart.draw_series(agents.map(|i| Circle::new(p(i), 5, ctx.color(i).filled())))?;
+    if drawable_point(&p(0)) {
+        chart.draw_series(std::iter::once(TriangleMarker::new(p(0), 7, LEADER.filled())))?;
+    }
     chart
         .plotting_area()
         .draw(&Rectangle::new([(cx - half, cy - half), (cx + half, cy + half)], BLACK.stroke_width(1)))?;
@@ -652,23 +798,19 @@ where
     let d = &ctx.d;
     let value =
         |f: usize, body: usize, k: usize| (if velocity { d.velocity(f, body) } else { d.position(f, body) })[k] as f64;
-    let (t0, t1) = (d.t[0], *d.t.last().unwrap_or(&1.0));
+    let (t0, t1) = time_axis(&d.t);
     let panels = area.split_evenly((d.dim, 1));
     for (k, panel) in panels.iter().enumerate() {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for f in 0..d.frames() {
-            for body in 0..=d.n {
-                lo = lo.min(value(f, body, k));
-                hi = hi.max(value(f, body, k));
-            }
-        }
+        check_stop(ctx.stop_before)?;
+        let all = (0..d.frames()).flat_map(|f| (0..=d.traced).map(move |body| (f, body)));
+        let (lo, hi) = extent(all.map(|(f, body)| value(f, body, k))).unwrap_or((-1.0, 1.0));
         let (lo, hi) = padded(lo, hi);
         let (sym, unit) = if velocity { (format!("v_{}", AXIS[k]), "m/s") } else { (AXIS[k].to_string(), "m") };
         let mut chart = ChartBuilder::on(panel)
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(80)
-            .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)?;
+            .build_cartesian_2d(t0..t1, lo..hi)?;
         chart
             .configure_mesh()
             .x_desc("t (s)")
@@ -679,46 +821,58 @@ where
             .draw()?;
         let times = || (0..d.frames()).map(|f| d.t[f]);
         if ctx.large() {
+            // Over the drawable values of each frame; a frame with none leaves a gap.
             let band = |f: usize| {
-                let vals = (1..=d.n).map(|i| value(f, i, k));
-                let (mut mn, mut mx, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-                for v in vals {
+                let (mut mn, mut mx, mut sum, mut count) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
+                for v in (1..=d.traced).map(|i| value(f, i, k)).filter(|&v| drawable(v)) {
                     mn = mn.min(v);
                     mx = mx.max(v);
                     sum += v;
+                    count += 1;
                 }
-                (mn, mx, sum / d.n as f64)
+                (count > 0).then(|| (mn, mx, sum / count as f64))
             };
-            let bands: Vec<(f64, f64, f64)> = (0..d.frames()).map(band).collect();
-            let mut poly: Vec<(f64, f64)> = times().zip(&bands).map(|(t, b)| (t, b.1)).collect();
-            poly.extend(times().zip(&bands).rev().map(|(t, b)| (t, b.0)));
+            let bands: Vec<(f64, Option<(f64, f64, f64)>)> = times().zip((0..d.frames()).map(band)).collect();
             let fill = PALETTE[0].mix(0.3).filled();
-            chart
-                .draw_series(std::iter::once(Polygon::new(poly, fill)))?
-                .label(format!("min–max over {} agents", d.n))
-                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], fill));
             let mean = PALETTE[0].stroke_width(2);
-            chart
-                .draw_series(LineSeries::new(times().zip(&bands).map(|(t, b)| (t, b.2)), mean))?
-                .label("mean over agents")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], mean));
+            let mut labelled = false;
+            for run in bands.split(|(_, b)| b.is_none()).filter(|r| !r.is_empty()) {
+                let run: Vec<(f64, (f64, f64, f64))> = run.iter().map(|&(t, b)| (t, b.unwrap_or_default())).collect();
+                let mut poly: Vec<(f64, f64)> = run.iter().map(|&(t, b)| (t, b.1)).collect();
+                poly.extend(run.iter().rev().map(|&(t, b)| (t, b.0)));
+                let first = !std::mem::replace(&mut labelled, true);
+                let s = chart.draw_series(std::iter::once(Polygon::new(poly, fill)))?;
+                if first {
+                    s.label(format!("min–max over {} agents", d.traced))
+                        .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], fill));
+                }
+                let m = chart.draw_series(LineSeries::new(run.iter().map(|&(t, b)| (t, b.2)), mean))?;
+                if first {
+                    m.label("mean over agents").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], mean));
+                }
+            }
         } else {
-            for i in 1..=d.n {
-                let c = if d.n <= PALETTE.len() { PALETTE[(i - 1) % PALETTE.len()] } else { ctx.color(i) };
+            for i in 1..=d.traced {
+                let c = if d.traced <= PALETTE.len() { PALETTE[(i - 1) % PALETTE.len()] } else { ctx.color(i) };
                 let style = c.stroke_width(2);
-                let s =
-                    chart.draw_series(LineSeries::new(times().zip(0..).map(|(t, f)| (t, value(f, i, k))), style))?;
-                if d.n <= 10 {
-                    let label = if d.is_aa(i) { format!("agent {i} (AA)") } else { format!("agent {i}") };
-                    s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                let mut labelled = d.traced > 10;
+                for run in drawable_runs(times().zip(0..).map(|(t, f)| (t, value(f, i, k)))) {
+                    let s = chart.draw_series(LineSeries::new(run, style))?;
+                    if !std::mem::replace(&mut labelled, true) {
+                        let label = if d.is_aa(i) { format!("agent {i} (AA)") } else { format!("agent {i}") };
+                        s.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                    }
                 }
             }
         }
         let leader = LEADER.stroke_width(2);
-        chart
-            .draw_series(DashedLineSeries::new(times().zip(0..).map(|(t, f)| (t, value(f, 0, k))), 10, 6, leader))?
-            .label("virtual leader")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], leader));
+        let mut labelled = false;
+        for run in drawable_runs(times().zip(0..).map(|(t, f)| (t, value(f, 0, k)))) {
+            let s = chart.draw_series(DashedLineSeries::new(run, 10, 6, leader))?;
+            if !std::mem::replace(&mut labelled, true) {
+                s.label("virtual leader").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], leader));
+            }
+        }
         if k == 0 {
             draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
         }
@@ -734,13 +888,13 @@ struct Curve<'a> {
     dashed: bool,
 }
 
-/// Runs of consecutive positive, finite values (gaps where a log scale
-/// cannot show them).
+/// Runs of consecutive values a log axis can show ([`log_drawable`]; gaps
+/// elsewhere).
 fn positive_runs<'a>(t: &'a [f64], v: &'a [f64]) -> Vec<Vec<(f64, f64)>> {
     let mut runs = Vec::new();
     let mut cur = Vec::new();
     for (&t, &v) in t.iter().zip(v) {
-        if v > 0.0 && v.is_finite() {
+        if log_drawable(v) {
             cur.push((t, v));
         } else if !cur.is_empty() {
             runs.push(std::mem::take(&mut cur));
@@ -763,16 +917,16 @@ fn log_plot<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let t = &ctx.d.t;
-    let (t0, t1) = (t[0], *t.last().unwrap_or(&1.0));
+    let t = &ctx.d.metric_t;
+    let (t0, t1) = time_axis(t);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in curves.iter().flat_map(|c| c.values.iter()).chain(refs.iter().map(|r| &r.1)) {
-        if *v > 0.0 && v.is_finite() {
-            lo = lo.min(*v);
-            hi = hi.max(*v);
+    for &v in curves.iter().flat_map(|c| c.values.iter()).chain(refs.iter().map(|r| &r.1)) {
+        if log_drawable(v) {
+            lo = lo.min(v);
+            hi = hi.max(v);
         }
     }
-    if !lo.is_finite() {
+    if lo > hi {
         (lo, hi) = (1e-3, 1.0);
     }
     let (lo, hi) = (lo / 2.0, hi * 2.0);
@@ -780,7 +934,7 @@ where
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(90)
-        .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo..hi).log_scale())?;
+        .build_cartesian_2d(t0..t1, (lo..hi).log_scale())?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
@@ -840,16 +994,15 @@ fn linear_plot<DB: DrawingBackend>(ctx: &Ctx, area: &DrawingArea<DB, Shift>, y_d
 where
     DB::ErrorType: 'static,
 {
-    let t = &ctx.d.t;
-    let (t0, t1) = (t[0], *t.last().unwrap_or(&1.0));
-    let finite = curves.iter().flat_map(|c| c.values.iter()).filter(|v| v.is_finite());
-    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-    let (lo, hi) = if lo.is_finite() { padded(lo, hi) } else { (0.0, 1.0) };
+    let t = &ctx.d.metric_t;
+    let (t0, t1) = time_axis(t);
+    let all = curves.iter().flat_map(|c| c.values.iter().copied());
+    let (lo, hi) = extent(all).map_or((0.0, 1.0), |(lo, hi)| padded(lo, hi));
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(90)
-        .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)?;
+        .build_cartesian_2d(t0..t1, lo..hi)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
@@ -860,14 +1013,17 @@ where
         .draw()?;
     for c in curves {
         let style = c.color.stroke_width(2);
-        let points: Vec<(f64, f64)> =
-            t.iter().zip(c.values).filter(|(_, v)| v.is_finite()).map(|(&t, &v)| (t, v)).collect();
-        let s = if c.dashed {
-            chart.draw_series(DashedLineSeries::new(points, 10, 5, style))?
-        } else {
-            chart.draw_series(LineSeries::new(points, style))?
-        };
-        s.label(c.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        let mut labelled = false;
+        for run in drawable_runs(t.iter().copied().zip(c.values.iter().copied())) {
+            let s = if c.dashed {
+                chart.draw_series(DashedLineSeries::new(run, 10, 5, style))?
+            } else {
+                chart.draw_series(LineSeries::new(run, style))?
+            };
+            if !std::mem::replace(&mut labelled, true) {
+                s.label(c.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            }
+        }
     }
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 16)?;
     Ok(())
@@ -899,19 +1055,18 @@ fn distances_plot<DB: DrawingBackend>(ctx: &Ctx, area: &DrawingArea<DB, Shift>) 
 where
     DB::ErrorType: 'static,
 {
-    let t = &ctx.d.t;
-    let (t0, t1) = (t[0], *t.last().unwrap_or(&1.0));
+    let t = &ctx.d.metric_t;
+    let (t0, t1) = time_axis(t);
     let pair = column(ctx, "min_pair_distance")?;
     let clearance = ctx.d.metric("min_obstacle_clearance").filter(|_| !ctx.obstacles.is_empty());
-    let finite = |v: &&f64| v.is_finite();
-    let all = pair.iter().chain(clearance.unwrap_or(&[]).iter()).filter(finite);
-    let (lo, hi) = all.fold((0.0f64.min(ctx.d_safe), ctx.d_safe), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let all = pair.iter().chain(clearance.unwrap_or(&[]).iter()).copied().chain([0.0, ctx.d_safe]);
+    let (lo, hi) = extent(all).unwrap_or((0.0, 1.0));
     let (lo, hi) = padded(lo, hi);
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(80)
-        .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)?;
+        .build_cartesian_2d(t0..t1, lo..hi)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
@@ -921,18 +1076,25 @@ where
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
     let style = PALETTE[0].stroke_width(2);
-    let points =
-        |v: &[f64]| t.iter().zip(v.to_vec()).filter(|(_, v)| v.is_finite()).map(|(&t, v)| (t, v)).collect::<Vec<_>>();
-    chart
-        .draw_series(LineSeries::new(points(pair), style))?
-        .label("min pair distance min |x_i − x_j|")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    // The clearance is +inf while no obstacle is in range: gaps, not values.
+    let mut labelled = false;
+    for run in drawable_runs(t.iter().copied().zip(pair.iter().copied())) {
+        let s = chart.draw_series(LineSeries::new(run, style))?;
+        if !std::mem::replace(&mut labelled, true) {
+            s.label("min pair distance min |x_i − x_j|")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
+    }
     if let Some(c) = clearance {
         let style = RING.stroke_width(2);
-        chart
-            .draw_series(LineSeries::new(points(c), style))?
-            .label("min obstacle clearance |x_i − q_o| − r_crit")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        let mut labelled = false;
+        for run in drawable_runs(t.iter().copied().zip(c.iter().copied())) {
+            let s = chart.draw_series(LineSeries::new(run, style))?;
+            if !std::mem::replace(&mut labelled, true) {
+                s.label("min obstacle clearance |x_i − q_o| − r_crit")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            }
+        }
         let style = AA.stroke_width(2);
         chart
             .draw_series(DashedLineSeries::new(vec![(t0, 0.0), (t1, 0.0)], 6, 6, style))?

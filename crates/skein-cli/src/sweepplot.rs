@@ -6,9 +6,11 @@
 //! axes, the settling tolerance 1e-2 dashed), the largest final formation
 //! error over the alliances (log axis) and the smallest pair
 //! distance over the run. With several seeds every run is a dot and the
-//! line joins the medians. Runs that failed or are missing a figure are
-//! left out and counted in the title. Written as `plots/sweep.png` and
-//! `plots/sweep.svg`.
+//! line joins the medians; a legend names the dots, the median line and
+//! the tolerance line. Runs that failed or are missing a figure are left
+//! out and counted in the title; values that cannot be drawn (see
+//! [`crate::plot::DRAWABLE`]) are left out and said under it. Written as
+//! `plots/sweep.png` and `plots/sweep.svg`.
 
 use std::path::{Path, PathBuf};
 
@@ -17,7 +19,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
 
-use crate::plot::{FONT, register_fonts};
+use crate::plot::{FONT, drawable, extent, log_drawable, padded, register_fonts, titled};
 
 /// Pixel size of the sweep figure.
 pub const SWEEP_FIGURE: (u32, u32) = (1400, 1000);
@@ -39,6 +41,8 @@ struct Sweep {
     /// Per run: value, and per panel its figure (None: failed or null).
     rows: Vec<(f64, [Option<f64>; 4])>,
     left_out: usize,
+    /// What cannot be drawn, one sentence each.
+    notes: Vec<String>,
 }
 
 fn read(dir: &Path) -> Result<Sweep> {
@@ -58,7 +62,7 @@ fn read(dir: &Path) -> Result<Sweep> {
     let mut left_out = 0;
     for (r, value) in rows.iter().zip(values) {
         let x = if numeric {
-            value.as_f64().expect("a number")
+            value.as_f64().unwrap_or(f64::NAN)
         } else {
             let s = value.to_string();
             match labels.iter().position(|l| *l == s) {
@@ -79,7 +83,20 @@ fn read(dir: &Path) -> Result<Sweep> {
     if out.is_empty() {
         bail!("{}: the sweep has no rows", path.display());
     }
-    Ok(Sweep { param: param.to_string(), name, rows: out, left_out })
+    let mut notes = Vec::new();
+    let far = out.iter().filter(|r| !drawable(r.0)).count();
+    if far > 0 {
+        notes.push(format!("{far} runs at values beyond ±{:e}: not drawn", crate::plot::DRAWABLE));
+    }
+    for (k, (key, _, log)) in PANELS.iter().enumerate() {
+        let fits = |y: f64| if *log { log_drawable(y) } else { drawable(y) };
+        let bad = out.iter().filter(|r| r.1[k].is_some_and(|y| !fits(y))).count();
+        if bad > 0 {
+            let what = if *log { "not positive or out of range on a log axis" } else { "out of range" };
+            notes.push(format!("{key}: {bad} values {what}: not drawn"));
+        }
+    }
+    Ok(Sweep { param: param.to_string(), name, rows: out, left_out, notes })
 }
 
 /// Draws `DIR/plots/sweep.{png,svg}` from `DIR/sweep.json`.
@@ -114,7 +131,7 @@ where
     if s.left_out > 0 {
         title.push_str(&format!(" ({} failed runs left out)", s.left_out));
     }
-    let root = root.titled(&title, (FONT, 26))?;
+    let root = titled(root, &title, &s.notes)?;
     for (k, area) in root.split_evenly((2, 2)).iter().enumerate() {
         panel(s, k, area)?;
     }
@@ -144,21 +161,21 @@ where
     DB::ErrorType: 'static,
 {
     let (_, label, log) = PANELS[k];
+    let fits = |y: f64| if log { log_drawable(y) } else { drawable(y) };
     let points: Vec<(f64, f64)> =
-        s.rows.iter().filter_map(|r| r.1[k].map(|y| (r.0, y))).filter(|p| !log || p.1 > 0.0).collect();
-    let (x0, x1) = s.rows.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(r.0), b.max(r.0)));
-    let pad = if x1 > x0 { 0.03 * (x1 - x0) } else { 0.5 };
-    let (x0, x1) = (x0 - pad, x1 + pad);
-    let (mut lo, mut hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        s.rows.iter().filter_map(|r| r.1[k].map(|y| (r.0, y))).filter(|p| drawable(p.0) && fits(p.1)).collect();
+    let (x0, x1) = padded_x(extent(s.rows.iter().map(|r| r.0)).unwrap_or((0.0, 1.0)));
     let tolerance = k < 2;
-    if tolerance {
-        lo = lo.min(TOLERANCE);
-        hi = hi.max(TOLERANCE);
-    }
-    if !lo.is_finite() {
-        (lo, hi) = (1e-3, 1.0);
-    }
-    let medians = medians(s, k);
+    let ys = points.iter().map(|p| p.1).chain(tolerance.then_some(TOLERANCE));
+    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+    let (lo, hi) = if lo <= hi {
+        (lo, hi)
+    } else if log {
+        (1e-3, 1.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let medians: Vec<(f64, f64)> = medians(s, k).into_iter().filter(|p| drawable(p.0) && fits(p.1)).collect();
     let builder = |area| {
         let mut b = ChartBuilder::on(area);
         b.margin(20).x_label_area_size(50).y_label_area_size(85);
@@ -166,6 +183,32 @@ where
     };
     let dot = PALETTE_DOT.mix(0.5).filled();
     let line = PALETTE_LINE.stroke_width(2);
+    let tol = RGBColor(214, 39, 40).stroke_width(1);
+    macro_rules! series {
+        ($chart:ident) => {{
+            $chart
+                .draw_series(points.iter().map(|&p| Circle::new(p, 3, dot)))?
+                .label("a run")
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, dot));
+            $chart
+                .draw_series(LineSeries::new(medians, line))?
+                .label("median of the runs per value")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], line));
+            if tolerance {
+                $chart
+                    .draw_series(DashedLineSeries::new(vec![(x0, TOLERANCE), (x1, TOLERANCE)], 8, 6, tol))?
+                    .label(format!("settling tolerance {TOLERANCE:e}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], tol));
+            }
+            $chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FONT, 14))
+                .draw()?;
+        }};
+    }
     if log {
         let mut chart = builder(area).build_cartesian_2d(x0..x1, (lo / 2.0..hi * 2.0).log_scale())?;
         chart
@@ -177,19 +220,11 @@ where
             .axis_desc_style((FONT, 17))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()?;
-        chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, dot)))?;
-        chart.draw_series(LineSeries::new(medians.into_iter().filter(|p| p.1 > 0.0), line))?;
-        if tolerance {
-            chart.draw_series(DashedLineSeries::new(
-                vec![(x0, TOLERANCE), (x1, TOLERANCE)],
-                8,
-                6,
-                RGBColor(214, 39, 40).stroke_width(1),
-            ))?;
-        }
+        series!(chart);
     } else {
-        let span = (hi - lo).max(1e-9);
-        let mut chart = builder(area).build_cartesian_2d(x0..x1, (lo - 0.1 * span).max(0.0)..hi + 0.1 * span)?;
+        let (y0, y1) = padded(lo, hi);
+        let y0 = if lo >= 0.0 { y0.max(0.0) } else { y0 };
+        let mut chart = builder(area).build_cartesian_2d(x0..x1, y0..y1)?;
         chart
             .configure_mesh()
             .x_desc(s.param.as_str())
@@ -198,10 +233,16 @@ where
             .axis_desc_style((FONT, 17))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()?;
-        chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, dot)))?;
-        chart.draw_series(LineSeries::new(medians, line))?;
+        series!(chart);
     }
     Ok(())
+}
+
+/// The swept values' axis: padded by 3 % of the span (0.5 around a single value).
+fn padded_x((x0, x1): (f64, f64)) -> (f64, f64) {
+    let pad = if x1 > x0 { 0.03 * (x1 - x0) } else { 0.5 };
+    let pad = pad.max(1e-6 * x0.abs().max(x1.abs()));
+    (x0 - pad, x1 + pad)
 }
 
 const PALETTE_DOT: RGBColor = RGBColor(31, 119, 180);

@@ -21,7 +21,15 @@
 //!
 //! Events: `collision` entries of `summary.json` are marked on the
 //! timeline; the `events` list of the embedded data (`{t, kind, label}`) is
-//! the hook for failures and take-overs.
+//! the hook for failures and take-overs. A run that failed or was
+//! interrupted gets a `failure` event at its last sample.
+//!
+//! What the data leave out is said in `notes` (sentences, from
+//! [`RunData::notes`]): a trajectory of some agents only (`n` is then the
+//! number of agents in the trajectory, `agents` that of the run), an
+//! incomplete last block, positions that are not finite. Those are embedded
+//! as NaN, which the page skips when it fits and draws the scene. A folder
+//! without a trajectory, or a sweep folder, is refused with what to do.
 //!
 //! The URL fragment sets the initial state: `view.html#t=12.5&speed=5&play`
 //! (also `trails=0`, `edges=0`, `follow=1`). The page mirrors its state on
@@ -34,7 +42,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde_json::json;
 
-use crate::plot::proximity_edges_at;
+use crate::plot::check_stop;
 use crate::rundata::RunData;
 use crate::scenario::TopologyModeKey;
 
@@ -84,7 +92,15 @@ pub fn frame_budget(n: usize, dim: usize) -> usize {
 /// Writes `dir/view.html` for the run in `dir`; returns its path.
 pub fn view(dir: &Path) -> Result<PathBuf> {
     let probe = RunData::read_scenario(dir)?;
-    let d = RunData::read(dir, frame_budget(probe.agent_count(), probe.dim))?;
+    if !probe.output.trajectory {
+        anyhow::bail!(
+            "{}: no trajectory ([output] trajectory = false): the viewer plays positions; \
+             `skein plot {}` draws the metrics",
+            dir.display(),
+            dir.display()
+        );
+    }
+    let d = RunData::read(dir, frame_budget(RunData::traced_agents(&probe), probe.dim))?;
     let data = embedded_data(&d)?;
     // `</` inside the JSON would end the <script> element.
     let json = serde_json::to_string(&data)?.replace("</", "<\\/");
@@ -99,47 +115,30 @@ fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// The edge keyframes `[(frame, edges)]`, ids 0-based (0 = agent 1).
+/// The edge keyframes `[(frame, edges)]` among the traced agents, ids
+/// 0-based (0 = agent 1).
 fn edge_keyframes(d: &RunData) -> Result<Vec<(usize, Vec<u32>)>> {
-    let s = &d.scenario;
     let flat = |e: &[[usize; 2]]| e.iter().flat_map(|&[i, j]| [i as u32 - 1, j as u32 - 1]).collect::<Vec<u32>>();
-    match s.topology.mode {
-        TopologyModeKey::Fixed => Ok(vec![(0, flat(&s.topology.edges.clone().unwrap_or_default()))]),
-        TopologyModeKey::Proximity => {
-            let pairs = (d.n * d.n.saturating_sub(1) / 2).max(1);
-            let keyframes = (EDGE_PAIR_CHECKS / pairs).clamp(1, EDGE_KEYFRAMES.min(d.frames()));
-            let step = d.frames().div_ceil(keyframes);
-            let mut out = Vec::new();
-            match d.dim {
-                2 => {
-                    let mut m = s.build::<2>()?.model;
-                    for f in (0..d.frames()).step_by(step) {
-                        out.push((f, flat(&proximity_edges_at(&mut m, d, f))));
-                    }
-                }
-                _ => {
-                    let mut m = s.build::<3>()?.model;
-                    for f in (0..d.frames()).step_by(step) {
-                        out.push((f, flat(&proximity_edges_at(&mut m, d, f))));
-                    }
-                }
-            }
-            Ok(out)
-        }
+    if d.proximity.is_none() {
+        return Ok(vec![(0, flat(&d.fixed_edges()))]);
     }
+    // All pairs is the bound: positions that are not finite defeat the cell grid.
+    let pairs = (d.traced * d.traced.saturating_sub(1) / 2).max(1);
+    let keyframes = (EDGE_PAIR_CHECKS / pairs).clamp(1, EDGE_KEYFRAMES.min(d.frames()));
+    let step = d.frames().div_ceil(keyframes);
+    let stop_before = crate::run::stop_requested();
+    let mut out = Vec::new();
+    for f in (0..d.frames()).step_by(step) {
+        check_stop(stop_before)?;
+        out.push((f, flat(&d.proximity_edges(f))));
+    }
+    Ok(out)
 }
 
 fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
     let s = &d.scenario;
-    let mut alliance = vec![0u32; d.n];
-    for (a, al) in s.alliances.iter().enumerate() {
-        for &m in &al.members {
-            if (1..=d.n).contains(&m) {
-                alliance[m - 1] = a as u32;
-            }
-        }
-    }
-    let aa: Vec<u32> = (1..=d.n).map(|i| d.is_aa(i) as u32).collect();
+    let alliance = d.alliance.clone();
+    let aa: Vec<u32> = (1..=d.traced).map(|i| d.is_aa(i) as u32).collect();
     let edges: Vec<serde_json::Value> =
         edge_keyframes(d)?.into_iter().map(|(f, e)| json!({ "frame": f, "pairs": u32_b64(e) })).collect();
     let obstacles: Vec<serde_json::Value> = s
@@ -160,9 +159,13 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
             v
         })
         .collect();
+    // One metrics value per frame: the row at the frame's time (the same
+    // row where metrics and trajectory have as many samples).
+    let rows: Vec<Option<usize>> = d.t.iter().map(|&t| d.metric_row_at(t)).collect();
     let mut metrics = serde_json::Map::new();
-    for (name, col) in d.metric_names.iter().zip(&d.metrics).skip(1) {
-        metrics.insert(name.clone(), json!(f32_b64(col.iter().map(|&v| v as f32))));
+    for (name, col) in d.metric_names.iter().zip(&d.metrics).filter(|(name, _)| *name != "t") {
+        let at = rows.iter().map(|r| r.map_or(f32::NAN, |k| col[k] as f32));
+        metrics.insert(name.clone(), json!(f32_b64(at)));
     }
     let mut events = Vec::new();
     if let Some(list) = d.summary.get("collisions").and_then(|c| c.as_array()) {
@@ -179,15 +182,25 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
             events.push(json!({ "t": c["t"], "kind": "collision", "label": label }));
         }
     }
+    if let Some(status) = d.summary.get("status").and_then(|v| v.as_str())
+        && status != "ok"
+    {
+        let reason = d.summary.get("reason").and_then(|v| v.as_str()).unwrap_or(status);
+        events.push(json!({ "t": d.t.last(), "kind": "failure", "label": format!("{status}: {reason}") }));
+    }
+    // Infinite coordinates would stretch the page's bounds to infinity; NaN is skipped there.
+    let pos = d.pos.iter().map(|&v| if v.is_finite() { v } else { f32::NAN });
     Ok(json!({
         "name": s.name,
         "dim": d.dim,
-        "n": d.n,
+        "n": d.traced,
+        "agents": d.n,
+        "notes": d.notes,
         "frames": d.frames(),
         "stride": d.stride,
         "output_dt": s.sim.output_dt,
         "t": f32_b64(d.t.iter().map(|&t| t as f32)),
-        "pos": f32_b64(d.pos.iter().copied()),
+        "pos": f32_b64(pos),
         "aa": u32_b64(aa),
         "alliance": u32_b64(alliance),
         "edges": edges,

@@ -9,6 +9,7 @@ mod fuzz;
 mod hierarchy;
 mod missions;
 mod parquet;
+mod partial_outputs;
 mod pictures;
 mod presets;
 mod sweep;
