@@ -328,8 +328,26 @@ pub fn figure_size(name: &str, dim: usize) -> (u32, u32) {
 /// Height of a note line under the title, in pixels.
 const NOTE_LINE: i32 = 20;
 
-/// Notes shown under a title (more are counted in the last line).
-const MAX_NOTES: usize = 4;
+/// Lines of notes shown under a title (more are counted in the last one).
+const MAX_NOTES: usize = 6;
+
+/// `text` in lines of at most `width` characters, broken at spaces (a
+/// longer word gets a line of its own).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = vec![String::new()];
+    for word in text.split(' ') {
+        let cur = lines.last_mut().expect("one line at least");
+        if !cur.is_empty() && cur.chars().count() + 1 + word.chars().count() > width {
+            lines.push(word.to_string());
+        } else {
+            if !cur.is_empty() {
+                cur.push(' ');
+            }
+            cur.push_str(word);
+        }
+    }
+    lines
+}
 
 fn draw<DB: DrawingBackend>(name: &str, ctx: &Ctx, notes: &[String], root: &DrawingArea<DB, Shift>) -> Draw
 where
@@ -374,13 +392,17 @@ where
             plotters::style::text_anchor::VPos::Top,
         ));
     root.draw_text(title, &style, (w as i32 / 2, 12))?;
-    let mut lines: Vec<String> = notes.iter().take(MAX_NOTES).cloned().collect();
-    if notes.len() > MAX_NOTES {
-        lines[MAX_NOTES - 1] = format!("… and {} more", notes.len() - MAX_NOTES + 1);
+    // About 8 px a character at 15 px: long notes wrap at the words.
+    let width = (w as usize).saturating_sub(40) / 8;
+    let mut lines: Vec<String> = notes.iter().flat_map(|n| wrap(&format!("note: {n}"), width.max(20))).collect();
+    if lines.len() > MAX_NOTES {
+        let more = lines.len() - MAX_NOTES + 1;
+        lines.truncate(MAX_NOTES - 1);
+        lines.push(format!("… ({more} more lines)"));
     }
     let note_style = TextStyle::from((FONT, 15).into_font()).color(&AA);
     for (k, line) in lines.iter().enumerate() {
-        root.draw_text(&format!("note: {line}"), &note_style, (20, 52 + k as i32 * NOTE_LINE))?;
+        root.draw_text(line, &note_style, (20, 52 + k as i32 * NOTE_LINE))?;
     }
     let top = (52 + lines.len() as i32 * NOTE_LINE) as u32;
     Ok(root.clone().shrink((0, top), (w, h.saturating_sub(top))))
@@ -1127,6 +1149,26 @@ mod tests {
         // 1 unit = 1 px: kept 0, 2 (2 px from 0), then 3.2 as the last point.
         let kept = thin(pts.into_iter(), |&(x, y)| (x as i32, y as i32));
         assert_eq!(kept, vec![(0.0, 0.0), (2.0, 0.0), (3.2, 0.0)]);
+    }
+
+    #[test]
+    fn wrap_breaks_at_spaces_within_the_width() {
+        assert_eq!(wrap("aa bb cc dd", 5), ["aa bb", "cc dd"]);
+        assert_eq!(wrap("a verylongword b", 4), ["a", "verylongword", "b"]);
+        assert_eq!(wrap("", 4), [""]);
+    }
+
+    #[test]
+    fn padded_axes_have_a_span_f64_resolves() {
+        for (lo, hi) in [(0.0, 0.0), (1e300, 1e300), (-1e300, 1e300), (3e38, 3e38), (1e10, 1e10 + 1e-7)] {
+            let (a, b) = padded(lo, hi);
+            assert!(a.is_finite() && b.is_finite() && a < lo.min(hi) && b > hi.max(lo), "{lo} {hi}: {a} {b}");
+            assert!((b - a) > 1e-7 * b.abs().max(a.abs()), "{lo} {hi}: {a} {b}");
+        }
+        assert_eq!(extent([f64::NAN, 2.0, f64::INFINITY, -1e301, 1e300, -3.0]), Some((-3.0, 1e300)));
+        assert_eq!(extent([f64::NAN]), None);
+        assert_eq!(time_axis(&[2.0, 2.0]), padded(2.0, 2.0));
+        assert_eq!(time_axis(&[]), (0.0, 1.0));
     }
 
     #[test]

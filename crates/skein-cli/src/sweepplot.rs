@@ -132,9 +132,39 @@ where
         title.push_str(&format!(" ({} failed runs left out)", s.left_out));
     }
     let root = titled(root, &title, &s.notes)?;
+    let (w, h) = root.dim_in_pixel();
+    legend(&root)?;
+    let root = root.shrink((0, LEGEND_STRIP), (w, h.saturating_sub(LEGEND_STRIP)));
     for (k, area) in root.split_evenly((2, 2)).iter().enumerate() {
         panel(s, k, area)?;
     }
+    Ok(())
+}
+
+/// Height of the legend strip above the panels.
+const LEGEND_STRIP: u32 = 30;
+
+/// One legend for all panels, in a strip above them (per-panel legends
+/// would hide dots): a run's dot, the median line, the tolerance line.
+fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>) -> Draw
+where
+    DB::ErrorType: 'static,
+{
+    let font = TextStyle::from((FONT, 16).into_font());
+    let (w, _) = area.dim_in_pixel();
+    let x = w as i32 / 2 - 420;
+    let y = 12;
+    area.draw(&Circle::new((x, y), 4, PALETTE_DOT.mix(0.6).filled()))?;
+    area.draw_text("a run", &font, (x + 12, y - 8))?;
+    let x = x + 110;
+    area.draw(&PathElement::new(vec![(x, y), (x + 30, y)], PALETTE_LINE.stroke_width(2)))?;
+    area.draw_text("median of the runs per value", &font, (x + 38, y - 8))?;
+    let x = x + 310;
+    for k in 0..3 {
+        let x0 = x + k * 12;
+        area.draw(&PathElement::new(vec![(x0, y), (x0 + 7, y)], TOLERANCE_COLOR.stroke_width(2)))?;
+    }
+    area.draw_text(&format!("settling tolerance {TOLERANCE:e} (error panels)"), &font, (x + 44, y - 8))?;
     Ok(())
 }
 
@@ -183,30 +213,14 @@ where
     };
     let dot = PALETTE_DOT.mix(0.5).filled();
     let line = PALETTE_LINE.stroke_width(2);
-    let tol = RGBColor(214, 39, 40).stroke_width(1);
+    let tol = TOLERANCE_COLOR.stroke_width(1);
     macro_rules! series {
         ($chart:ident) => {{
-            $chart
-                .draw_series(points.iter().map(|&p| Circle::new(p, 3, dot)))?
-                .label("a run")
-                .legend(move |(x, y)| Circle::new((x + 10, y), 3, dot));
-            $chart
-                .draw_series(LineSeries::new(medians, line))?
-                .label("median of the runs per value")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], line));
+            $chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, dot)))?;
+            $chart.draw_series(LineSeries::new(medians, line))?;
             if tolerance {
-                $chart
-                    .draw_series(DashedLineSeries::new(vec![(x0, TOLERANCE), (x1, TOLERANCE)], 8, 6, tol))?
-                    .label(format!("settling tolerance {TOLERANCE:e}"))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], tol));
+                $chart.draw_series(DashedLineSeries::new(vec![(x0, TOLERANCE), (x1, TOLERANCE)], 8, 6, tol))?;
             }
-            $chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 14))
-                .draw()?;
         }};
     }
     if log {
@@ -247,3 +261,4 @@ fn padded_x((x0, x1): (f64, f64)) -> (f64, f64) {
 
 const PALETTE_DOT: RGBColor = RGBColor(31, 119, 180);
 const PALETTE_LINE: RGBColor = RGBColor(44, 62, 80);
+const TOLERANCE_COLOR: RGBColor = RGBColor(214, 39, 40);

@@ -177,7 +177,7 @@ fn view_on_a_sweep_folder_says_what_it_is() {
     let o = skein(&["plot", "sw"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
     let svg = fs::read_to_string(tmp.path().join("sw/plots/sweep.svg")).unwrap();
-    for label in ["a run", "median of the runs per value", "settling tolerance 1e-2"] {
+    for label in ["a run", "median of the runs per value", "settling tolerance 1e-2 (error panels)"] {
         assert!(svg.contains(label), "no legend entry {label:?}");
     }
 }
