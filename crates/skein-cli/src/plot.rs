@@ -844,7 +844,8 @@ where
         let times = || (0..d.frames()).map(|f| d.t[f]);
         if ctx.large() {
             // Over the drawable values of each frame; a frame with none leaves a gap.
-            let band = |f: usize| {
+            type Band = (f64, f64, f64);
+            let band = |f: usize| -> Option<Band> {
                 let (mut mn, mut mx, mut sum, mut count) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
                 for v in (1..=d.traced).map(|i| value(f, i, k)).filter(|&v| drawable(v)) {
                     mn = mn.min(v);
@@ -854,12 +855,12 @@ where
                 }
                 (count > 0).then(|| (mn, mx, sum / count as f64))
             };
-            let bands: Vec<(f64, Option<(f64, f64, f64)>)> = times().zip((0..d.frames()).map(band)).collect();
+            let bands: Vec<(f64, Option<Band>)> = times().zip((0..d.frames()).map(band)).collect();
             let fill = PALETTE[0].mix(0.3).filled();
             let mean = PALETTE[0].stroke_width(2);
             let mut labelled = false;
             for run in bands.split(|(_, b)| b.is_none()).filter(|r| !r.is_empty()) {
-                let run: Vec<(f64, (f64, f64, f64))> = run.iter().map(|&(t, b)| (t, b.unwrap_or_default())).collect();
+                let run: Vec<(f64, Band)> = run.iter().map(|&(t, b)| (t, b.unwrap_or_default())).collect();
                 let mut poly: Vec<(f64, f64)> = run.iter().map(|&(t, b)| (t, b.1)).collect();
                 poly.extend(run.iter().rev().map(|&(t, b)| (t, b.0)));
                 let first = !std::mem::replace(&mut labelled, true);
