@@ -254,13 +254,13 @@ pub fn table(sizes: &[usize], agent_steps: u64, all_pairs_max: usize) -> Result<
 /// characters a line, and a line naming where the rest is.
 pub fn format_table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "|       N | thr | steps |  wall s | agent-steps/s | pairs/s, run | pairs/s, RHS | pairs/agent | vs all-pairs |\n\
-         |--------:|----:|------:|--------:|--------------:|-------------:|-------------:|------------:|-------------:|\n",
+        "|       N | thr | steps |   wall s | agent-steps/s | pairs/s | RHS pairs/s | neighbours | speed-up |\n\
+         |--------:|----:|------:|---------:|--------------:|--------:|------------:|-----------:|---------:|\n",
     );
     for r in rows {
         let speedup = r.speedup_over_all_pairs.map_or("—".to_string(), |s| format!("{s:.1}×"));
         out += &format!(
-            "| {:>7} | {:>3} | {:>5} | {:>7.3} | {:>13.3e} | {:>12.3e} | {:>12.3e} | {:>11.1} | {:>12} |\n",
+            "| {:>7} | {:>3} | {:>5} | {:>8.2} | {:>13.3e} | {:>7.2e} | {:>11.3e} | {:>10.1} | {:>8} |\n",
             r.n,
             r.threads,
             r.steps,
@@ -272,8 +272,9 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             speedup,
         );
     }
-    out += "semi-implicit Euler; pairs/s over the run and of the right-hand side alone; every column (pairs at\n\
-            t = 0, list builds, bytes per agent) is in the --json file\n";
+    out += "semi-implicit Euler. pairs/s: pair interactions per second over the run; RHS: of the right-hand\n\
+            side alone; neighbours: pairs per agent, mean; speed-up: over all pairs, one right-hand side.\n\
+            Every column (pairs at t = 0, list builds, bytes per agent) is in the --json file.\n";
     out
 }
 
@@ -315,7 +316,7 @@ mod tests {
         for line in table.lines() {
             assert!(line.chars().count() <= TABLE_WIDTH, "{} characters: {line}", line.chars().count());
         }
-        assert_eq!(table.lines().count(), 2 + 2 + 2);
+        assert_eq!(table.lines().count(), 2 + 2 + 3);
         // Every row has the header's number of cells.
         let cells = |l: &str| l.matches('|').count();
         let lines: Vec<&str> = table.lines().collect();

@@ -188,7 +188,10 @@ fn bench_prints_and_writes_its_table() {
     let o = skein(&["bench", "--max-n", "1000", "--agent-steps", "20000", "--json", "b/bench.json"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.starts_with("| N | threads | integrator |"), "{out}");
+    assert!(out.starts_with("|       N | thr | steps |"), "{out}");
+    // The terminal table stays within 100 columns; the rest is in the JSON.
+    assert!(out.lines().all(|l| l.chars().count() <= 100), "{out}");
+    assert_eq!(out.lines().filter(|l| l.starts_with("| ")).count(), 1 + 4, "{out}");
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&fs::read_to_string(tmp.path().join("b/bench.json")).unwrap()).unwrap();
     // N = 100 and 1000, each on 1 and 2 threads; steps = agent-steps / N, at least 20.
@@ -214,6 +217,19 @@ fn bench_prints_and_writes_its_table() {
     }
     // Two runs of the same trajectory count the same pairs.
     assert_eq!(rows[0]["pairs_per_agent_mean"], rows[1]["pairs_per_agent_mean"]);
+}
+
+#[test]
+fn bench_refuses_a_max_n_out_of_its_limits() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (max_n, needle) in
+        [("50", "--max-n: expected at least 100"), ("1000000000000", "--max-n: expected at most 1000000")]
+    {
+        let o = skein(&["bench", "--max-n", max_n, "--json", "b.json"], tmp.path());
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains(needle), "{}", text(&o));
+        assert!(!tmp.path().join("b.json").exists(), "--max-n {max_n} wrote a table");
+    }
 }
 
 #[test]
