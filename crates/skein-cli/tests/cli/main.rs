@@ -10,6 +10,7 @@ mod hierarchy;
 mod missions;
 mod outdir;
 mod parquet;
+mod partial_outputs;
 mod pictures;
 mod presets;
 mod readme;
