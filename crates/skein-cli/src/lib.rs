@@ -2,8 +2,8 @@
 //!
 //! The `skein` command on top of `skein-core`: scenario files, presets, runs
 //! and their output files, parameter sweeps (`sweep`), plots (`plot`), the
-//! animated viewer (`view`) and the progress bar (`progress`). The binary
-//! (`src/main.rs`) only parses arguments.
+//! animated viewer (`view`), its video export (`video`) and the progress bar
+//! (`progress`). The binary (`src/main.rs`) only parses arguments.
 #![warn(missing_docs)]
 
 pub mod analyze;
@@ -18,4 +18,5 @@ pub mod sweep;
 pub mod sweepplot;
 pub mod table;
 pub mod validate;
+pub mod video;
 pub mod view;

@@ -108,10 +108,12 @@ enum Command {
         /// Output folder of `skein run` or `skein sweep`.
         outdir: PathBuf,
     },
-    /// Write OUTDIR/view.html, a self-contained animated viewer of a run.
+    /// Write OUTDIR/view.html, a self-contained animated viewer of a run (2-D or 3-D), or with --gif a video.
     View {
         /// Output folder of `skein run`.
         outdir: PathBuf,
+        #[command(flatten)]
+        video: skein_cli::video::VideoArgs,
     },
     /// Check a scenario file and report every problem in it (exit 2 if any error).
     Validate {
@@ -322,7 +324,11 @@ fn main() -> ExitCode {
             report_plots(&files);
             ExitCode::SUCCESS
         }),
-        Command::View { outdir } => skein_cli::view::view(&outdir).map(|path| {
+        Command::View { outdir, video } if video.gif.is_some() => skein_cli::video::export(&outdir, &video).map(|v| {
+            out!("{v}");
+            ExitCode::SUCCESS
+        }),
+        Command::View { outdir, .. } => skein_cli::view::view(&outdir).map(|path| {
             out!("viewer: {} (open it in a browser)", path.display());
             ExitCode::SUCCESS
         }),

@@ -6,7 +6,9 @@
 //! leader highlighted, obstacles with their critical (solid) and detection
 //! (dashed) rings, events on a timeline under the scrubber, and the
 //! current metrics beside the scene with a plot of the errors. A 3-D run
-//! is shown as its three projections x–y, x–z, y–z.
+//! is shown in 3-D (WebGL through three.js, embedded in the page: orbit,
+//! zoom and pan with the mouse) or, at a toggle, as its three projections
+//! x–y, x–z, y–z; without WebGL the page falls back to the projections.
 //!
 //! Data travels as base64 little-endian typed arrays (`Float32Array` for
 //! positions and metrics, `Uint32Array` for edges). To keep the file small
@@ -24,9 +26,16 @@
 //! the hook for failures and take-overs.
 //!
 //! The URL fragment sets the initial state: `view.html#t=12.5&speed=5&play`
-//! (also `trails=0`, `edges=0`, `follow=1`). The page mirrors its state on
-//! `<body data-t=… data-frame=… data-playing=…>` and any script error on
-//! `data-error`, which is what the browser test reads.
+//! (also `trails=0`, `edges=0`, `follow=1`, `view=proj` for the projections
+//! of a 3-D run). The page mirrors its state on `<body data-t=… data-frame=…
+//! data-playing=… data-mode=… data-camera=… data-layout=…>` and any script
+//! error on `data-error`, which is what the browser tests read; the test
+//! hooks `drag=DX,DY`, `pan=DX,DY` and `wheel=DY` move the 3-D camera with
+//! the mouse events a person would make.
+//!
+//! three.js ([`THREE_CORE`], [`THREE_MODULE`], [`ORBIT_CONTROLS`]) travels
+//! as the text of `<script type="text/plain">` elements; the page loads it as
+//! modules from blob URLs (`vendor/README.md` says which version, from where).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -51,6 +60,20 @@ pub const EDGE_KEYFRAMES: usize = 500;
 pub const EDGE_PAIR_CHECKS: usize = 200_000_000;
 
 const TEMPLATE: &str = include_str!("view.html");
+
+/// three.js's core, `build/three.core.min.js` of the npm package `three` 0.185.1.
+pub const THREE_CORE: &str = include_str!("vendor/three.core.min.js");
+
+/// three.js's WebGL renderer and the rest of the module, `build/three.module.min.js`;
+/// imports [`THREE_CORE`] as `"./three.core.min.js"`.
+pub const THREE_MODULE: &str = include_str!("vendor/three.module.min.js");
+
+/// three.js's `examples/jsm/controls/OrbitControls.js`; imports `'three'`.
+pub const ORBIT_CONTROLS: &str = include_str!("vendor/OrbitControls.js");
+
+/// The vendored scripts with the element id the page reads each from.
+const THREE_SCRIPTS: [(&str, &str); 3] =
+    [("three-core", THREE_CORE), ("three-module", THREE_MODULE), ("three-orbit", ORBIT_CONTROLS)];
 
 /// Standard base64 (RFC 4648, with `=` padding) of `bytes`.
 pub fn base64(bytes: &[u8]) -> String {
@@ -89,10 +112,40 @@ pub fn view(dir: &Path) -> Result<PathBuf> {
     // `</` inside the JSON would end the <script> element.
     let json = serde_json::to_string(&data)?.replace("</", "<\\/");
     let title = html_escape(&format!("skein — {}", d.scenario.name));
-    let html = TEMPLATE.replace("{{TITLE}}", &title).replace("{{DATA}}", &json);
+    let three = if d.dim == 3 { three_scripts() } else { String::new() };
+    let html = fill(TEMPLATE, &[("TITLE", &title), ("DATA", &json), ("THREE", &three)]);
     let path = dir.join("view.html");
     std::fs::write(&path, html).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
+}
+
+/// `template` with each `{{KEY}}` replaced by its value in `values`, in one
+/// pass over the template (a value is never searched for placeholders).
+fn fill(template: &str, values: &[(&str, &str)]) -> String {
+    let mut out = String::with_capacity(template.len() + values.iter().map(|(_, v)| v.len()).sum::<usize>());
+    let mut rest = template;
+    while let Some(at) = rest.find("{{") {
+        let key = rest[at + 2..].find("}}").map(|end| &rest[at + 2..at + 2 + end]);
+        match key.and_then(|k| values.iter().find(|(name, _)| *name == k)) {
+            Some((k, v)) => {
+                out.push_str(&rest[..at]);
+                out.push_str(v);
+                rest = &rest[at + k.len() + 4..];
+            }
+            None => {
+                out.push_str(&rest[..at + 2]);
+                rest = &rest[at + 2..];
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The vendored three.js as `<script type="text/plain">` elements. Their text
+/// ends the element only at `</script`, which none contains (a unit test).
+fn three_scripts() -> String {
+    THREE_SCRIPTS.iter().map(|(id, src)| format!("<script type=\"text/plain\" id=\"{id}\">{src}</script>\n")).collect()
 }
 
 fn html_escape(s: &str) -> String {
@@ -100,7 +153,7 @@ fn html_escape(s: &str) -> String {
 }
 
 /// The edge keyframes `[(frame, edges)]`, ids 0-based (0 = agent 1).
-fn edge_keyframes(d: &RunData) -> Result<Vec<(usize, Vec<u32>)>> {
+pub(crate) fn edge_keyframes(d: &RunData) -> Result<Vec<(usize, Vec<u32>)>> {
     let s = &d.scenario;
     let flat = |e: &[[usize; 2]]| e.iter().flat_map(|&[i, j]| [i as u32 - 1, j as u32 - 1]).collect::<Vec<u32>>();
     match s.topology.mode {
@@ -238,6 +291,44 @@ mod tests {
         assert!(html.contains(
             r#""events":[{"kind":"collision","label":"collision: agents 2 and 4 at distance 0.01","t":0.5}]"#
         ));
+    }
+
+    #[test]
+    fn vendored_three_js_embeds_as_text_and_keeps_the_specifiers_the_page_rewrites() {
+        for (id, src) in THREE_SCRIPTS {
+            let lower = src.to_ascii_lowercase();
+            assert!(
+                !lower.contains("</script") && !lower.contains("<!--"),
+                "{id} would end its <script> element early"
+            );
+        }
+        // The page rewrites exactly these to blob URLs (see view.html, loadThree).
+        assert_eq!(THREE_MODULE.matches(r#""./three.core.min.js""#).count(), 2);
+        assert!(ORBIT_CONTROLS.contains("from 'three';"));
+        assert!(THREE_CORE.contains(r#"const t="185""#), "three.js r185, as vendor/README.md says");
+    }
+
+    #[test]
+    fn fill_replaces_known_placeholders_once_and_keeps_others() {
+        let out = fill("a{{X}}b{{Y}}c{{Z}}{{", &[("X", "{{Y}}"), ("Y", "2")]);
+        assert_eq!(out, "a{{Y}}b2c{{Z}}{{");
+    }
+
+    #[test]
+    fn only_a_three_d_run_carries_three_js() {
+        let tmp = tempfile::tempdir().unwrap();
+        for (preset, dim) in [("paper-fig4", 2), ("hierarchy-3d", 3)] {
+            let out = tmp.path().join(preset);
+            let mut s = crate::scenario::Scenario::parse(crate::presets::find(preset).unwrap().toml, "t").unwrap();
+            s.sim.t_end = 0.5;
+            crate::run::run(&s, &crate::run::RunOptions { out: out.clone(), force: false, quiet: true }).unwrap();
+            let html = std::fs::read_to_string(view(&out).unwrap()).unwrap();
+            assert_eq!(html.contains(r#"<script type="text/plain" id="three-core">"#), dim == 3, "{preset}");
+            assert_eq!(html.contains(ORBIT_CONTROLS), dim == 3, "{preset}");
+            for key in ["{{TITLE}}", "{{DATA}}", "{{THREE}}"] {
+                assert!(!html.contains(key), "{preset}: {key} is left");
+            }
+        }
     }
 
     #[test]

@@ -13,6 +13,7 @@ mod pictures;
 mod presets;
 mod sweep;
 mod validate;
+mod video;
 
 use std::ops::ControlFlow;
 
