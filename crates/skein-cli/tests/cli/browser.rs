@@ -9,6 +9,8 @@
 //! dispatch, and its picture changes with time; and that at 1280×800 the
 //! page does not scroll sideways and its legend is in view.
 //!
+//! `SKEIN_KEEP_SCREENSHOTS=DIR` keeps the 3-D screenshot as `DIR/view3d.png`.
+//!
 //! Without Chromium a test cannot pass: under `CI` (set by CI) it fails; on
 //! a developer's machine it returns early and says so with a `SKIPPED` line
 //! written straight to the process's stderr, past the test harness's output
@@ -316,7 +318,8 @@ fn viewer_fits_1280_by_800_without_sideways_scroll() {
         assert_eq!(body_attr(&dom, "mode").as_deref(), Some(*mode));
         let v = body_numbers(&dom, "layout");
         let (scroll_width, inner_w, inner_h, legend) = (v[0], v[1], v[2], &v[3..7]);
-        assert_eq!((inner_w, inner_h), (1280.0, 800.0), "{mode}: viewport");
+        // Headless Chromium keeps part of the window's height for itself.
+        assert!(inner_w == 1280.0 && inner_h > 600.0, "{mode}: viewport {inner_w}×{inner_h}");
         assert!(scroll_width <= inner_w, "{mode}: the page scrolls sideways: {scroll_width} > {inner_w}");
         assert!(
             legend[0] >= 0.0
