@@ -16,6 +16,7 @@ mod presets;
 mod readme;
 mod sweep;
 mod validate;
+mod video;
 
 use std::ops::ControlFlow;
 
