@@ -30,10 +30,10 @@ fn bench(name: &str, repeats: usize) {
     let mut steps = 0;
     for _ in 0..repeats {
         let b = s.build::<2>().expect("builds");
-        let (mut model, y0, mut integ, settings) = (b.model, b.y0, b.integrator, b.settings);
+        let (model, y0, integ, settings) = (b.model, b.y0, b.integrator, b.settings);
         let mut obs = Metrics(0.0);
         let start = Instant::now();
-        let report = simulate(&mut model, integ.as_mut(), &y0, settings, &mut obs);
+        let (report, _) = simulate(&model, integ, &y0, settings, &mut obs).expect("the run starts");
         times.push(start.elapsed().as_secs_f64());
         std::hint::black_box(obs.0);
         rhs = report.stats.rhs_evaluations;

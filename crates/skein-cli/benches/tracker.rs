@@ -42,12 +42,12 @@ fn bench(name: &str, repeats: usize) {
     for _ in 0..repeats {
         for (k, with) in [false, true].into_iter().enumerate() {
             let b = s.build::<2>().expect("builds");
-            let (mut model, y0, mut integ, settings) = (b.model, b.y0, b.integrator, b.settings);
+            let (model, y0, integ, settings) = (b.model, b.y0, b.integrator, b.settings);
             let tol = DEFAULT_SETTLE_TOLERANCE;
             let tracker = with.then(|| Tracker::new(model.n(), 2, model.structure.alliances().len(), tol, tol));
             let mut obs = Obs { tracker, sink: 0.0 };
             let start = Instant::now();
-            simulate(&mut model, integ.as_mut(), &y0, settings, &mut obs);
+            simulate(&model, integ, &y0, settings, &mut obs).expect("the run starts");
             times[k].push(start.elapsed().as_secs_f64());
             std::hint::black_box(obs.sink);
             if let Some(t) = &obs.tracker {

@@ -146,7 +146,7 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
         let b = s.build::<2>()?;
         let (mut model, y0) = (b.model, b.y0);
         let dt = s.sim.dt;
-        let mut integ = SemiImplicitEuler::new(y0.len(), dt);
+        let integ = SemiImplicitEuler::new(y0.len(), dt);
         model.resample_topology(&y0);
         let pairs = model.pairs_in_range(&y0[..n * 2]);
         // One right-hand side by the default search and by all pairs, best of a few.
@@ -160,14 +160,15 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
         } else {
             None
         };
-        let builds_before = model.neighbors.verlet_builds();
         let t_end = steps as f64 * dt;
         let settings = RunSettings { t_end, output_dt: t_end };
         let start = Instant::now();
-        let report = simulate(&mut model, &mut integ, &y0, settings, &mut Nothing);
+        let (report, sim) = simulate(&model, Box::new(integ), &y0, settings, &mut Nothing)?;
         let wall_s = start.elapsed().as_secs_f64();
         let evals = report.stats.rhs_evaluations as f64;
-        let y_end = integ.y().to_vec();
+        let y_end = sim.y().to_vec();
+        // The run's working model, its lists built along the run.
+        let (model, integ) = (sim.model(), sim.integrator());
         let rhs_s = median_of(RHS_REPEATS, || model.rhs(t_end, &y_end, &mut dy));
         let pairs_end = model.pairs_in_range(&y_end[..n * 2]);
         let model_bytes = 8 * model.topology.edges().len() * 2 + model.neighbors.bytes();
@@ -183,7 +184,7 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
             rhs_pair_interactions_per_s: pairs_end as f64 / rhs_s,
             pairs_per_agent: pairs as f64 / n as f64,
             pairs_per_agent_mean: pairs_total as f64 / evals / n as f64,
-            list_builds: model.neighbors.verlet_builds() - builds_before,
+            list_builds: model.neighbors.verlet_builds(),
             bytes_per_agent: (8 * y0.len() + integ.workspace_bytes()) as f64 / n as f64,
             model_bytes_per_agent: model_bytes as f64 / n as f64,
             speedup_over_all_pairs: speedup,
@@ -197,11 +198,11 @@ pub fn count_pairs(n: usize, steps: u64) -> Result<u64> {
     let s = swarm_scenario(n)?;
     let b = s.build::<2>()?;
     let (mut model, y0) = (b.model, b.y0);
-    let mut integ = SemiImplicitEuler::new(y0.len(), s.sim.dt);
+    let integ = Box::new(SemiImplicitEuler::new(y0.len(), s.sim.dt));
     model.resample_topology(&y0);
     let mut count = PairCount { n, steps, total: model.pairs_in_range(&y0[..n * 2]) };
     let t_end = steps as f64 * s.sim.dt;
-    let report = simulate(&mut model, &mut integ, &y0, RunSettings { t_end, output_dt: t_end }, &mut count);
+    let (report, _) = simulate(&model, integ, &y0, RunSettings { t_end, output_dt: t_end }, &mut count)?;
     anyhow::ensure!(
         report.stats.rhs_evaluations == steps,
         "expected one right-hand side per step, found {} for {steps}",

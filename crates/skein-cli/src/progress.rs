@@ -138,16 +138,16 @@ mod tests {
         use skein_core::simulate::{Outcome, RunSettings, simulate};
         let s = crate::scenario::Scenario::parse(crate::presets::find("paper-fig4").unwrap().toml, "t").unwrap();
         let b = s.build::<2>().unwrap();
-        let (mut model, y0) = (b.model, b.y0);
+        let (model, y0) = (b.model, b.y0);
         let settings = RunSettings { t_end: 1.0, output_dt: 0.1 };
         let mut tee = Tee(Count(0, 0, None), Count(0, 0, None));
-        let r = simulate(&mut model, &mut Rk4::new(y0.len(), 0.01), &y0, settings, &mut tee);
+        let (r, _) = simulate(&model, Box::new(Rk4::new(y0.len(), 0.01)), &y0, settings, &mut tee).unwrap();
         assert_eq!(r.outcome, Outcome::Completed);
         // 11 samples (t = 0, 0.1, …, 1) and 100 steps of 0.01 to both.
         assert_eq!((tee.0.0, tee.0.1), (11, 100));
         assert_eq!((tee.1.0, tee.1.1), (11, 100));
         let mut tee = Tee(Count(0, 0, None), Count(0, 0, Some(3)));
-        let r = simulate(&mut model, &mut Rk4::new(y0.len(), 0.01), &y0, settings, &mut tee);
+        let (r, _) = simulate(&model, Box::new(Rk4::new(y0.len(), 0.01)), &y0, settings, &mut tee).unwrap();
         assert_eq!(r.outcome, Outcome::Stopped);
         assert_eq!(tee.0.0, 3);
     }

@@ -45,7 +45,9 @@ use skein_core::comm::{Comm, Counts, Tier};
 use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
-use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
+use skein_core::simulate::{
+    Observer, Outcome, RunReport, RunSettings, Sample, SimError, Simulation, StepInfo, simulate,
+};
 
 use crate::progress::{Progress, Tee};
 use crate::scenario::Scenario;
@@ -393,7 +395,7 @@ impl Writer {
         for e in &tr.formation {
             w.float(*e)?;
         }
-        if let (Some(c), Some(track)) = (&m.comm, &tr.comm) {
+        if let (Some(c), Some(track)) = (s.comm, &tr.comm) {
             let (total, last) = (c.total(), track.last);
             // Message counts, far below 2⁶³.
             for count in [total.sent, total.delivered, total.lost] {
@@ -506,7 +508,7 @@ fn run_into<const D: usize>(
     dir: &Path,
     quiet: bool,
 ) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
+    let crate::scenario::Built { mut model, y0, integrator, settings } = built;
     fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
     let out = &scenario.output;
     let obstacles = !model.obstacles.list.is_empty();
@@ -526,7 +528,7 @@ fn run_into<const D: usize>(
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
     let mut observers = Tee(writer, Progress::new(settings.t_end, quiet));
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut observers);
+    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut observers)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     let Tee(writer, progress) = observers;
     progress.finish();
@@ -543,8 +545,8 @@ fn run_into<const D: usize>(
 
     let summary = summarize(
         scenario,
-        &model,
-        integrator.name(),
+        &sim,
+        sim.integrator().name(),
         settings,
         &report,
         &run,
@@ -571,17 +573,17 @@ pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
 }
 
 fn run_summary_dim<const D: usize>(scenario: &Scenario) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = scenario.build::<D>()?;
+    let crate::scenario::Built { mut model, y0, integrator, settings } = scenario.build::<D>()?;
     let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut fold);
+    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut fold)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     let Fold { run, tracker, interrupted } = fold;
     Ok(summarize(
         scenario,
-        &model,
-        integrator.name(),
+        &sim,
+        sim.integrator().name(),
         settings,
         &report,
         &run,
@@ -635,7 +637,7 @@ fn new_tracker<const D: usize>(scenario: &Scenario, model: &Model<D>) -> Tracker
 /// its samples and steps, `lambda` the initial `λ_min(La)`.
 fn summarize<const D: usize>(
     scenario: &Scenario,
-    model: &Model<D>,
+    sim: &Simulation<D>,
     integrator: &'static str,
     settings: RunSettings,
     report: &RunReport,
@@ -645,6 +647,7 @@ fn summarize<const D: usize>(
     lambda: Option<f64>,
     wall_time_s: f64,
 ) -> Summary {
+    let model = sim.model();
     let last = run.last.expect("the initial sample is always written");
     let (status, reason) = match &report.outcome {
         Outcome::Completed => ("ok", None),
@@ -739,7 +742,7 @@ fn summarize<const D: usize>(
         steps_rejected: report.stats.steps_rejected,
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
-        comm: model.comm.as_deref().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
+        comm: sim.comm().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
     }
 }
 

@@ -12,9 +12,9 @@
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use skein_core::comm::{Comm, CommConfig, Hold, Link, Phase, Sensing};
+use skein_core::comm::{CommConfig, Hold, Link, Phase, Sensing};
 use skein_core::control::{BetweenAlliances, ControlLaw, DEFAULT_K_SHAPE, Limits};
-use skein_core::events::{Action, Event, Schedule};
+use skein_core::events::{Action, Event};
 use skein_core::initial::{Uniform, spaced_points};
 use skein_core::integrate::{Dopri5, Dopri5Options, Integrator, Rk4, SemiImplicitEuler};
 use skein_core::leader::{Direction, Leader, Mission};
@@ -1714,11 +1714,14 @@ impl Scenario {
             takeover_delay: f.takeover_delay,
         };
         let limits = self.limits_of::<D>(&velocities)?;
-        let events = Schedule::new(self.events_of::<D>(n, structure.alliances().len())?);
+        let events = self.events_of::<D>(n, structure.alliances().len())?;
         let comm = match &self.comm {
-            Some(c) => Some(Box::new(Comm::new(c.config(self.seed)?, n)?)),
+            Some(c) => Some(c.config(self.seed)?),
             None => None,
         };
+        if let Some(c) = &comm {
+            c.check()?;
+        }
         let model = Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm };
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
     }

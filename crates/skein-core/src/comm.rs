@@ -46,7 +46,7 @@
 //! outage boundaries of continuous tiers and sensing instants; between them
 //! it is smooth (in `t` through the extrapolation). The driver
 //! ([`crate::simulate`]) makes the integrator land on each of them
-//! ([`Model::comm_next_time`]), applies what is due ([`Model::apply_comm`])
+//! ([`Comm::next_time`]), applies what is due ([`Comm::apply`])
 //! and restarts it there, so the integration is exact for the sampled system.
 //!
 //! **Reproducible**: each loss draw and each jitter is a counter-based hash
@@ -68,7 +68,7 @@
 //! message brought it, and on continuous links at once the stamps of its
 //! neighbours (an AA on a continuous leader link: `t` itself). The figure
 //! `t − stamp` (from `t = 0` for an agent that has none) is the time an
-//! agent has had no news from its AA path ([`Model::comm_sample`]).
+//! agent has had no news from its AA path ([`Comm::sample`]).
 //!
 //! ## References
 //! - G. L. Steele, D. Lea, C. H. Flood, "Fast splittable pseudorandom number
@@ -82,11 +82,11 @@ use std::collections::BinaryHeap;
 use std::ops::Deref;
 use std::sync::{Mutex, MutexGuard};
 
-use crate::control::{LeaderMessage, NeighborMessage};
 use crate::error::ModelError;
-use crate::leader::LeaderState;
+use crate::leader::Leader;
 use crate::math::{Vector, vector_at};
-use crate::model::Model;
+use crate::structure::Structure;
+use crate::topology::Topology;
 
 /// A link tier.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -556,7 +556,7 @@ pub struct Comm<const D: usize> {
     scratch: Scratch,
 }
 
-/// Information use and news at one time ([`Model::comm_sample`]).
+/// Information use and news at one time ([`Comm::sample`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CommSample {
     /// Messages (or continuous links) the controllers use now.
@@ -822,120 +822,80 @@ impl<const D: usize> Comm<D> {
     }
 }
 
-impl<const D: usize> Model<D> {
+/// What the communication model reads of the formation: who is in which
+/// alliance, who has failed, who leads (the structure), who talks to whom
+/// (the graph) and where the virtual leader is.
+#[derive(Debug, Clone, Copy)]
+pub struct Network<'a, const D: usize> {
+    /// Alliances, roles and failures.
+    pub structure: &'a Structure<D>,
+    /// The communication graph.
+    pub topology: &'a Topology,
+    /// The virtual leader.
+    pub leader: &'a Leader<D>,
+}
+
+impl<const D: usize> Network<'_, D> {
     /// The tier of the link between agents `i` and `j`.
     #[inline(always)]
     pub fn tier_between(&self, i: usize, j: usize) -> Tier {
         if self.structure.alliance_of(i) == self.structure.alliance_of(j) { Tier::Intra } else { Tier::Inter }
     }
 
-    /// The message agent `i` uses from its neighbour `j` at `t`: the true one
-    /// without a communication model or on a live continuous link, the held
-    /// one otherwise, `None` if it has none usable.
-    #[inline(always)]
-    pub fn received_message(
-        &self,
-        i: usize,
-        j: usize,
-        t: f64,
-        x: &[f64],
-        v: &[f64],
-        frame: (f64, f64),
-    ) -> Option<NeighborMessage<D>> {
-        let m = self.neighbor_message(i, j, x, v, frame);
-        let Some(c) = &self.comm else { return Some(m) };
-        let same = self.structure.alliance_of(i) == self.structure.alliance_of(j);
-        match c.neighbor_input(i, j, same, t) {
-            Received::Live => Some(m),
-            Received::Held { x, v, .. } => Some(NeighborMessage { x, v, ..m }),
-            Received::Nothing => None,
-        }
+    fn n(&self) -> usize {
+        self.structure.len()
     }
+}
 
-    /// The leader's message AA `i` uses at `t` (the true leader in state `l`
-    /// without a communication model), `None` if it has none usable.
-    #[inline(always)]
-    pub fn received_leader_message(
-        &self,
-        i: usize,
-        t: f64,
-        l: &LeaderState<D>,
-        frame: (f64, f64),
-    ) -> Option<LeaderMessage<D>> {
-        let input = self.comm.as_ref().map_or(Received::Live, |c| c.leader_input(i, t));
-        match input {
-            Received::Live => Some(LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
-            Received::Held { x, v, .. } => {
-                let held = LeaderState { x, v, u: l.u };
-                Some(LeaderMessage { anchor: self.anchor_of(i, &held, self.frame(&held)), v })
-            }
-            Received::Nothing => None,
-        }
-    }
-
-    /// The next communication instant (infinity without a model).
-    #[inline]
-    pub fn comm_next_time(&self) -> f64 {
-        self.comm.as_ref().map_or(f64::INFINITY, |c| c.next_time())
-    }
-
-    /// Resets the communication model to `t = 0` (the driver calls it when a run starts).
-    pub fn comm_start(&mut self) {
-        if let Some(c) = &mut self.comm {
-            c.reset();
-        }
-    }
-
+impl<const D: usize> Comm<D> {
     /// Applies everything due at or before `t` with the state `y` (module
     /// docs): outage boundaries, arrivals, expiries, beacons (sent from `y`),
     /// sensing snapshots; zero-delay arrivals of these beacons too.
-    pub fn apply_comm(&mut self, t: f64, y: &[f64]) {
-        let Some(mut comm) = self.comm.take() else { return };
-        while comm.queue.peek().is_some_and(|e| e.t <= t) {
-            let e = comm.queue.pop().expect("peeked");
+    pub fn apply(&mut self, t: f64, y: &[f64], net: Network<'_, D>) {
+        while self.queue.peek().is_some_and(|e| e.t <= t) {
+            let e = self.queue.pop().expect("peeked");
             match e.due() {
                 Due::Outage { tier, start } => {
                     if start {
-                        self.snapshot_tier(&mut comm, tier, t, y);
+                        self.snapshot_tier(net, tier, t, y);
                     }
-                    comm.outage[tier.index()] = start;
+                    self.outage[tier.index()] = start;
                 }
                 Due::Arrival { tier, sender, receiver, slot, .. } => {
-                    let msg = comm.flight[slot as usize];
-                    comm.free.push(slot);
-                    comm.deliver(tier, sender, receiver, msg, t)
+                    let msg = self.flight[slot as usize];
+                    self.free.push(slot);
+                    self.deliver(tier, sender, receiver, msg, t)
                 }
-                Due::Expiry { tier, receiver, sender, sent } => comm.expire(tier, receiver, sender, sent),
+                Due::Expiry { tier, receiver, sender, sent } => self.expire(tier, receiver, sender, sent),
                 Due::Beacon { tier, sender, k } => {
-                    if self.beacon(&mut comm, tier, sender, k, t, y) {
-                        comm.schedule_beacon(tier, sender, k + 1);
+                    if self.beacon(net, tier, sender, k, t, y) {
+                        self.schedule_beacon(tier, sender, k + 1);
                     }
                 }
                 Due::Sense { k } => {
-                    let nd = self.n() * D;
-                    let s = comm.sensed.get_or_insert_with(Snapshot::default);
+                    let nd = net.n() * D;
+                    let s = self.sensed.get_or_insert_with(Snapshot::default);
                     s.t = t;
                     s.x.clear();
                     s.x.extend_from_slice(&y[..nd]);
                     s.v.clear();
                     s.v.extend_from_slice(&y[nd..2 * nd]);
-                    if let Sensing::Sampled { rate } = comm.config.sensing {
-                        comm.queue.push(Entry::new((k + 1) as f64 / rate, Due::Sense { k: k + 1 }));
+                    if let Sensing::Sampled { rate } = self.config.sensing {
+                        self.queue.push(Entry::new((k + 1) as f64 / rate, Due::Sense { k: k + 1 }));
                     }
                 }
             }
         }
-        comm.prune();
-        self.comm = Some(comm);
+        self.prune();
     }
 
     /// Sends beacon `k` of `sender` on `tier` at `t` from state `y`; returns
     /// whether the sender beacons on (a failed agent stops).
-    fn beacon(&self, comm: &mut Comm<D>, tier: Tier, sender: u32, k: u64, t: f64, y: &[f64]) -> bool {
-        let n = self.n();
-        let s = &self.structure;
+    fn beacon(&mut self, net: Network<'_, D>, tier: Tier, sender: u32, k: u64, t: f64, y: &[f64]) -> bool {
+        let n = net.n();
+        let s = net.structure;
         let (x, v, news, receivers): (Vector<D>, Vector<D>, f64, Vec<usize>) = if sender == LEADER {
-            let l = self.leader.state(t);
+            let l = net.leader.state(t);
             let aas = (0..s.alliances().len()).filter(|&a| s.is_led(a)).map(|a| s.alliances()[a].aa);
             (l.x, l.v, t, aas.filter(|&i| !s.is_failed(i)).collect())
         } else {
@@ -944,17 +904,17 @@ impl<const D: usize> Model<D> {
                 return false;
             }
             let receivers =
-                self.topology.neighbors(j).filter(|&i| !s.is_failed(i) && self.tier_between(i, j) == tier).collect();
-            (vector_at::<D>(y, j), vector_at::<D>(&y[n * D..], j), self.news_with(comm, j, t), receivers)
+                net.topology.neighbors(j).filter(|&i| !s.is_failed(i) && net.tier_between(i, j) == tier).collect();
+            (vector_at::<D>(y, j), vector_at::<D>(&y[n * D..], j), self.news_with(net, j, t), receivers)
         };
-        let link = comm.config.link(tier);
+        let link = self.config.link(tier);
         let outage = link.in_outage(t);
-        let (latency, jitter, seed) = (link.latency, link.jitter, comm.config.seed);
+        let (latency, jitter, seed) = (link.latency, link.jitter, self.config.seed);
         for i in receivers {
-            let c = &mut comm.counts[tier.index()];
+            let c = &mut self.counts[tier.index()];
             c.sent += 1;
             let ids = |stream| [stream, tier.index() as u64, id(sender), i as u64, k];
-            let p = comm.config.link(tier).loss_probability((x - vector_at::<D>(y, i)).norm());
+            let p = self.config.link(tier).loss_probability((x - vector_at::<D>(y, i)).norm());
             if outage || draw(seed, ids(LOSS)) < p {
                 c.lost += 1;
                 continue;
@@ -962,74 +922,74 @@ impl<const D: usize> Model<D> {
             c.in_flight += 1;
             let arrival = t + latency + jitter * draw(seed, ids(JITTER));
             let msg = Held::new(x, v, t, news);
-            let slot = match comm.free.pop() {
+            let slot = match self.free.pop() {
                 Some(slot) => {
-                    comm.flight[slot as usize] = msg;
+                    self.flight[slot as usize] = msg;
                     slot
                 }
                 None => {
-                    comm.flight.push(msg);
-                    (comm.flight.len() - 1) as u32
+                    self.flight.push(msg);
+                    (self.flight.len() - 1) as u32
                 }
             };
-            comm.queue.push(Entry::new(arrival, Due::Arrival { tier, sender, receiver: i as u32, sent: t, slot }));
+            self.queue.push(Entry::new(arrival, Due::Arrival { tier, sender, receiver: i as u32, sent: t, slot }));
         }
         true
     }
 
     /// At the start of an outage of continuous `tier`: every receiver holds
     /// its senders' true states at `t`.
-    fn snapshot_tier(&self, comm: &mut Comm<D>, tier: Tier, t: f64, y: &[f64]) {
-        let n = self.n();
-        let s = &self.structure;
+    fn snapshot_tier(&mut self, net: Network<'_, D>, tier: Tier, t: f64, y: &[f64]) {
+        let n = net.n();
+        let s = net.structure;
         if tier == Tier::Leader {
-            let l = self.leader.state(t);
+            let l = net.leader.state(t);
             for a in (0..s.alliances().len()).filter(|&a| s.is_led(a)) {
                 let i = s.alliances()[a].aa;
                 if !s.is_failed(i) {
-                    comm.store(tier, LEADER, i as u32, Held::new(l.x, l.v, t, t), t);
+                    self.store(tier, LEADER, i as u32, Held::new(l.x, l.v, t, t), t);
                 }
             }
             return;
         }
         let mut news = vec![f64::NEG_INFINITY; n];
-        self.news_all_with(comm, t, &mut news);
+        self.news_all_with(net, t, &mut news);
         for i in (0..n).filter(|&i| !s.is_failed(i)) {
-            let senders: Vec<usize> = self.topology.neighbors(i).filter(|&j| self.tier_between(i, j) == tier).collect();
+            let senders: Vec<usize> = net.topology.neighbors(i).filter(|&j| net.tier_between(i, j) == tier).collect();
             for j in senders {
                 let msg = Held::new(vector_at::<D>(y, j), vector_at::<D>(&y[n * D..], j), t, news[j]);
-                comm.store(tier, j as u32, i as u32, msg, t);
+                self.store(tier, j as u32, i as u32, msg, t);
             }
         }
     }
 
     /// Agent `a`'s own stamp: what it has received, or `t` for an AA on a
     /// live continuous leader link.
-    fn base_news(&self, comm: &Comm<D>, a: usize, t: f64) -> f64 {
-        let own = comm.news[a];
-        if self.structure.is_aa(a) && comm.is_live(Tier::Leader) { t } else { own }
+    fn base_news(&self, net: Network<'_, D>, a: usize, t: f64) -> f64 {
+        let own = self.news[a];
+        if net.structure.is_aa(a) && self.is_live(Tier::Leader) { t } else { own }
     }
 
     /// Whether the link between `i` and `j` is live and continuous.
-    fn live_between(&self, comm: &Comm<D>, i: usize, j: usize) -> bool {
-        comm.is_live(self.tier_between(i, j))
+    fn live_between(&self, net: Network<'_, D>, i: usize, j: usize) -> bool {
+        self.is_live(net.tier_between(i, j))
     }
 
     /// Agent `j`'s stamp at `t`: the newest base stamp over the agents it
     /// reaches by live continuous links (module docs).
-    fn news_with(&self, comm: &Comm<D>, j: usize, t: f64) -> f64 {
-        if !comm.is_live(Tier::Intra) && !comm.is_live(Tier::Inter) {
-            return self.base_news(comm, j, t);
+    fn news_with(&self, net: Network<'_, D>, j: usize, t: f64) -> f64 {
+        if !self.is_live(Tier::Intra) && !self.is_live(Tier::Inter) {
+            return self.base_news(net, j, t);
         }
-        let s = &self.structure;
-        let mut seen = vec![false; self.n()];
+        let s = net.structure;
+        let mut seen = vec![false; net.n()];
         let mut stack = vec![j];
         seen[j] = true;
         let mut best = f64::NEG_INFINITY;
         while let Some(a) = stack.pop() {
-            best = best.max(self.base_news(comm, a, t));
-            for b in self.topology.neighbors(a) {
-                if !seen[b] && !s.is_failed(b) && self.live_between(comm, a, b) {
+            best = best.max(self.base_news(net, a, t));
+            for b in net.topology.neighbors(a) {
+                if !seen[b] && !s.is_failed(b) && self.live_between(net, a, b) {
                     seen[b] = true;
                     stack.push(b);
                 }
@@ -1039,9 +999,9 @@ impl<const D: usize> Model<D> {
     }
 
     /// Every agent's stamp at `t` into `out` (NaN for a failed agent).
-    fn news_all_with(&self, comm: &Comm<D>, t: f64, out: &mut [f64]) {
-        let n = self.n();
-        let s = &self.structure;
+    fn news_all_with(&self, net: Network<'_, D>, t: f64, out: &mut [f64]) {
+        let n = net.n();
+        let s = net.structure;
         let mut seen = vec![false; n];
         let mut members = Vec::new();
         for start in 0..n {
@@ -1060,9 +1020,9 @@ impl<const D: usize> Model<D> {
             while k < members.len() {
                 let a = members[k];
                 k += 1;
-                best = best.max(self.base_news(comm, a, t));
-                for b in self.topology.neighbors(a) {
-                    if !seen[b] && !s.is_failed(b) && self.live_between(comm, a, b) {
+                best = best.max(self.base_news(net, a, t));
+                for b in net.topology.neighbors(a) {
+                    if !seen[b] && !s.is_failed(b) && self.live_between(net, a, b) {
                         seen[b] = true;
                         members.push(b);
                     }
@@ -1075,19 +1035,16 @@ impl<const D: usize> Model<D> {
     }
 
     /// Every agent's newest leader time stamp at `t` into `out` (module
-    /// docs; `-inf`: none yet, NaN: failed). Nothing without a model.
-    pub fn comm_news(&self, t: f64, out: &mut [f64]) {
-        if let Some(c) = &self.comm {
-            self.news_all_with(c, t, out);
-        }
+    /// docs; `-inf`: none yet, NaN: failed).
+    pub fn news(&self, net: Network<'_, D>, t: f64, out: &mut [f64]) {
+        self.news_all_with(net, t, out);
     }
 
     /// The ages of the information the controllers use at `t` and the
-    /// longest time without news (module docs); `None` without a model.
-    pub fn comm_sample(&self, t: f64) -> Option<CommSample> {
-        let c = self.comm.as_ref()?;
-        let n = self.n();
-        let s = &self.structure;
+    /// longest time without news (module docs).
+    pub fn sample(&self, net: Network<'_, D>, t: f64) -> CommSample {
+        let n = net.n();
+        let s = net.structure;
         let mut out = CommSample::default();
         let mut add = |r: Received<D>| {
             let age = match r {
@@ -1100,17 +1057,17 @@ impl<const D: usize> Model<D> {
             out.age_max = out.age_max.max(age);
         };
         for i in (0..n).filter(|&i| !s.is_failed(i)) {
-            for j in self.topology.neighbors(i) {
-                add(c.neighbor_input(i, j, s.alliance_of(i) == s.alliance_of(j), t));
+            for j in net.topology.neighbors(i) {
+                add(self.neighbor_input(i, j, s.alliance_of(i) == s.alliance_of(j), t));
             }
             if s.is_aa(i) {
-                add(c.leader_input(i, t));
+                add(self.leader_input(i, t));
             }
         }
         let mut news = vec![f64::NEG_INFINITY; n];
-        self.news_all_with(c, t, &mut news);
+        self.news_all_with(net, t, &mut news);
         out.no_news_max = news.iter().filter(|s| !s.is_nan()).map(|&s| t - s.max(0.0)).fold(0.0, f64::max);
-        Some(out)
+        out
     }
 }
 

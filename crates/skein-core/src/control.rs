@@ -183,6 +183,32 @@ pub struct Sensed<const D: usize> {
     pub attract: bool,
 }
 
+/// Another agent as one agent senses it: its position and its alliance
+/// (which decides whether φ_a attracts, [`ControlLaw::attracts`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensedAgent<const D: usize> {
+    /// Position `x_j` (true, or as sensed with sampled sensing).
+    pub x: Vector<D>,
+    /// Its alliance (0-based).
+    pub alliance: usize,
+}
+
+/// Everything one agent's controller reads (docs/model.md §Control): the
+/// inputs of [`crate::model::Model::agent_control`].
+#[derive(Debug, Clone, Copy)]
+pub struct AgentInputs<'a, const D: usize> {
+    /// Its own state, slot (in the formation frame) and limits.
+    pub own: AgentState<D>,
+    /// The other agents it senses (those beyond range weigh nothing), in
+    /// ascending index, as the simulation sums them.
+    pub sensed: &'a [SensedAgent<D>],
+    /// The messages it uses from its communication neighbours, in the order
+    /// of [`crate::topology::Topology::neighbors`].
+    pub neighbors: &'a [NeighborMessage<D>],
+    /// The leader's message, for an AA that has a usable one.
+    pub leader: Option<LeaderMessage<D>>,
+}
+
 /// The gains and potentials of eq. 13, shared by every agent.
 #[derive(Debug, Clone)]
 pub struct ControlLaw {

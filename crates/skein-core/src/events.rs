@@ -1,9 +1,10 @@
 //! # Events: failures, formation changes, leader changes
 //!
-//! MODEL.md §11: events are discontinuities of the right-hand side at known
-//! times. The driver ([`crate::simulate`]) makes the integrator stop exactly
-//! on each event time, applies every event due then ([`Model::apply`]) and
-//! restarts the integrator from there. Events of one time apply in the
+//! docs/model.md §Events: events are discontinuities of the right-hand side
+//! at known times. The driver ([`crate::simulation::Simulation`]) makes the
+//! integrator stop exactly on each event time, applies every event due then
+//! to its working model ([`crate::model::Model::apply`]) and restarts the
+//! integrator from there. Events of one time apply in the
 //! order they were given.
 //!
 //! - **fail** an agent: it drops out (no longer sensed, sends nothing) and
@@ -17,10 +18,8 @@
 //! - change the **leader's motion** from the event time on, continuing from
 //!   its position there.
 
-use crate::error::ModelError;
 use crate::leader::Mission;
 use crate::math::Vector;
-use crate::model::Model;
 use crate::shape::ShapeKind;
 
 /// What happens at an event.
@@ -88,7 +87,7 @@ impl<const D: usize> Schedule<D> {
     }
 
     /// Takes the next event if it is due at or before `t`.
-    fn pop_due(&mut self, t: f64) -> Option<Event<D>> {
+    pub fn pop_due(&mut self, t: f64) -> Option<Event<D>> {
         let e = self.events.get(self.next).filter(|e| e.t <= t)?.clone();
         self.next += 1;
         Some(e)
@@ -134,114 +133,6 @@ pub enum Record {
         /// Time.
         t: f64,
     },
-}
-
-impl<const D: usize> Model<D> {
-    /// Applies every event due at or before `t` to the model and the state
-    /// `y` (a failed agent's velocity is set to zero), appending what
-    /// happened to `records`. Returns whether any event applied.
-    pub fn apply_due_events(&mut self, t: f64, y: &mut [f64], records: &mut Vec<Record>) -> Result<bool, ModelError> {
-        let mut any = false;
-        while let Some(e) = self.events.pop_due(t) {
-            self.apply(t, &e.action, y, records)?;
-            any = true;
-        }
-        Ok(any)
-    }
-
-    /// Applies one action at time `t` (see the module docs).
-    pub fn apply(
-        &mut self,
-        t: f64,
-        action: &Action<D>,
-        y: &mut [f64],
-        records: &mut Vec<Record>,
-    ) -> Result<(), ModelError> {
-        let n = self.n();
-        match action {
-            Action::Fail(i) => {
-                let i = *i;
-                if i >= n {
-                    return Err(ModelError::UnknownAgent { context: "events.fail".into(), id: i + 1, n });
-                }
-                if self.structure.is_failed(i) {
-                    return Ok(());
-                }
-                let aa_of = self.structure.fail(i);
-                self.topology.fail(i);
-                y[(n + i) * D..(n + i + 1) * D].fill(0.0);
-                records.push(Record::Failure { t, agent: i, aa_of });
-                if let Some(a) = aa_of {
-                    if self.formation.takeover_delay > 0.0 {
-                        self.events.push(Event { t: t + self.formation.takeover_delay, action: Action::Elect(a) });
-                    } else {
-                        self.elect(t, a, i, y, records);
-                    }
-                }
-            }
-            Action::Elect(a) => {
-                let old = self.structure.alliances()[*a].aa;
-                self.elect(t, *a, old, y, records);
-            }
-            Action::Spacing(d_a) => {
-                self.law.pair = self.law.pair.with_spacing(*d_a)?;
-                records.push(Record::Change { t });
-            }
-            Action::Shape { alliance, shape, spacing } => {
-                let count = self.structure.alliances().len();
-                let d = spacing.unwrap_or_else(|| self.law.pair.spacing());
-                let which: Vec<usize> = match alliance {
-                    Some(a) if *a >= count => {
-                        return Err(ModelError::Structure(format!(
-                            "events: alliance {} does not exist (alliances are 1..={count})",
-                            a + 1
-                        )));
-                    }
-                    Some(a) => vec![*a],
-                    None => (0..count).collect(),
-                };
-                for a in which {
-                    let al = &self.structure.alliances()[a];
-                    let slots = shape.slots(&al.members, al.aa, d)?;
-                    self.structure.set_slots(a, slots.as_deref())?;
-                }
-                records.push(Record::Change { t });
-            }
-            Action::Offset { alliance, offset } => {
-                let count = self.structure.alliances().len();
-                if *alliance >= count {
-                    return Err(ModelError::Structure(format!(
-                        "events: alliance {} does not exist (alliances are 1..={count})",
-                        alliance + 1
-                    )));
-                }
-                self.structure.set_offset(*alliance, *offset);
-                records.push(Record::Change { t });
-            }
-            Action::Leader(mission) => {
-                self.leader.change(t, mission)?;
-                records.push(Record::Change { t });
-            }
-        }
-        Ok(())
-    }
-
-    /// Alliance `a`, whose AA `old` failed, elects a new AA at time `t`.
-    fn elect(&mut self, t: f64, a: usize, old: usize, y: &[f64], records: &mut Vec<Record>) {
-        if self.structure.is_led(a) {
-            return;
-        }
-        let l = self.leader.state(t);
-        let anchor = l.x + self.structure.alliances()[a].offset;
-        let s = &self.structure;
-        let topo = &self.topology;
-        let degree = |i: usize| topo.neighbors(i).filter(|&j| s.alliance_of(j) == a).count();
-        let new = s.elect(a, self.formation.takeover, &y[..self.n() * D], &anchor, degree);
-        if let Some(i) = new {
-            self.structure.set_aa(i);
-        }
-        records.push(Record::Takeover { t, alliance: a, old, new });
-    }
 }
 
 #[cfg(test)]

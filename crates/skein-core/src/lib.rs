@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod builder;
 pub mod comm;
 pub mod control;
 pub mod energy;
@@ -26,10 +27,14 @@ pub mod metrics;
 pub mod model;
 pub mod neighbors;
 pub mod obstacle;
+pub mod parallel;
 pub mod potential;
+pub mod prelude;
 pub mod shape;
 pub mod sigma;
 pub mod simulate;
+pub mod simulation;
+pub mod slot_graph;
 pub mod spectrum;
 pub mod structure;
 pub mod test_models;

@@ -32,13 +32,13 @@
 //! the information used and the time without news ([`CommTrack`]).
 
 use crate::analysis::Eigenvalue;
-use crate::comm::CommSample;
+use crate::comm::{Comm, CommSample};
 use crate::energy::Energy;
 use crate::math::vector_at;
 use crate::model::Model;
 use crate::obstacle::ObstacleContacts;
 use crate::sigma::length_of_sigma_norm;
-use crate::simulate::{Sample, StepInfo};
+use crate::simulation::{Sample, StepInfo};
 
 /// The metrics at one output time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -182,7 +182,12 @@ impl<const D: usize> Model<D> {
     /// `Σ_i |u_i|²` and `max_i |u_i|` at time `t`, state `y`; `u` (length
     /// `N·D`) receives the controls.
     pub fn control_sample(&self, t: f64, y: &[f64], u: &mut [f64]) -> ControlSample {
-        self.controls(t, y, u);
+        self.control_sample_with(None, t, y, u)
+    }
+
+    /// [`Model::control_sample`] with the messages of `comm` (`None`: ideal communication).
+    pub fn control_sample_with(&self, comm: Option<&Comm<D>>, t: f64, y: &[f64], u: &mut [f64]) -> ControlSample {
+        self.controls_with(comm, t, y, u);
         let mut c = ControlSample::default();
         for ui in u.chunks_exact(D) {
             let u2: f64 = ui.iter().map(|x| x * x).sum();
@@ -377,7 +382,7 @@ impl Tracker {
     /// Folds in an output sample; `m` is its [`Model::sample_metrics`].
     pub fn sample<const D: usize>(&mut self, s: &Sample<'_, D>, m: &SampleMetrics) {
         self.refresh_lambda(s.model);
-        self.control = s.model.control_sample(s.t, s.y, &mut self.u);
+        self.control = s.model.control_sample_with(s.comm, s.t, s.y, &mut self.u);
         if let Some((t0, r0)) = self.last {
             self.control_effort += 0.5 * (s.t - t0) * (r0 + self.control.sum_u2);
         }
@@ -387,7 +392,7 @@ impl Tracker {
         for i in (0..n).filter(|&i| !s.model.structure.is_failed(i)) {
             self.max_speed = self.max_speed.max(s.model.velocity(s.y, i).norm());
         }
-        if let Some(c) = s.model.comm_sample(s.t) {
+        if let Some(c) = s.comm_sample() {
             self.comm.get_or_insert_default().add(c);
         }
         s.model.formation_errors(s.t, s.y, &mut self.formation);

@@ -1,16 +1,22 @@
 //! # The formation model
 //!
-//! MODEL.md §3: `N` double integrators `ẋ_i = v_i, v̇_i = u_i` in `R^D`, with
+//! docs/model.md §Dynamics: `N` double integrators `ẋ_i = v_i, v̇_i = u_i` in `R^D`, with
 //! `u_i` from the control law of §6 ([`crate::control`]), the hierarchy of §1
 //! ([`crate::structure`]), the communication graph of §2
 //! ([`crate::topology`]) and the analytic virtual leader
 //! ([`crate::leader`]). The state is the flat slice `y = [x; v]`
 //! ([`crate::math`]).
 //!
-//! [`Model`] is an [`OdeSystem`]: its right-hand side calls
-//! [`ControlLaw::control`] for every agent, and only reads the graph, so it
-//! is smooth between the graph switches that the driver
-//! ([`crate::simulate`]) stops on.
+//! [`Model`] is the *configuration* a run starts from; a
+//! [`crate::simulation::Simulation`] clones it into a working model that
+//! events change, and keeps everything else a run mutates (the event
+//! cursor, the messages of [`crate::comm::Comm`], the integrator). The
+//! right-hand side is [`Dynamics`]: a model and, with a communication
+//! model, the messages its agents hold; it calls [`Model::agent_control`]'s
+//! code ([`ControlLaw::control`]) for every agent, and only reads the graph,
+//! so it is smooth between the graph switches that the driver stops on. A
+//! [`Model`] alone is an [`OdeSystem`] with ideal communication (every
+//! agent reads its neighbours' true states).
 //!
 //! The agents an agent senses come from Verlet lists with a skin
 //! ([`crate::neighbors::VerletList`], rebuilt only when some agent has moved
@@ -28,29 +34,36 @@
 
 use std::sync::Mutex;
 
-use crate::comm::Comm;
-use crate::control::{AgentState, ControlLaw, LeaderMessage, Limits, NeighborMessage, Sensed};
-use crate::events::Schedule;
+use crate::comm::{Comm, CommConfig, Network, Received};
+use crate::control::{AgentInputs, AgentState, ControlLaw, LeaderMessage, Limits, NeighborMessage, Sensed};
+use crate::error::ModelError;
+use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
 use crate::neighbors::{CellGrid, PARALLEL_COPY_MIN, VerletList};
 use crate::obstacle::Obstacles;
+pub use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::shape::{SlotFrame, heading, to_world};
+use crate::slot_graph::SlotGraph;
 use crate::structure::{Structure, TakeoverRule};
 use crate::topology::Topology;
 
 /// Grid tag of a failed agent (no alliance has it): never sensed.
 const FAILED_TAG: u32 = u32::MAX;
 
-/// The whole model: law, hierarchy, graph, leader, obstacles.
+/// The configuration of a run: law, hierarchy, graph, leader, obstacles,
+/// search, formation, limits, events and communication parameters. It holds
+/// no run state: one model starts any number of
+/// [`crate::simulation::Simulation`]s.
 #[derive(Debug, Clone)]
 pub struct Model<const D: usize> {
     /// Gains and potentials.
     pub law: ControlLaw,
     /// Alliances and roles.
     pub structure: Structure<D>,
-    /// Communication graph (mutated only between steps, by the driver).
+    /// Communication graph (a simulation's working copy is switched
+    /// between steps by the driver).
     pub topology: Topology,
     /// The virtual leader.
     pub leader: Leader<D>,
@@ -62,11 +75,13 @@ pub struct Model<const D: usize> {
     pub formation: Formation,
     /// Vehicle limits: empty (none), one for every agent, or one per agent.
     pub limits: Vec<Limits>,
-    /// Events (failures, formation and leader changes) the driver stops on.
-    pub events: Schedule<D>,
-    /// Radio links and their messages (`None`: every agent knows its
-    /// neighbours' true states, MODEL.md §6).
-    pub comm: Option<Box<Comm<D>>>,
+    /// Events (failures, formation and leader changes) the driver stops
+    /// on; any order (a simulation sorts them by time, stably).
+    pub events: Vec<Event<D>>,
+    /// Radio links' parameters (`None`: every agent knows its neighbours'
+    /// true states, docs/model.md §Control). A simulation keeps the
+    /// messages ([`crate::comm::Comm`]).
+    pub comm: Option<CommConfig>,
 }
 
 /// How shaped alliances and take-overs behave.
@@ -107,9 +122,6 @@ pub enum SearchMode {
 /// Swarms at least this large use Verlet lists in [`SearchMode::Auto`].
 pub const GRID_MIN_AGENTS: usize = 64;
 
-/// Swarms at least this large compute their agents in parallel.
-pub const PARALLEL_MIN_AGENTS: usize = 512;
-
 /// Default Verlet skin as a fraction of the interaction range: 0.2 (at
 /// range 2.5, a skin of 0.5 m). Measured on `skein bench` at 10⁵ agents
 /// (docs/performance.md): the lists then hold about 1.45 candidates per pair
@@ -128,6 +140,8 @@ pub struct NeighborSearch<const D: usize> {
     pub skin: f64,
     grid: Mutex<CellGrid<D>>,
     verlet: Mutex<VerletList<D>>,
+    /// The communication graph in the lists' slot order.
+    slot_graph: Mutex<SlotGraph>,
     /// Controls in the grid's or the lists' order, scattered to agent order after.
     sorted_u: Mutex<Vec<f64>>,
 }
@@ -152,6 +166,7 @@ impl<const D: usize> NeighborSearch<D> {
             skin: DEFAULT_SKIN,
             grid: Mutex::new(CellGrid::new()),
             verlet: Mutex::new(VerletList::new()),
+            slot_graph: Mutex::new(SlotGraph::new()),
             sorted_u: Mutex::new(Vec::new()),
         }
     }
@@ -215,9 +230,11 @@ impl<const D: usize> NeighborSearch<D> {
         }
     }
 
-    /// Bytes held by the scratch grid and the Verlet lists.
+    /// Bytes held by the scratch grid, the Verlet lists and the slot-order graph.
     pub fn bytes(&self) -> usize {
-        self.grid.lock().map(|g| g.bytes()).unwrap_or(0) + self.verlet.lock().map(|l| l.bytes()).unwrap_or(0)
+        self.grid.lock().map(|g| g.bytes()).unwrap_or(0)
+            + self.verlet.lock().map(|l| l.bytes()).unwrap_or(0)
+            + self.slot_graph.lock().map(|g| g.bytes()).unwrap_or(0)
     }
 }
 
@@ -241,7 +258,7 @@ impl<const D: usize> Model<D> {
             neighbors: NeighborSearch::default(),
             formation,
             limits: Vec::new(),
-            events: Schedule::default(),
+            events: Vec::new(),
             comm: None,
         }
     }
@@ -308,14 +325,7 @@ impl<const D: usize> Model<D> {
     /// The message agent `j` sends to its neighbour `i` (its state, and its
     /// slot if both fly the same shape).
     #[inline(always)]
-    pub(crate) fn neighbor_message(
-        &self,
-        i: usize,
-        j: usize,
-        x: &[f64],
-        v: &[f64],
-        frame: (f64, f64),
-    ) -> NeighborMessage<D> {
+    pub fn neighbor_message(&self, i: usize, j: usize, x: &[f64], v: &[f64], frame: (f64, f64)) -> NeighborMessage<D> {
         let s = &self.structure;
         let same_shape = s.alliance_of(j) == s.alliance_of(i) && s.is_shaped(s.alliance_of(i));
         NeighborMessage {
@@ -341,43 +351,190 @@ impl<const D: usize> Model<D> {
     /// `frame`): the true one without a communication model, the received
     /// one otherwise; `None` for a follower.
     #[inline(always)]
-    fn leader_input(&self, i: usize, t: f64, l: &LeaderState<D>, frame: (f64, f64)) -> Option<LeaderMessage<D>> {
+    pub fn leader_input(
+        &self,
+        comm: Option<&Comm<D>>,
+        i: usize,
+        t: f64,
+        l: &LeaderState<D>,
+        frame: (f64, f64),
+    ) -> Option<LeaderMessage<D>> {
         let s = &self.structure;
-        match self.comm {
+        match comm {
             None => s.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
-            Some(_) => s.is_aa(i).then(|| self.received_leader_message(i, t, l, frame)).flatten(),
+            Some(_) => s.is_aa(i).then(|| self.received_leader_message(comm, i, t, l, frame)).flatten(),
         }
     }
 
     /// The messages agent `i` uses from its neighbours at `t`, in the
-    /// order of `topology.neighbors(i)`.
+    /// order of `topology.neighbors(i)` (`comm`: the messages held; `None`:
+    /// the true states).
     #[inline(always)]
-    fn neighbor_inputs<'a>(
+    pub fn neighbor_inputs<'a>(
         &'a self,
+        comm: Option<&'a Comm<D>>,
         i: usize,
         t: f64,
         x: &'a [f64],
         v: &'a [f64],
         frame: (f64, f64),
     ) -> impl Iterator<Item = NeighborMessage<D>> + 'a {
-        let ideal = self.comm.is_none();
+        let ideal = comm.is_none();
         self.topology.neighbors(i).filter_map(move |j| match ideal {
             true => Some(self.neighbor_message(i, j, x, v, frame)),
-            false => self.received_message(i, j, t, x, v, frame),
+            false => self.received_message(comm, i, j, t, x, v, frame),
         })
     }
 
-    /// The control input `u_i(t)` of every agent at state `y`, into `u` (flat `N·D`).
+    /// The message agent `i` uses from its neighbour `j` at `t`: the true one
+    /// without a communication model or on a live continuous link, the held
+    /// one otherwise, `None` if it has none usable.
+    #[inline(always)]
+    pub fn received_message(
+        &self,
+        comm: Option<&Comm<D>>,
+        i: usize,
+        j: usize,
+        t: f64,
+        x: &[f64],
+        v: &[f64],
+        frame: (f64, f64),
+    ) -> Option<NeighborMessage<D>> {
+        let m = self.neighbor_message(i, j, x, v, frame);
+        let Some(c) = comm else { return Some(m) };
+        let same = self.structure.alliance_of(i) == self.structure.alliance_of(j);
+        match c.neighbor_input(i, j, same, t) {
+            Received::Live => Some(m),
+            Received::Held { x, v, .. } => Some(NeighborMessage { x, v, ..m }),
+            Received::Nothing => None,
+        }
+    }
+
+    /// The leader's message AA `i` uses at `t` (the true leader in state `l`
+    /// without a communication model), `None` if it has none usable.
+    #[inline(always)]
+    pub fn received_leader_message(
+        &self,
+        comm: Option<&Comm<D>>,
+        i: usize,
+        t: f64,
+        l: &LeaderState<D>,
+        frame: (f64, f64),
+    ) -> Option<LeaderMessage<D>> {
+        let input = comm.map_or(Received::Live, |c| c.leader_input(i, t));
+        match input {
+            Received::Live => Some(LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
+            Received::Held { x, v, .. } => {
+                let held = LeaderState { x, v, u: l.u };
+                Some(LeaderMessage { anchor: self.anchor_of(i, &held, self.frame(&held)), v })
+            }
+            Received::Nothing => None,
+        }
+    }
+
+    /// What the communication model reads of the formation ([`Network`]).
+    pub fn network(&self) -> Network<'_, D> {
+        Network { structure: &self.structure, topology: &self.topology, leader: &self.leader }
+    }
+
+    /// The tier of the link between agents `i` and `j`.
+    #[inline(always)]
+    pub fn tier_between(&self, i: usize, j: usize) -> crate::comm::Tier {
+        self.network().tier_between(i, j)
+    }
+
+    /// What agent `i` knows of itself at state `y` and time `t`: its
+    /// position, velocity, slot in the formation frame and limits.
+    pub fn agent_state(&self, i: usize, t: f64, y: &[f64]) -> AgentState<D> {
+        let (x, v) = y.split_at(self.n() * D);
+        self.own_state(i, x, v, self.frame(&self.leader.state(t)))
+    }
+
+    /// The control input `u_i` of agent `i` at time `t` from what it knows
+    /// ([`AgentInputs`]: its own state, the agents it senses, its
+    /// neighbours' messages, the leader's message for an AA), as the
+    /// simulation's right-hand side computes it: the same
+    /// [`ControlLaw::control`] on the same inputs, so the same bits when
+    /// the inputs come in the simulation's order (the sensed agents in
+    /// ascending index as by the all-pairs loop and the Verlet lists, the
+    /// messages in the order of [`Topology::neighbors`]). A failed agent
+    /// gets zero.
+    ///
+    /// ```
+    /// use skein_core::prelude::*;
+    ///
+    /// // Two followers and an AA in one alliance, 1 m apart on a line.
+    /// let model = ModelBuilder::<2>::new(
+    ///     Structure::single(3, 0).unwrap(),
+    ///     Topology::fixed(3, &[[0, 1], [1, 2]]).unwrap(),
+    ///     Leader::constant(Vector::<2>::new(0.0, 0.0), Vector::<2>::new(1.0, 0.0), Vector::<2>::zeros()),
+    /// )
+    /// .build();
+    /// let y = [0.0, 0.0, 1.0, 0.0, 2.0, 0.0, /* v */ 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    /// let (x, v) = y.split_at(6);
+    /// let t = 0.0;
+    /// let at = |j: usize| Vector::<2>::new(x[2 * j], x[2 * j + 1]);
+    /// let l = model.leader.state(t);
+    /// // Agent 1 senses 0 and 2 (alliance 0) and hears from both.
+    /// let sensed = [SensedAgent { x: at(0), alliance: 0 }, SensedAgent { x: at(2), alliance: 0 }];
+    /// let frame = model.frame(&l);
+    /// let neighbors: Vec<NeighborMessage<2>> =
+    ///     model.topology.neighbors(1).map(|j| model.neighbor_message(1, j, x, v, frame)).collect();
+    /// let inputs = AgentInputs { own: model.agent_state(1, t, &y), sensed: &sensed, neighbors: &neighbors, leader: None };
+    /// let u = model.agent_control(1, t, &inputs);
+    ///
+    /// let mut dydt = [0.0; 12];
+    /// model.rhs(t, &y, &mut dydt);
+    /// assert_eq!(u.as_slice(), &dydt[6 + 2..6 + 4]);
+    /// ```
+    pub fn agent_control(&self, i: usize, t: f64, inputs: &AgentInputs<'_, D>) -> Vector<D> {
+        let s = &self.structure;
+        if s.is_failed(i) {
+            return Vector::<D>::zeros();
+        }
+        let a_i = s.alliance_of(i);
+        let shaped = s.is_shaped(a_i);
+        let a_tag = a_i as u32;
+        let sensed = inputs
+            .sensed
+            .iter()
+            .map(|a| Sensed { x: a.x, attract: self.law.attracts(a.alliance as u32 == a_tag, shaped) });
+        let u_l = self.leader.state(t).u;
+        self.control_of(&inputs.own, sensed, inputs.neighbors.iter().copied(), inputs.leader.as_ref(), &u_l)
+    }
+
+    /// One agent's `u_i` from its inputs: the one call every path of the
+    /// right-hand side and [`Model::agent_control`] make.
+    #[inline(always)]
+    fn control_of(
+        &self,
+        own: &AgentState<D>,
+        sensed: impl IntoIterator<Item = Sensed<D>>,
+        neighbors: impl IntoIterator<Item = NeighborMessage<D>>,
+        leader: Option<&LeaderMessage<D>>,
+        u_l: &Vector<D>,
+    ) -> Vector<D> {
+        self.law.control(own, sensed, neighbors, leader, u_l, &self.obstacles)
+    }
+
+    /// The control input `u_i(t)` of every agent at state `y`, into `u`
+    /// (flat `N·D`), with ideal communication ([`Model::controls_with`]).
     pub fn controls(&self, t: f64, y: &[f64], u: &mut [f64]) {
+        self.controls_with(None, t, y, u);
+    }
+
+    /// The control input `u_i(t)` of every agent at state `y`, into `u`
+    /// (flat `N·D`), with the messages of `comm` (`None`: the true states).
+    pub fn controls_with(&self, comm: Option<&Comm<D>>, t: f64, y: &[f64], u: &mut [f64]) {
         let n = self.n();
         let (x, v) = y.split_at(n * D);
         let l = self.leader.state(t);
         let frame = self.frame(&l);
         // Sampled sensing reads held positions (crate::comm); own states stay true.
-        let sensing = self.comm.as_ref().and_then(|c| c.sensed_positions(t));
+        let sensing = comm.and_then(|c| c.sensed_positions(t));
         // The lists hold the sensed positions, and own positions are true
         // ones: exact sensing only, so that the skin bounds both.
-        if sensing.is_none() && self.controls_by_verlet(t, x, v, &l, frame, u) {
+        if sensing.is_none() && self.controls_by_verlet(comm, t, x, v, &l, frame, u) {
             return;
         }
         let sensed_x: &[f64] = sensing.as_deref().unwrap_or(x);
@@ -397,8 +554,8 @@ impl<const D: usize> Model<D> {
                     x: vector_at::<D>(sensed_x, j),
                     attract: self.law.attracts(s.alliance_of(j) == a_i, shaped),
                 };
-                let neighbors = self.neighbor_inputs(i, t, x, v, frame);
-                let msg = self.leader_input(i, t, &l, frame);
+                let neighbors = self.neighbor_inputs(comm, i, t, x, v, frame);
+                let msg = self.leader_input(comm, i, t, &l, frame);
                 let u = match grid {
                     Some(g) => {
                         let a_tag = a_i as u32;
@@ -407,15 +564,14 @@ impl<const D: usize> Model<D> {
                             (j != i && tag != FAILED_TAG)
                                 .then_some(Sensed { x: x_j, attract: self.law.attracts(tag == a_tag, shaped) })
                         });
-                        self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+                        self.control_of(&own, sensed, neighbors, msg.as_ref(), &l.u)
                     }
-                    None => self.law.control(
+                    None => self.control_of(
                         &own,
                         (0..n).filter(|&j| j != i && !s.is_failed(j)).map(sensed),
                         neighbors,
                         msg.as_ref(),
                         &l.u,
-                        &self.obstacles,
                     ),
                 };
                 u_i.copy_from_slice(u.as_slice());
@@ -447,6 +603,7 @@ impl<const D: usize> Model<D> {
     /// agent-order rows; the same agents in the same order.
     fn controls_by_verlet(
         &self,
+        comm: Option<&Comm<D>>,
         t: f64,
         x: &[f64],
         v: &[f64],
@@ -456,13 +613,14 @@ impl<const D: usize> Model<D> {
     ) -> bool {
         let n = self.n();
         let s = &self.structure;
-        let plain = self.comm.is_none() && !s.any_shaped();
+        let plain = comm.is_none() && !s.any_shaped();
         self.with_verlet(x, |list| {
+            let mut graph = self.neighbors.slot_graph.lock().unwrap_or_else(|e| e.into_inner());
             if plain {
                 list.copy_velocities(v);
-                list.sync_graph(self.topology.rows());
+                graph.sync(list, self.topology.rows());
             }
-            let list = &*list;
+            let (list, graph) = (&*list, &*graph);
             let mut sorted = self.neighbors.sorted_u.lock().unwrap_or_else(|e| e.into_inner());
             sorted.resize(n * D, 0.0);
             for_each_agent::<D>(&mut sorted, |k, u_k| {
@@ -483,18 +641,18 @@ impl<const D: usize> Model<D> {
                     }
                     false => self.own_state(i, x, v, frame),
                 };
-                let msg = self.leader_input(i, t, l, frame);
+                let msg = self.leader_input(comm, i, t, l, frame);
                 let u = if plain {
-                    let (row, on) = list.graph_row(k);
+                    let (row, on) = graph.row(k);
                     let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&[c, _], _)| NeighborMessage {
                         x: list.position(c as usize),
                         v: list.velocity(c as usize),
                         slot: None,
                     });
-                    self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+                    self.control_of(&own, sensed, neighbors, msg.as_ref(), &l.u)
                 } else {
-                    let neighbors = self.neighbor_inputs(i, t, x, v, frame);
-                    self.law.control(&own, sensed, neighbors, msg.as_ref(), &l.u, &self.obstacles)
+                    let neighbors = self.neighbor_inputs(comm, i, t, x, v, frame);
+                    self.control_of(&own, sensed, neighbors, msg.as_ref(), &l.u)
                 };
                 u_k.copy_from_slice(u.as_slice());
             });
@@ -592,6 +750,105 @@ impl<const D: usize> Model<D> {
     pub fn la_matrix(&self) -> Vec<f64> {
         self.topology.la_matrix(self.law.a, self.law.b, |i| self.structure.is_aa(i))
     }
+
+    /// Applies one event's action at time `t` to the model and the state
+    /// `y` (docs/model.md §Events, [`crate::events`]: a failed agent's
+    /// velocity is set to zero), appending what happened to `records`.
+    /// Returns the event it schedules, if any: the election of a new AA
+    /// after the take-over delay.
+    pub fn apply(
+        &mut self,
+        t: f64,
+        action: &Action<D>,
+        y: &mut [f64],
+        records: &mut Vec<Record>,
+    ) -> Result<Option<Event<D>>, ModelError> {
+        let n = self.n();
+        match action {
+            Action::Fail(i) => {
+                let i = *i;
+                if i >= n {
+                    return Err(ModelError::UnknownAgent { context: "events.fail".into(), id: i + 1, n });
+                }
+                if self.structure.is_failed(i) {
+                    return Ok(None);
+                }
+                let aa_of = self.structure.fail(i);
+                self.topology.fail(i);
+                y[(n + i) * D..(n + i + 1) * D].fill(0.0);
+                records.push(Record::Failure { t, agent: i, aa_of });
+                if let Some(a) = aa_of {
+                    if self.formation.takeover_delay > 0.0 {
+                        let election = Event { t: t + self.formation.takeover_delay, action: Action::Elect(a) };
+                        return Ok(Some(election));
+                    } else {
+                        self.elect(t, a, i, y, records);
+                    }
+                }
+            }
+            Action::Elect(a) => {
+                let old = self.structure.alliances()[*a].aa;
+                self.elect(t, *a, old, y, records);
+            }
+            Action::Spacing(d_a) => {
+                self.law.pair = self.law.pair.with_spacing(*d_a)?;
+                records.push(Record::Change { t });
+            }
+            Action::Shape { alliance, shape, spacing } => {
+                let count = self.structure.alliances().len();
+                let d = spacing.unwrap_or_else(|| self.law.pair.spacing());
+                let which: Vec<usize> = match alliance {
+                    Some(a) if *a >= count => {
+                        return Err(ModelError::Structure(format!(
+                            "events: alliance {} does not exist (alliances are 1..={count})",
+                            a + 1
+                        )));
+                    }
+                    Some(a) => vec![*a],
+                    None => (0..count).collect(),
+                };
+                for a in which {
+                    let al = &self.structure.alliances()[a];
+                    let slots = shape.slots(&al.members, al.aa, d)?;
+                    self.structure.set_slots(a, slots.as_deref())?;
+                }
+                records.push(Record::Change { t });
+            }
+            Action::Offset { alliance, offset } => {
+                let count = self.structure.alliances().len();
+                if *alliance >= count {
+                    return Err(ModelError::Structure(format!(
+                        "events: alliance {} does not exist (alliances are 1..={count})",
+                        alliance + 1
+                    )));
+                }
+                self.structure.set_offset(*alliance, *offset);
+                records.push(Record::Change { t });
+            }
+            Action::Leader(mission) => {
+                self.leader.change(t, mission)?;
+                records.push(Record::Change { t });
+            }
+        }
+        Ok(None)
+    }
+
+    /// Alliance `a`, whose AA `old` failed, elects a new AA at time `t`.
+    fn elect(&mut self, t: f64, a: usize, old: usize, y: &[f64], records: &mut Vec<Record>) {
+        if self.structure.is_led(a) {
+            return;
+        }
+        let l = self.leader.state(t);
+        let anchor = l.x + self.structure.alliances()[a].offset;
+        let s = &self.structure;
+        let topo = &self.topology;
+        let degree = |i: usize| topo.neighbors(i).filter(|&j| s.alliance_of(j) == a).count();
+        let new = s.elect(a, self.formation.takeover, &y[..self.n() * D], &anchor, degree);
+        if let Some(i) = new {
+            self.structure.set_aa(i);
+        }
+        records.push(Record::Takeover { t, alliance: a, old, new });
+    }
 }
 
 /// Calls `f(i, u_i)` for every agent's `D` numbers of `u`, in parallel for
@@ -606,19 +863,40 @@ fn for_each_agent<const D: usize>(u: &mut [f64], f: impl Fn(usize, &mut [f64]) +
     u.chunks_mut(D).enumerate().for_each(|(i, u_i)| f(i, u_i));
 }
 
+/// The right-hand side of a run: a model and the messages its agents
+/// hold (`comm`; `None`: ideal communication).
+#[derive(Debug, Clone, Copy)]
+pub struct Dynamics<'a, const D: usize> {
+    /// The (working) model.
+    pub model: &'a Model<D>,
+    /// The communication state, if the model has a communication model.
+    pub comm: Option<&'a Comm<D>>,
+}
+
+impl<const D: usize> OdeSystem for Dynamics<'_, D> {
+    fn len(&self) -> usize {
+        2 * self.model.n() * D
+    }
+
+    /// `ẏ = [v; u(t, x, v)]`; a failed agent stays where it failed (`ẋ = 0`, `u = 0`).
+    fn rhs(&self, t: f64, y: &[f64], dydt: &mut [f64]) {
+        let nd = self.model.n() * D;
+        let (dx, du) = dydt.split_at_mut(nd);
+        dx.copy_from_slice(&y[nd..]);
+        for &i in self.model.structure.failed() {
+            dx[i * D..(i + 1) * D].fill(0.0);
+        }
+        self.model.controls_with(self.comm, t, y, du);
+    }
+}
+
 impl<const D: usize> OdeSystem for Model<D> {
     fn len(&self) -> usize {
         2 * self.n() * D
     }
 
-    /// `ẏ = [v; u(t, x, v)]`; a failed agent stays where it failed (`ẋ = 0`, `u = 0`).
+    /// [`Dynamics::rhs`] with ideal communication.
     fn rhs(&self, t: f64, y: &[f64], dydt: &mut [f64]) {
-        let nd = self.n() * D;
-        let (dx, du) = dydt.split_at_mut(nd);
-        dx.copy_from_slice(&y[nd..]);
-        for &i in self.structure.failed() {
-            dx[i * D..(i + 1) * D].fill(0.0);
-        }
-        self.controls(t, y, du);
+        Dynamics { model: self, comm: None }.rhs(t, y, dydt)
     }
 }

@@ -30,7 +30,8 @@
 //!   159 (1967) 98–103, doi:10.1103/PhysRev.159.98.
 
 use crate::math::{Vector, vector_at};
-use crate::topology::GraphRows;
+#[cfg(feature = "parallel")]
+use crate::parallel::PARALLEL_MIN_AGENTS;
 
 /// A uniform cell grid over `N` points in `R^D`.
 #[derive(Debug, Clone)]
@@ -331,15 +332,6 @@ pub struct VerletList<const D: usize> {
     /// Velocities (or any other per-point vectors) in slot order, by
     /// [`VerletList::copy_velocities`].
     vel: Vec<[f64; D]>,
-    /// A graph on the points in slot order, by [`VerletList::sync_graph`]:
-    /// the (list build, graph version) it was built for, per slot the rows
-    /// `[slot of the other end, edge]` and per entry whether its edge is
-    /// on, and the edge flags it was last synced with.
-    graph_key: Option<(u64, u64)>,
-    graph_start: Vec<u32>,
-    graph_adj: Vec<[u32; 2]>,
-    graph_on: Vec<bool>,
-    graph_active: Vec<bool>,
     blocks: Vec<Block>,
     builds: u64,
 }
@@ -504,7 +496,7 @@ impl<const D: usize> VerletList<D> {
             }
         };
         #[cfg(feature = "parallel")]
-        if n >= crate::model::PARALLEL_MIN_AGENTS {
+        if n >= PARALLEL_MIN_AGENTS {
             use rayon::prelude::*;
             self.blocks.par_iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
         } else {
@@ -577,94 +569,6 @@ impl<const D: usize> VerletList<D> {
             return;
         }
         chunk(0, &mut self.vel);
-    }
-
-    /// Brings the slot-order copy of the graph `g` (rows over the points,
-    /// `N + 1` offsets) up to date. The rows are rebuilt when `g.version`
-    /// changed or the lists were rebuilt since (the slots changed), each
-    /// slot's row gathered from its point's row in parallel; otherwise, if
-    /// any flag changed (one sequential comparison), the entries' flags are
-    /// gathered again. Row `k` ([`VerletList::graph_row`]) is the row of
-    /// point `point(k)` in its order, the order of
-    /// [`crate::topology::Topology::neighbors`].
-    pub fn sync_graph(&mut self, g: GraphRows<'_>) {
-        if self.graph_key == Some((self.builds, g.version)) {
-            if self.graph_active[..] != *g.active {
-                self.graph_active.copy_from_slice(g.active);
-                let (adj, active) = (&self.graph_adj, g.active);
-                let flags = |on: &mut [bool], adj: &[[u32; 2]]| {
-                    for (on, &[_, e]) in on.iter_mut().zip(adj) {
-                        *on = active[e as usize];
-                    }
-                };
-                #[cfg(feature = "parallel")]
-                if self.n >= PARALLEL_COPY_MIN {
-                    use rayon::prelude::*;
-                    let chunk = 8 * BLOCK;
-                    self.graph_on.par_chunks_mut(chunk).zip(adj.par_chunks(chunk)).for_each(|(on, a)| flags(on, a));
-                    return;
-                }
-                flags(&mut self.graph_on, adj);
-            }
-            return;
-        }
-        let n = self.len();
-        let order = &self.grid.order;
-        let degree = |i: usize| g.offsets[i + 1] - g.offsets[i];
-        self.graph_start.clear();
-        self.graph_start.push(0);
-        let mut total = 0;
-        self.graph_start.extend(order.iter().map(|&i| {
-            total += degree(i as usize);
-            total
-        }));
-        self.graph_adj.resize(total as usize, [0, 0]);
-        self.graph_on.resize(total as usize, false);
-        let (start, slot_of) = (&self.graph_start, &self.slot_of);
-        // The entries of the slots of block b, from its points' rows.
-        let fill = |b: usize, adj: &mut [[u32; 2]], on: &mut [bool]| {
-            let mut p = 0;
-            for &i in &order[b * BLOCK..((b + 1) * BLOCK).min(n)] {
-                let row = &g.adjacency[g.offsets[i as usize] as usize..g.offsets[i as usize + 1] as usize];
-                for (&(j, e), (a, o)) in row.iter().zip(adj[p..].iter_mut().zip(&mut on[p..])) {
-                    *a = [slot_of[j as usize], e];
-                    *o = g.active[e as usize];
-                }
-                p += row.len();
-            }
-        };
-        // Split at the blocks' first entries.
-        let blocks = n.div_ceil(BLOCK);
-        let mut parts = Vec::with_capacity(blocks);
-        let (mut adj, mut on) = (&mut self.graph_adj[..], &mut self.graph_on[..]);
-        for b in 0..blocks {
-            let len = (start[((b + 1) * BLOCK).min(n)] - start[b * BLOCK]) as usize;
-            let (a, rest_a) = adj.split_at_mut(len);
-            let (o, rest_o) = on.split_at_mut(len);
-            parts.push((b, a, o));
-            (adj, on) = (rest_a, rest_o);
-        }
-        #[cfg(feature = "parallel")]
-        if n >= PARALLEL_COPY_MIN {
-            use rayon::prelude::*;
-            parts.into_par_iter().for_each(|(b, a, o)| fill(b, a, o));
-        } else {
-            parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
-        }
-        #[cfg(not(feature = "parallel"))]
-        parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
-        self.graph_active.clear();
-        self.graph_active.extend_from_slice(g.active);
-        self.graph_key = Some((self.builds, g.version));
-    }
-
-    /// The edges at slot `k` of the graph of the last
-    /// [`VerletList::sync_graph`], as `[slot of the other end, edge index]`,
-    /// in ascending index of the other point, and whether each is on.
-    #[inline(always)]
-    pub fn graph_row(&self, k: usize) -> (&[[u32; 2]], &[bool]) {
-        let r = self.graph_start[k] as usize..self.graph_start[k + 1] as usize;
-        (&self.graph_adj[r.clone()], &self.graph_on[r])
     }
 
     /// The vector of slot `k` from the last [`VerletList::copy_velocities`].
@@ -745,10 +649,6 @@ impl<const D: usize> VerletList<D> {
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
             + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
-            + 8 * self.graph_adj.capacity()
-            + 4 * self.graph_start.capacity()
-            + self.graph_on.capacity()
-            + self.graph_active.capacity()
             + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }
@@ -784,7 +684,7 @@ pub fn pairs_within_into<const D: usize>(
         p
     };
     #[cfg(feature = "parallel")]
-    if n >= crate::model::PARALLEL_MIN_AGENTS {
+    if n >= PARALLEL_MIN_AGENTS {
         use rayon::prelude::*;
         // Order-preserving collect: the same list for any number of threads.
         out.par_extend((0..n).into_par_iter().with_min_len(1024).flat_map_iter(partners));
@@ -815,7 +715,6 @@ mod tests {
     use super::*;
     use crate::initial::Uniform;
     use crate::math::Vector;
-    use crate::topology::Topology;
     use proptest::prelude::*;
 
     fn cloud<const D: usize>(seed: u64, n: usize, side: f64) -> Vec<f64> {
@@ -906,68 +805,6 @@ mod tests {
             assert_eq!(from_lists, brute);
             assert!(list.bytes() > 0 && list.builds() == 1);
         }
-    }
-
-    #[test]
-    fn slot_order_graph_rows_are_the_ascending_neighbours() {
-        let n = 600;
-        let mut x = cloud::<2>(11, n, 25.0);
-        let mut list = VerletList::<2>::new();
-        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
-        let mut u = crate::initial::Uniform::new(12);
-        let mut edges: Vec<[u32; 2]> = (0..1500)
-            .map(|_| {
-                let (i, j) = ((u.unit() * n as f64) as u32, (u.unit() * n as f64) as u32);
-                [i.min(j), i.max(j)]
-            })
-            .filter(|[i, j]| i != j)
-            .collect();
-        edges.sort_unstable();
-        edges.dedup();
-        // Unsorted (a fixed topology's order) and sorted (a proximity graph's).
-        let mut shuffled = edges.clone();
-        shuffled.reverse();
-        shuffled.swap(3, 700);
-        let graph = |edges: &[[u32; 2]]| {
-            let pairs: Vec<[usize; 2]> = edges.iter().map(|&[i, j]| [i as usize, j as usize]).collect();
-            let mut t = Topology::fixed(n, &pairs).unwrap();
-            (0..edges.len()).filter(|e| e % 3 == 0).for_each(|e| t.toggle(e));
-            t
-        };
-        let check = |list: &VerletList<2>, edges: &[[u32; 2]], on_if: fn(usize) -> bool| {
-            for i in 0..n {
-                let mut expected: Vec<(u32, u32)> = edges
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(e, &[a, b])| {
-                        (a as usize == i).then_some((b, e as u32)).or(((b as usize) == i).then_some((a, e as u32)))
-                    })
-                    .collect();
-                expected.sort_unstable();
-                let (row, on) = list.graph_row(list.slot(i));
-                let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
-                assert_eq!(row, expected, "agent {i}");
-                let flags: Vec<bool> = row.iter().map(|&(_, e)| on_if(e as usize)).collect();
-                assert_eq!(on, &flags[..], "agent {i}");
-            }
-        };
-        for e in [&shuffled, &edges] {
-            let mut t = graph(e);
-            list.sync_graph(t.rows());
-            check(&list, e, |e| e % 3 != 0);
-            // Flags flipped with the same rows: gathered again.
-            (0..e.len()).for_each(|e| t.toggle(e));
-            list.sync_graph(t.rows());
-            check(&list, e, |e| e % 3 == 0);
-        }
-        // New slots after a rebuild.
-        x.iter_mut().for_each(|c| *c = 25.0 - *c);
-        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
-        assert_eq!(list.builds(), 2);
-        list.sync_graph(graph(&edges).rows());
-        check(&list, &edges, |e| e % 3 != 0);
-        list.copy_velocities(&x);
-        assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
     }
 
     #[test]

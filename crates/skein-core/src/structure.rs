@@ -136,6 +136,11 @@ impl<const D: usize> Structure<D> {
         })
     }
 
+    /// One alliance of all `n` agents led by AA `aa`, anchor offset zero.
+    pub fn single(n: usize, aa: usize) -> Result<Self, ModelError> {
+        Self::new(n, vec![Alliance { aa, members: (0..n).collect(), offset: Vector::<D>::zeros() }])
+    }
+
     /// Number of agents.
     pub fn len(&self) -> usize {
         self.n

@@ -112,7 +112,7 @@ fn a_shaped_alliance_flies_its_shape_and_changes_it_at_an_event() {
     s.insert("events".into(), toml::Value::Array(vec![toml::Value::Table(event)]));
     let scenario = skein_cli::scenario::Scenario::parse(&toml::to_string(&s).unwrap(), "shaped").unwrap();
     let b = scenario.build::<2>().unwrap();
-    let (mut model, y0, mut integ, settings) = (b.model, b.y0, b.integrator, b.settings);
+    let (model, y0, integ, settings) = (b.model, b.y0, b.integrator, b.settings);
     struct At20(Vec<f64>, Vec<f64>);
     impl skein_core::simulate::Observer<2> for At20 {
         fn sample(&mut self, s: &skein_core::simulate::Sample<'_, 2>) -> std::ops::ControlFlow<()> {
@@ -124,7 +124,7 @@ fn a_shaped_alliance_flies_its_shape_and_changes_it_at_an_event() {
         }
     }
     let mut seen = At20(Vec::new(), Vec::new());
-    let r = skein_core::simulate::simulate(&mut model, integ.as_mut(), &y0, settings, &mut seen);
+    let (r, _) = skein_core::simulate::simulate(&model, integ, &y0, settings, &mut seen).unwrap();
     assert_eq!(r.outcome, Outcome::Completed);
     // Before the event: a diamond of side 1.5 (diagonals 1.5·√2 and 3).
     let sorted_distances = |y: &[f64]| {

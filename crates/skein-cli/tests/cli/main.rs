@@ -65,9 +65,10 @@ pub struct Ran {
 /// Builds and runs a 2-D scenario in memory.
 pub fn run_2d(s: &Scenario) -> Ran {
     let b = s.build::<2>().expect("scenario builds");
-    let (mut model, y0, mut integ, settings) = (b.model, b.y0, b.integrator, b.settings);
+    let (model, y0, integ, settings) = (b.model, b.y0, b.integrator, b.settings);
     let mut fold = Fold::default();
-    let report = simulate(&mut model, integ.as_mut(), &y0, settings, &mut fold);
+    let (report, sim) = simulate(&model, integ, &y0, settings, &mut fold).expect("the run starts");
+    let model = sim.model().clone();
     Ran { report, metrics: fold.metrics, model, last: fold.last, gathering_until: fold.gathering_until }
 }
 

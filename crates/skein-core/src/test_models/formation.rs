@@ -34,6 +34,23 @@ pub fn paper_law(leader: LeaderPotentialKind) -> ControlLaw {
     }
 }
 
+/// The paper's 5-agent case (its §5, Fig. 4–6): a virtual leader at
+/// (9, 11) moving with velocity (1, 1), AA 1 and followers 2–4 in one
+/// alliance, edges 1-2, 1-3, 1-4, 2-4, 3-4, the paper's gains ([`paper_law`]
+/// with the σ-norm leader potential), and fixed start points in `[0, 20]²`
+/// with velocities in `[−0.5, 0.5]²`. Returns the model and its initial state.
+pub fn paper_fig4() -> (Model<2>, Vec<f64>) {
+    let structure = Structure::single(4, 0).expect("four agents in one alliance");
+    let topology = Topology::fixed(4, &[[0, 1], [0, 2], [0, 3], [1, 3], [2, 3]]).expect("valid edges");
+    let leader = Leader::constant(Vector::<2>::new(9.0, 11.0), Vector::<2>::new(1.0, 1.0), Vector::<2>::zeros());
+    let model = Model::new(paper_law(LeaderPotentialKind::Sigma), structure, topology, leader, Obstacles::none(1.0));
+    let y0 = vec![
+        3.0, 4.0, 15.0, 6.0, 7.0, 17.0, 12.0, 13.0, // positions
+        0.2, -0.3, -0.4, 0.1, 0.5, 0.5, -0.1, 0.0, // velocities
+    ];
+    (model, y0)
+}
+
 /// One AA at `x0` with velocity `v0`, and a leader at the origin moving with
 /// `v_l` and acceleration `u_l`; quadratic leader potential, paper gains.
 /// Returns the model and its initial state.
@@ -49,7 +66,7 @@ pub fn lone_aa<const D: usize>(x0: Vector<D>, v0: Vector<D>, v_l: Vector<D>, u_l
         neighbors: Default::default(),
         formation: Default::default(),
         limits: Vec::new(),
-        events: Default::default(),
+        events: Vec::new(),
         comm: None,
     };
     let mut y0 = x0.as_slice().to_vec();
@@ -142,7 +159,7 @@ pub fn random_formation<const D: usize>(
         neighbors: Default::default(),
         formation: Default::default(),
         limits: Vec::new(),
-        events: Default::default(),
+        events: Vec::new(),
         comm: None,
     };
     let mut y0 = Vec::with_capacity(2 * n * D);

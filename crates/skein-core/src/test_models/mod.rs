@@ -14,8 +14,9 @@
 //!   `D₁ = ((x + μ)² + y²)^{3/2}`, `D₂ = ((x − μ')² + y²)^{3/2}`, `μ' = 1 − μ`;
 //!   it returns to its initial state after [`Arenstorf::PERIOD`];
 //! - [`Exponential`]: `ẏ = λ y`, exact `y(t) = y₀ e^{λt}`;
-//! - [`formation`]: formation models with known behaviour (a lone AA with a
-//!   closed form, seeded random swarms whose energy never increases);
+//! - [`formation`]: formation models with known behaviour (the paper's
+//!   5-agent case [`paper_fig4`], a lone AA with a closed form, seeded
+//!   random swarms whose energy never increases);
 //! - [`BlowUp`]: `ẏ = y²`, exact `y(t) = y₀ / (1 − y₀ t)`, singular at
 //!   `t = 1/y₀` (a finite-time blow-up, for the error paths).
 //!
@@ -32,6 +33,8 @@
 //!   Amer. J. Math. 85 (1963) 27–35, doi:10.2307/2373181.
 
 pub mod formation;
+
+pub use formation::paper_fig4;
 
 use crate::integrate::OdeSystem;
 

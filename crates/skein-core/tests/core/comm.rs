@@ -18,14 +18,14 @@ use std::ops::ControlFlow;
 use skein_core::Model;
 use skein_core::comm::{Comm, CommConfig, Hold, Link, Sensing, Tier};
 use skein_core::control::{Limits, NeighborMessage, Sensed};
-use skein_core::events::{Action, Event, Schedule};
-use skein_core::integrate::{Dopri5, Dopri5Options};
+use skein_core::events::{Action, Event};
+use skein_core::integrate::{Dopri5, Dopri5Options, Rk4};
 use skein_core::leader::Leader;
 use skein_core::math::vector_at;
 use skein_core::model::{NeighborSearch, SearchMode};
 use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
-use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, StepInfo, simulate};
+use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, Simulation, StepInfo, simulate};
 use skein_core::structure::{Alliance, Structure};
 use skein_core::test_models::formation::{lone_aa, paper_law, random_formation};
 use skein_core::topology::Topology;
@@ -61,8 +61,7 @@ fn realistic(seed: u64) -> CommConfig {
 }
 
 fn with_comm(mut model: Model<2>, config: CommConfig) -> Model<2> {
-    let n = model.n();
-    model.comm = Some(Box::new(Comm::new(config, n).unwrap()));
+    model.comm = Some(config);
     model
 }
 
@@ -82,17 +81,17 @@ impl<const D: usize> Observer<D> for Trace {
         self.t.push(s.t);
         self.y.push(s.y.to_vec());
         self.errors.push(spread_and_errors(s.model, s.t, s.y));
-        self.no_news.push(s.model.comm_sample(s.t).map_or(f64::NAN, |c| c.no_news_max));
+        self.no_news.push(s.comm_sample().map_or(f64::NAN, |c| c.no_news_max));
         ControlFlow::Continue(())
     }
 }
 
-fn run(model: &mut Model<2>, y0: &[f64], t_end: f64, output_dt: f64) -> (RunReport, Trace) {
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-12, ..Default::default() });
+fn run(model: &Model<2>, y0: &[f64], t_end: f64, output_dt: f64) -> (RunReport, Trace, Simulation<2>) {
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-12, ..Default::default() });
     let mut trace = Trace::default();
-    let report = simulate(model, &mut integ, y0, RunSettings { t_end, output_dt }, &mut trace);
+    let (report, sim) = simulate(model, Box::new(integ), y0, RunSettings { t_end, output_dt }, &mut trace).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);
-    (report, trace)
+    (report, trace, sim)
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {
@@ -101,13 +100,13 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn continuous_links_are_the_ideal_run_bit_for_bit() {
-    let (mut ideal, y0) = fig4();
-    let (_, a) = run(&mut ideal, &y0, 10.0, 0.5);
+    let (ideal, y0) = fig4();
+    let (_, a, _sim) = run(&ideal, &y0, 10.0, 0.5);
     let (m, _) = fig4();
-    let mut comm = with_comm(m, CommConfig::default());
-    let (report, b) = run(&mut comm, &y0, 10.0, 0.5);
+    let comm = with_comm(m, CommConfig::default());
+    let (report, b, sim) = run(&comm, &y0, 10.0, 0.5);
     assert_eq!(a.y, b.y);
-    let c = comm.comm.as_ref().unwrap();
+    let c = sim.comm().unwrap();
     assert_eq!(c.total().sent, 0, "continuous links send no messages");
     assert!(report.stats.steps_accepted > 0);
 }
@@ -118,13 +117,13 @@ fn zero_delay_beacons_converge_to_the_ideal_run_as_the_rate_grows() {
     // sampling, so the error at t = 4 s falls like 1/rate for a zero-order
     // hold, and faster with the extrapolating hold.
     let t_end = 4.0;
-    let (mut ideal, y0) = fig4();
-    let (_, exact) = run(&mut ideal, &y0, t_end, t_end);
+    let (ideal, y0) = fig4();
+    let (_, exact, _sim) = run(&ideal, &y0, t_end, t_end);
     let exact = exact.y.last().unwrap().clone();
     let error = |rate: f64, hold: Hold| {
         let (m, _) = fig4();
-        let mut m = with_comm(m, CommConfig { hold, ..radio(rate, 3) });
-        let (_, tr) = run(&mut m, &y0, t_end, t_end);
+        let m = with_comm(m, CommConfig { hold, ..radio(rate, 3) });
+        let (_, tr, _sim) = run(&m, &y0, t_end, t_end);
         max_diff(tr.y.last().unwrap(), &exact)
     };
     // Measured: 0.66, 0.053, 0.0048 at 10, 100, 1000 Hz; the extrapolating
@@ -157,8 +156,8 @@ fn a_held_leader_message_makes_the_aa_trail_by_the_mean_age() {
             Vector::<2>::zeros(),
         );
         let link = Link { rate: 20.0, latency: 0.1, ..Link::CONTINUOUS };
-        let mut m = with_comm(m, CommConfig { leader: link, hold, seed: 9, ..CommConfig::default() });
-        let (_, tr) = run(&mut m, &y0, 20.0, 0.001);
+        let m = with_comm(m, CommConfig { leader: link, hold, seed: 9, ..CommConfig::default() });
+        let (_, tr, _sim) = run(&m, &y0, 20.0, 0.001);
         // 100 periods of 0.05 s, from 15 s, when the start has died out (e^{−1.13 · 15}).
         let (mut along, mut across, mut count) = (0.0, 0.0, 0);
         for (t, y) in tr.t.iter().zip(&tr.y).filter(|(t, _)| **t >= 15.0 && **t < 20.0 - 1e-9) {
@@ -179,9 +178,9 @@ fn a_held_leader_message_makes_the_aa_trail_by_the_mean_age() {
 fn same_seed_same_run_other_seed_other_schedule() {
     let once = |seed: u64| {
         let (m, y0) = fig4();
-        let mut m = with_comm(m, realistic(seed));
-        let (_, tr) = run(&mut m, &y0, 10.0, 0.5);
-        let c = m.comm.unwrap();
+        let m = with_comm(m, realistic(seed));
+        let (_, tr, sim) = run(&m, &y0, 10.0, 0.5);
+        let c = sim.comm().unwrap();
         (tr.y, Tier::ALL.map(|t| c.counts(t)), c.beacon_time(Tier::Intra, Some(2), 0))
     };
     let (a, b, c) = (once(11), once(11), once(12));
@@ -202,9 +201,9 @@ fn counts_balance_and_the_loss_rate_is_the_configured_one() {
         seed: 5,
         ..CommConfig::default()
     };
-    let mut m = with_comm(m, config);
-    run(&mut m, &y0, 20.0, 1.0);
-    let c = m.comm.as_ref().unwrap();
+    let m = with_comm(m, config);
+    let (_, _, sim) = run(&m, &y0, 20.0, 1.0);
+    let c = sim.comm().unwrap();
     for tier in Tier::ALL {
         let k = c.counts(tier);
         assert_eq!(k.sent, k.delivered + k.lost + k.in_flight, "{tier:?}: {k:?}");
@@ -246,9 +245,9 @@ fn copies_go_to_the_tier_of_their_link() {
             seed,
             ..CommConfig::default()
         };
-        let mut m = with_comm(m, config);
-        run(&mut m, &y0, 4.0, 1.0);
-        let c = m.comm.as_ref().unwrap();
+        let m = with_comm(m, config);
+        let (_, _, sim) = run(&m, &y0, 4.0, 1.0);
+        let c = sim.comm().unwrap();
         let (intra, inter, leader) = (c.counts(Tier::Intra), c.counts(Tier::Inter), c.counts(Tier::Leader));
         assert_eq!(intra.sent, 40 * intra_links, "seed {seed}");
         assert_eq!(inter.sent, 40 * inter_links, "seed {seed}");
@@ -272,17 +271,16 @@ fn sampled_sensing_builds_the_grid_on_the_sensed_positions() {
         m.neighbors = NeighborSearch::new(mode);
         let n = m.n();
         if let Some(hold) = hold {
-            let config = CommConfig { sensing: Sensing::Sampled { rate: 5.0 }, hold, ..CommConfig::default() };
-            m.comm = Some(Box::new(Comm::new(config, n).unwrap()));
+            m.comm = Some(CommConfig { sensing: Sensing::Sampled { rate: 5.0 }, hold, ..CommConfig::default() });
         }
-        m.comm_start();
-        m.apply_comm(0.0, &y0);
+        // A simulation applies the sensing instant at t = 0.
+        let sim = Simulation::new(&m, Box::new(Rk4::new(y0.len(), 0.01)), &y0).unwrap();
         let mut y = y0.clone();
         for c in 0..2 * n {
             y[c] = y0[c] + y0[2 * n + c] * (0.1 - 0.0);
         }
         let mut u = vec![0.0; 2 * n];
-        m.controls(0.1, &y, &mut u);
+        sim.model().controls_with(sim.comm(), 0.1, &y, &mut u);
         u
     };
     for mode in [SearchMode::Grid, SearchMode::AllPairs] {
@@ -325,14 +323,14 @@ fn a_lost_leader_link_keeps_the_consensus_drifts_and_recovers() {
         ..CommConfig::default()
     };
     let mut m = with_comm(m, config);
-    m.events = Schedule::new(vec![Event {
+    m.events = vec![Event {
         t: 20.0,
         action: Action::Leader(skein_core::leader::Mission::Constant {
             velocity: Some(Vector::<2>::new(1.0, -0.5)),
             acceleration: Vector::<2>::zeros(),
         }),
-    }]);
-    let (_, tr) = run(&mut m, &y0, 60.0, 0.1);
+    }];
+    let (_, tr, sim) = run(&m, &y0, 60.0, 0.1);
     assert!(tr.y.len() > 1);
     let tr = &tr;
     let at = |t0: f64, t1: f64| {
@@ -360,7 +358,7 @@ fn a_lost_leader_link_keeps_the_consensus_drifts_and_recovers() {
         assert!(news < 0.14, "news at t = {t}: {news}");
     }
     // 20 Hz: 340 beacons fall in the 17 s window, all lost; none other.
-    let lead = m.comm.as_ref().unwrap().counts(Tier::Leader);
+    let lead = sim.comm().unwrap().counts(Tier::Leader);
     assert_eq!(lead.lost, 340, "{lead:?}");
 }
 
@@ -375,9 +373,9 @@ fn follower_control(model: &Model<2>, t: f64, y: &[f64], i: usize, msgs: &[Neigh
     model.law.control(&own, sensed, msgs.iter().copied(), None, &l.u, &model.obstacles)
 }
 
-fn controls_of(model: &Model<2>, t: f64, y: &[f64], i: usize) -> Vector<2> {
-    let mut u = vec![0.0; model.n() * 2];
-    model.controls(t, y, &mut u);
+fn controls_of(sim: &Simulation<2>, t: f64, y: &[f64], i: usize) -> Vector<2> {
+    let mut u = vec![0.0; sim.model().n() * 2];
+    sim.model().controls_with(sim.comm(), t, y, &mut u);
     vector_at::<2>(&u, i)
 }
 
@@ -393,10 +391,10 @@ fn the_controller_uses_the_held_messages_until_they_are_stale() {
     };
     for (t_end, fresh) in [(3.2, true), (4.0, false)] {
         let (m, y0) = fig4();
-        let mut m = with_comm(m, config.clone());
-        let (report, tr) = run(&mut m, &y0, t_end, t_end);
+        let m = with_comm(m, config.clone());
+        let (report, tr, sim) = run(&m, &y0, t_end, t_end);
         let y = tr.y.last().unwrap();
-        let c = m.comm.as_ref().unwrap();
+        let c = sim.comm().unwrap();
         let mut msgs = Vec::new();
         for j in m.topology.neighbors(1) {
             let h = c.held(1, j).expect("a message arrived before the outage");
@@ -407,14 +405,14 @@ fn the_controller_uses_the_held_messages_until_they_are_stale() {
             }
         }
         assert_eq!(msgs.len(), if fresh { 2 } else { 0 });
-        assert_eq!(controls_of(&m, report.t, y, 1), follower_control(&m, report.t, y, 1, &msgs), "t = {t_end}");
+        assert_eq!(controls_of(&sim, report.t, y, 1), follower_control(&m, report.t, y, 1, &msgs), "t = {t_end}");
         // Without messages, the true states would have given another control.
         let truth: Vec<NeighborMessage<2>> = m
             .topology
             .neighbors(1)
             .map(|j| NeighborMessage { x: m.position(y, j), v: m.velocity(y, j), slot: None })
             .collect();
-        assert_ne!(controls_of(&m, report.t, y, 1), follower_control(&m, report.t, y, 1, &truth));
+        assert_ne!(controls_of(&sim, report.t, y, 1), follower_control(&m, report.t, y, 1, &truth));
     }
 }
 
@@ -427,8 +425,8 @@ fn a_superseded_message_costs_no_stop() {
     let once = |staleness: f64| {
         let (m, y0) = fig4();
         let link = Link { rate: 10.0, staleness, ..Link::CONTINUOUS };
-        let mut m = with_comm(m, CommConfig { intra: link.clone(), inter: link, seed: 6, ..CommConfig::default() });
-        let (report, tr) = run(&mut m, &y0, 5.0, 0.5);
+        let m = with_comm(m, CommConfig { intra: link.clone(), inter: link, seed: 6, ..CommConfig::default() });
+        let (report, tr, _sim) = run(&m, &y0, 5.0, 0.5);
         (report.stats, tr.y)
     };
     let (a, b) = (once(0.35), once(f64::INFINITY));
@@ -444,8 +442,8 @@ fn sampled_sensing_reads_the_snapshot_and_extrapolates_it() {
     // of 1.0 s (extrapolated); the consensus links are continuous.
     for hold in [Hold::Zoh, Hold::Extrapolate] {
         let (m, y0) = fig4();
-        let mut m = with_comm(m, CommConfig { sensing: Sensing::Sampled { rate: 2.0 }, hold, ..CommConfig::default() });
-        let (report, tr) = run(&mut m, &y0, 1.3, 0.1);
+        let m = with_comm(m, CommConfig { sensing: Sensing::Sampled { rate: 2.0 }, hold, ..CommConfig::default() });
+        let (report, tr, sim) = run(&m, &y0, 1.3, 0.1);
         let k = tr.t.iter().position(|&t| t == 1.0).expect("a sample at 1.0 s");
         let snap = &tr.y[k];
         let y = tr.y.last().unwrap();
@@ -454,7 +452,7 @@ fn sampled_sensing_reads_the_snapshot_and_extrapolates_it() {
             Hold::Zoh => snap[..2 * n].to_vec(),
             Hold::Extrapolate => (0..2 * n).map(|c| snap[c] + snap[2 * n + c] * (1.3 - 1.0)).collect(),
         };
-        let sensed = m.comm.as_ref().unwrap().sensed_positions(report.t).expect("a snapshot");
+        let sensed = sim.comm().unwrap().sensed_positions(report.t).expect("a snapshot");
         assert_eq!(&*sensed, expected.as_slice(), "{hold:?}");
         drop(sensed);
         let own = skein_core::control::AgentState::new(m.position(y, 1), m.velocity(y, 1));
@@ -462,7 +460,7 @@ fn sampled_sensing_reads_the_snapshot_and_extrapolates_it() {
         let msgs =
             m.topology.neighbors(1).map(|j| NeighborMessage { x: m.position(y, j), v: m.velocity(y, j), slot: None });
         let u = m.law.control(&own, sensed, msgs, None, &Vector::<2>::zeros(), &m.obstacles);
-        assert_eq!(controls_of(&m, report.t, y, 1), u, "{hold:?}");
+        assert_eq!(controls_of(&sim, report.t, y, 1), u, "{hold:?}");
     }
 }
 
@@ -476,18 +474,19 @@ fn after_a_takeover_the_new_aa_hears_the_leader_from_the_next_message() {
     for (t_end, heard) in [(next + 0.05, false), (next + 0.15, true)] {
         let (m, y0) = fig4();
         let mut m = with_comm(m, config.clone());
-        m.events = Schedule::new(vec![Event { t: 5.0, action: Action::Fail(0) }]);
-        let (report, tr) = run(&mut m, &y0, t_end, t_end);
+        m.events = vec![Event { t: 5.0, action: Action::Fail(0) }];
+        let (report, tr, sim) = run(&m, &y0, t_end, t_end);
+        let m = sim.model();
         let new = m.structure.alliances()[0].aa;
         assert_ne!(new, 0);
-        let held = m.comm.as_ref().unwrap().held_leader(new).copied();
+        let held = sim.comm().unwrap().held_leader(new).copied();
         assert_eq!(held.map(|h| h.sent), heard.then_some(next), "t = {t_end}");
         if !heard {
             // No leader message: its control has no leader terms.
             let y = tr.y.last().unwrap();
             let mut msgs = Vec::new();
             for j in m.topology.neighbors(new) {
-                let h = m.comm.as_ref().unwrap();
+                let h = sim.comm().unwrap();
                 assert!(h.is_live(Tier::Intra));
                 msgs.push(NeighborMessage { x: m.position(y, j), v: m.velocity(y, j), slot: None });
             }
@@ -497,7 +496,7 @@ fn after_a_takeover_the_new_aa_hears_the_leader_from_the_next_message() {
                 .filter(|&j| j != new && !m.structure.is_failed(j))
                 .map(|j| Sensed { x: m.position(y, j), attract: true });
             let u = m.law.control(&own, sensed, msgs, None, &Vector::<2>::zeros(), &m.obstacles);
-            assert_eq!(controls_of(&m, report.t, y, new), u);
+            assert_eq!(controls_of(&sim, report.t, y, new), u);
         }
     }
 }
@@ -522,9 +521,9 @@ struct Extremes {
 }
 
 impl Extremes {
-    fn fold<const D: usize>(&mut self, model: &Model<D>, t: f64, y: &[f64]) {
+    fn fold<const D: usize>(&mut self, model: &Model<D>, comm: Option<&Comm<D>>, t: f64, y: &[f64]) {
         self.buf.resize(y.len() / 2, 0.0);
-        model.controls(t, y, &mut self.buf);
+        model.controls_with(comm, t, y, &mut self.buf);
         for i in 0..model.n() {
             self.u = self.u.max(vector_at::<D>(&self.buf, i).norm());
             self.v = self.v.max(model.velocity(y, i).norm());
@@ -534,11 +533,11 @@ impl Extremes {
 
 impl<const D: usize> Observer<D> for Extremes {
     fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
-        self.fold(s.model, s.t, s.y);
+        self.fold(s.model, s.comm, s.t, s.y);
         ControlFlow::Continue(())
     }
     fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
-        self.fold(s.model, s.t, s.y);
+        self.fold(s.model, s.comm, s.t, s.y);
         ControlFlow::Continue(())
     }
 }
@@ -557,13 +556,12 @@ fn saturation_is_never_exceeded_on_a_dopri5_run() {
             let (mut m, y0) = random_formation::<2>(seed, 12, 2, false, false, LeaderPotentialKind::Quadratic);
             m.limits = vec![Limits { max_speed: v_max, max_acceleration: u_max, speed_band: 0.05 }];
             if comm {
-                let n = m.n();
-                m.comm = Some(Box::new(Comm::new(realistic(seed), n).unwrap()));
+                m.comm = Some(realistic(seed));
             }
-            let mut integ =
-                Dopri5::new(y0.len(), Dopri5Options { rtol: RTOL, atol: 1e-2 * RTOL, ..Default::default() });
+            let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: RTOL, atol: 1e-2 * RTOL, ..Default::default() });
             let mut ex = Extremes::default();
-            let report = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 20.0, output_dt: 0.05 }, &mut ex);
+            let settings = RunSettings { t_end: 20.0, output_dt: 0.05 };
+            let (report, _) = simulate(&m, Box::new(integ), &y0, settings, &mut ex).unwrap();
             assert_eq!(report.outcome, Outcome::Completed);
             assert!(ex.u <= u_max, "seed {seed}, comm {comm}: |u| = {}", ex.u);
             assert!(ex.u > u_max * (1.0 - 1e-12), "seed {seed}: the acceleration limit was not reached ({})", ex.u);

@@ -3,7 +3,7 @@
 
 use skein_core::Vector;
 use skein_core::control::Limits;
-use skein_core::events::{Action, Event, Record, Schedule};
+use skein_core::events::{Action, Event, Record};
 use skein_core::integrate::OdeSystem;
 use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::leader::{Leader, Mission};
@@ -93,9 +93,12 @@ fn run_to_end<const D: usize>(model: &mut Model<D>, y0: &[f64], t_end: f64) -> (
             ControlFlow::Continue(())
         }
     }
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
     let mut last = Last(Vec::new(), Vec::new());
-    let report = simulate(model, &mut integ, y0, RunSettings { t_end, output_dt: 0.1 }, &mut last);
+    let settings = RunSettings { t_end, output_dt: 0.1 };
+    let (report, sim) = simulate(model, Box::new(integ), y0, settings, &mut last).unwrap();
+    // The model as the run left it (failures and take-overs applied).
+    *model = sim.model().clone();
     (report, last.0, last.1)
 }
 
@@ -204,7 +207,7 @@ fn failing_proximity_alliance(delay: f64, rule: TakeoverRule) -> (Model<2>, Vec<
     model.topology = Topology::proximity(6, Proximity::new(6.0, 5.0, 1.0, 0.1, true).unwrap());
     model.formation.takeover = rule;
     model.formation.takeover_delay = delay;
-    model.events = Schedule::new(vec![Event { t: 12.3, action: Action::Fail(0) }]);
+    model.events = vec![Event { t: 12.3, action: Action::Fail(0) }];
     (model, y0)
 }
 
@@ -230,7 +233,7 @@ fn take_over_within_one_dwell_interval_and_the_new_aa_converges() {
 fn an_alliance_that_loses_every_member_leaves_the_others_flying() {
     let (mut model, y0) = random_formation::<2>(5, 6, 2, false, false, LeaderPotentialKind::Quadratic);
     let doomed: Vec<usize> = model.structure.alliances()[0].members.clone();
-    model.events = Schedule::new(doomed.iter().map(|&i| Event { t: 5.0, action: Action::Fail(i) }).collect());
+    model.events = doomed.iter().map(|&i| Event { t: 5.0, action: Action::Fail(i) }).collect();
     let (report, _, end) = run_to_end(&mut model, &y0, 60.0);
     assert_eq!(report.outcome, Outcome::Completed);
     assert!(report.records.iter().any(|r| matches!(r, Record::Takeover { alliance: 0, new: None, .. })));
@@ -247,7 +250,7 @@ fn formation_and_leader_events_take_effect_at_their_time() {
     // Two agents settle at d_a; at t = 10 s d_a becomes 2, at t = 20 s the
     // leader turns to (0, 1) and the anchor moves 3 m to the left.
     let (mut model, y0) = alliance::<2>(2, Vector::<2>::new(1.0, 0.0));
-    model.events = Schedule::new(vec![
+    model.events = vec![
         Event { t: 10.0, action: Action::Spacing(2.0) },
         Event {
             t: 20.0,
@@ -257,7 +260,7 @@ fn formation_and_leader_events_take_effect_at_their_time() {
             }),
         },
         Event { t: 20.0, action: Action::Offset { alliance: 0, offset: Vector::<2>::new(-3.0, 0.0) } },
-    ]);
+    ];
     let before = model.leader.state(20.0).x;
     let (_, _, end) = run_to_end(&mut model, &y0, 60.0);
     let d = (model.position(&end, 0) - model.position(&end, 1)).norm();
@@ -287,9 +290,10 @@ fn limits_hold_along_a_run() {
             ControlFlow::Continue(())
         }
     }
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
     let mut w = Watch(0.0, 0.0);
-    let r = simulate(&mut model, &mut integ, &y0, RunSettings { t_end: 30.0, output_dt: 0.01 }, &mut w);
+    let settings = RunSettings { t_end: 30.0, output_dt: 0.01 };
+    let (r, _) = simulate(&model, Box::new(integ), &y0, settings, &mut w).unwrap();
     assert_eq!(r.outcome, Outcome::Completed);
     assert!(w.0 <= 1.3 * (1.0 + 1e-7), "speed {} above 1.3", w.0);
     assert!(w.0 > 1.2, "the limit was never approached ({}): the test checks nothing", w.0);

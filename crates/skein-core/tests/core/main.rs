@@ -1,13 +1,16 @@
 //! Integration tests of the core, one crate with submodules (one link).
 
 mod comm;
+mod controller;
 mod energy;
 mod gradient;
 mod hierarchy;
 mod lone_aa;
 mod missions;
+mod modules;
 mod scale;
 mod spectrum;
+mod stepping;
 mod switching;
 mod theorems;
 
@@ -39,8 +42,10 @@ pub fn run_dopri5<const D: usize>(
     rtol: f64,
     atol: f64,
 ) -> (RunReport, EnergyTrace) {
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol, atol, ..Default::default() });
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol, atol, ..Default::default() });
     let mut trace = EnergyTrace::default();
-    let report = simulate(model, &mut integ, y0, RunSettings { t_end, output_dt }, &mut trace);
+    let (report, sim) = simulate(model, Box::new(integ), y0, RunSettings { t_end, output_dt }, &mut trace).unwrap();
+    // The model as the run left it (events applied).
+    *model = sim.model().clone();
     (report, trace)
 }

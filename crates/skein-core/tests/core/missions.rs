@@ -8,7 +8,7 @@ use std::f64::consts::PI;
 use std::ops::ControlFlow;
 
 use skein_core::Vector;
-use skein_core::integrate::{Dopri5, Dopri5Options, Integrator};
+use skein_core::integrate::{Dopri5, Dopri5Options};
 use skein_core::leader::{Direction, Leader, Mission};
 use skein_core::simulate::{Observer, RunSettings, Sample, StepInfo, simulate};
 use skein_core::test_models::formation::{lone_aa, lone_aa_error};
@@ -262,13 +262,14 @@ fn a_lone_aa_follows_waypoints_to_the_closed_form() {
     assert_eq!(breaks.len(), 8);
     let v_l0 = m.leader.state(0.0).v;
     let mut check = LoneAaCheck { e0: -x0, de0: v_l0, max: 0.0, breaks: breaks.clone(), on_breaks: 0 };
-    let mut integ = Dopri5::new(4, Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
-    simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 60.0, output_dt: 0.05 }, &mut check);
+    let integ = Dopri5::new(4, Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
+    let settings = RunSettings { t_end: 60.0, output_dt: 0.05 };
+    let (_, sim) = simulate(&m, Box::new(integ), &y0, settings, &mut check).unwrap();
     assert_eq!(check.on_breaks, breaks.len(), "a step ends on every breakpoint");
     // Measured 7.0e-9; 9.7e-8 with the stops on breakpoints taken out of the
     // driver (and 5.3e-7 against 1.4e-5 at rtol 1e-6).
     assert!(check.max < 2.5e-8, "deviation from the closed form {:e}", check.max);
-    assert!(integ.stats().steps_accepted > 0);
+    assert!(sim.stats().steps_accepted > 0);
 }
 
 /// A formation of four agents, AA 1, follows a circle mission: with the
@@ -282,7 +283,7 @@ fn a_formation_follows_a_circle_and_its_velocity_error_settles() {
     use skein_core::{Model, structure::Alliance, structure::Structure};
     let structure =
         Structure::new(4, vec![Alliance { aa: 0, members: vec![0, 1, 2, 3], offset: Vector::<2>::zeros() }]).unwrap();
-    let mut m = Model {
+    let m = Model {
         law: paper_law(LeaderPotentialKind::Quadratic),
         structure,
         topology: Topology::fixed(4, &[[0, 1], [0, 2], [0, 3], [1, 3], [2, 3]]).unwrap(),
@@ -295,14 +296,14 @@ fn a_formation_follows_a_circle_and_its_velocity_error_settles() {
         neighbors: Default::default(),
         formation: Default::default(),
         limits: Vec::new(),
-        events: Default::default(),
+        events: Vec::new(),
         comm: None,
     };
     let y0 = vec![9.0, -1.0, 11.0, 0.5, 10.5, 1.5, 8.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let t_end = 2.0 * PI * 10.0;
-    let mut integ = Dopri5::new(16, Dopri5Options { rtol: 1e-9, atol: 1e-12, ..Default::default() });
+    let integ = Dopri5::new(16, Dopri5Options { rtol: 1e-9, atol: 1e-12, ..Default::default() });
     let mut y = LastSample::default();
-    let report = simulate(&mut m, &mut integ, &y0, RunSettings { t_end, output_dt: 0.5 }, &mut y);
+    let (report, _) = simulate(&m, Box::new(integ), &y0, RunSettings { t_end, output_dt: 0.5 }, &mut y).unwrap();
     assert_eq!(report.outcome, skein_core::simulate::Outcome::Completed);
     assert!(report.collisions.is_empty());
     let metrics = m.sample_metrics(t_end, &y.y);

@@ -3,8 +3,8 @@
 
 use std::ops::ControlFlow;
 
-use skein_core::comm::{Comm, CommConfig, Link, Sensing};
-use skein_core::events::{Action, Event, Schedule};
+use skein_core::comm::{CommConfig, Link, Sensing};
+use skein_core::events::{Action, Event};
 use skein_core::integrate::{OdeSystem, SemiImplicitEuler};
 use skein_core::model::SearchMode;
 use skein_core::potential::LeaderPotentialKind;
@@ -53,12 +53,13 @@ fn trajectories_are_identical_for_1_2_and_4_threads() {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let (mut m, y0) = random_formation::<2>(7, 1500, 10, true, true, LeaderPotentialKind::Sigma);
-            let mut integ = SemiImplicitEuler::new(y0.len(), 0.01);
+            let (m, y0) = random_formation::<2>(7, 1500, 10, true, true, LeaderPotentialKind::Sigma);
+            let integ = Box::new(SemiImplicitEuler::new(y0.len(), 0.01));
             let mut last = Last(Vec::new());
-            simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last);
+            let (_, sim) = simulate(&m, integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last).unwrap();
             // The default search at this size: Verlet lists, rebuilt along the run.
-            assert!(m.neighbors.verlet_builds() >= 2, "{} builds", m.neighbors.verlet_builds());
+            let builds = sim.model().neighbors.verlet_builds();
+            assert!(builds >= 2, "{builds} builds");
             last.0
         })
     };
@@ -208,10 +209,10 @@ fn verlet_trajectory_equals_all_pairs_bit_for_bit_through_rebuilds() {
     let run = |mode: SearchMode| {
         let (mut m, y0) = random_formation::<2>(8, 1500, 10, true, true, LeaderPotentialKind::Sigma);
         m.neighbors.mode = mode;
-        let mut integ = SemiImplicitEuler::new(y0.len(), 0.01);
+        let integ = Box::new(SemiImplicitEuler::new(y0.len(), 0.01));
         let mut last = Last(Vec::new());
-        let report = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last);
-        (last.0, m.neighbors.verlet_builds(), report.collisions)
+        let (report, sim) = simulate(&m, integ, &y0, RunSettings { t_end: 0.5, output_dt: 0.25 }, &mut last).unwrap();
+        (last.0, sim.model().neighbors.verlet_builds(), report.collisions)
     };
     let (verlet, builds, collisions) = run(SearchMode::Verlet);
     let (brute, _, brute_collisions) = run(SearchMode::AllPairs);
@@ -243,15 +244,17 @@ fn verlet_trajectory_equals_all_pairs_with_failures_shapes_and_delayed_messages(
                 let sensing = if sampled { Sensing::Sampled { rate: 10.0 } } else { Sensing::Exact };
                 let (leader, intra, inter) = (link.clone(), link.clone(), link);
                 let config = CommConfig { leader, intra, inter, sensing, seed: 5, ..CommConfig::default() };
-                m.comm = Some(Box::new(Comm::new(config, m.n()).unwrap()));
+                m.comm = Some(config);
             }
             let aa = m.structure.alliances()[0].aa;
             let doomed = [aa, 17, 300, 599];
-            m.events = Schedule::new(doomed.iter().map(|&i| Event { t: 0.2, action: Action::Fail(i) }).collect());
+            m.events = doomed.iter().map(|&i| Event { t: 0.2, action: Action::Fail(i) }).collect();
             m.neighbors.mode = mode;
-            let mut integ = SemiImplicitEuler::new(y0.len(), 0.01);
+            let integ = Box::new(SemiImplicitEuler::new(y0.len(), 0.01));
             let mut last = Last(Vec::new());
-            let report = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 0.4, output_dt: 0.2 }, &mut last);
+            let (report, sim) =
+                simulate(&m, integ, &y0, RunSettings { t_end: 0.4, output_dt: 0.2 }, &mut last).unwrap();
+            let m = sim.model();
             assert_eq!(m.structure.alive(), 600 - doomed.len());
             assert_ne!(m.structure.alliances()[0].aa, aa, "alliance 0 elected a new AA");
             (last.0, m.neighbors.verlet_builds(), report.records.len())

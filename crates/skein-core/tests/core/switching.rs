@@ -49,10 +49,10 @@ fn spreading(seed: u64) -> (skein_core::Model<2>, Vec<f64>) {
 
 #[test]
 fn dwell_instants_and_crossings_are_stops() {
-    let (mut m, y0) = spreading(5);
+    let (m, y0) = spreading(5);
     let mut log = StepLog { slack: 1e-9, ..Default::default() };
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
-    let r = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 2.0, output_dt: 0.1 }, &mut log);
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
+    let (r, _sim) = simulate(&m, Box::new(integ), &y0, RunSettings { t_end: 2.0, output_dt: 0.1 }, &mut log).unwrap();
     assert_eq!(r.outcome, Outcome::Completed);
     assert_eq!(log.inconsistent, 0);
     // Every dwell instant k·0.25 below t_end is a step end, exactly.
@@ -62,11 +62,11 @@ fn dwell_instants_and_crossings_are_stops() {
     }
     assert!(log.crossings >= 3, "only {} r_s crossings: the case does not exercise them", log.crossings);
     // Fixed steps land on the dwell instants too.
-    let (mut m, y0) = spreading(5);
+    let (m, y0) = spreading(5);
     // RK4's dense output is of order 3, its steps of order 4.
     let mut log = StepLog { slack: 1e-6, ..Default::default() };
-    let mut rk4 = Rk4::new(y0.len(), 0.003);
-    simulate(&mut m, &mut rk4, &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut log);
+    let rk4 = Rk4::new(y0.len(), 0.003);
+    simulate(&m, Box::new(rk4), &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut log).unwrap();
     for k in 1..4 {
         assert!(log.ends.contains(&(k as f64 * 0.25)));
     }
@@ -76,10 +76,11 @@ fn dwell_instants_and_crossings_are_stops() {
 #[test]
 fn located_crossings_converge_at_the_tolerance() {
     let run = |rtol: f64| {
-        let (mut m, y0) = spreading(5);
+        let (m, y0) = spreading(5);
         let mut log = StepLog { slack: 1e-6, ..Default::default() };
-        let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol, atol: rtol * 1e-2, ..Default::default() });
-        let r = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 2.0, output_dt: 0.5 }, &mut log);
+        let integ = Dopri5::new(y0.len(), Dopri5Options { rtol, atol: rtol * 1e-2, ..Default::default() });
+        let (r, _sim) =
+            simulate(&m, Box::new(integ), &y0, RunSettings { t_end: 2.0, output_dt: 0.5 }, &mut log).unwrap();
         assert_eq!(r.outcome, Outcome::Completed);
         (log.last, log.crossings)
     };
@@ -104,8 +105,8 @@ fn step_end_crossings_keep_the_fixed_steps() {
     p.crossings = skein_core::topology::Crossings::StepEnd;
     m.topology.mode = TopologyMode::Proximity(p);
     let mut log = StepLog { slack: 0.0, ..Default::default() };
-    let mut rk4 = Rk4::new(y0.len(), 0.005);
-    let r = simulate(&mut m, &mut rk4, &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut log);
+    let rk4 = Rk4::new(y0.len(), 0.005);
+    let (r, _sim) = simulate(&m, Box::new(rk4), &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut log).unwrap();
     assert_eq!(r.outcome, Outcome::Completed);
     assert_eq!(r.stats.steps_accepted, 200);
     assert_eq!(log.inconsistent, 0);

@@ -97,8 +97,8 @@ fn run_case<const D: usize>(seed: u64, t_end: f64) -> Case {
         run: RunMetrics::default(),
         tracker: Tracker::new(n, D, model.structure.alliances().len(), 1e-2, 1e-2),
     };
-    let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
-    let r = simulate(&mut model, &mut integ, &y0, RunSettings { t_end, output_dt: 0.05 }, &mut watch);
+    let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
+    let (r, _sim) = simulate(&model, Box::new(integ), &y0, RunSettings { t_end, output_dt: 0.05 }, &mut watch).unwrap();
     assert_eq!(r.outcome, Outcome::Completed, "seed {seed}");
     let scale = 1.0 + watch.j[0].abs();
     let rise = watch.j.windows(2).map(|w| (w[1] - w[0]) / scale).fold(0.0, f64::max);
@@ -190,13 +190,14 @@ fn theorems_2_3_4_on_random_scenarios() {
 fn theorem2_dwell_bound_prevents_the_rs_crossings_a_long_dwell_allows() {
     let start = |dwell: f64| spreading_formation(5, dwell);
     let run = |dwell: f64| {
-        let (mut m, y0) = start(dwell);
+        let (m, y0) = start(dwell);
         let check = analyze(&m, &y0).dwell.unwrap();
-        let mut integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
+        let integ = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-8, atol: 1e-10, ..Default::default() });
         let mut watch = Watch { j: Vec::new(), run: RunMetrics::default(), tracker: Tracker::new(8, 2, 2, 1e-2, 1e-2) };
-        let r = simulate(&mut m, &mut integ, &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut watch);
+        let (r, sim) =
+            simulate(&m, Box::new(integ), &y0, RunSettings { t_end: 1.0, output_dt: 0.1 }, &mut watch).unwrap();
         assert_eq!(r.outcome, Outcome::Completed);
-        (check, m.topology.crossings())
+        (check, sim.model().topology.crossings())
     };
     let (long, crossings) = run(0.25);
     assert!(!long.satisfied && long.bound < 0.25, "{long:?}");

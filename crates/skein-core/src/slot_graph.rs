@@ -1,0 +1,208 @@
+//! # The communication graph in slot order
+//!
+//! The right-hand side visits agents in the slot order of the Verlet lists
+//! ([`crate::neighbors::VerletList`]: neighbours in space are neighbours in
+//! memory). Reading each agent's communication neighbours from the
+//! topology's rows ([`crate::topology::GraphRows`], agent order) would then
+//! jump across memory; [`SlotGraph`] keeps a copy of those rows renumbered
+//! into slots, with each edge's on/off flag beside it. Row `k` lists the
+//! same neighbours as [`crate::topology::Topology::neighbors`] of the agent
+//! in slot `k`, in the same (ascending) order, so sums over it are the same
+//! bits.
+
+use crate::neighbors::{PARALLEL_COPY_MIN, VerletList};
+use crate::topology::GraphRows;
+
+/// Slots per unit of work of a (parallel) gather.
+const BLOCK: usize = 1 << 10;
+
+/// The communication graph renumbered into the slot order of a
+/// [`VerletList`] (module docs).
+#[derive(Debug, Clone, Default)]
+pub struct SlotGraph {
+    /// The (list build, graph version) the rows were built for.
+    key: Option<(u64, u64)>,
+    /// `start[k]..start[k + 1]`: the entries of slot `k`.
+    start: Vec<u32>,
+    /// `[slot of the other end, edge]` per entry.
+    adj: Vec<[u32; 2]>,
+    /// Whether each entry's edge is on.
+    on: Vec<bool>,
+    /// The edge flags of the last sync.
+    active: Vec<bool>,
+}
+
+impl SlotGraph {
+    /// An empty copy; [`SlotGraph::sync`] fills it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Brings the slot-order copy of the graph `g` (rows over the points of
+    /// `list`, `N + 1` offsets) up to date. The rows are rebuilt when
+    /// `g.version` changed or the lists were rebuilt since (the slots
+    /// changed), each slot's row gathered from its point's row (in parallel
+    /// for large swarms); otherwise, if any flag changed (one sequential
+    /// comparison), the entries' flags are gathered again.
+    pub fn sync<const D: usize>(&mut self, list: &VerletList<D>, g: GraphRows<'_>) {
+        let n = list.len();
+        if self.key == Some((list.builds(), g.version)) {
+            if self.active[..] != *g.active {
+                self.active.copy_from_slice(g.active);
+                let (adj, active) = (&self.adj, g.active);
+                let flags = |on: &mut [bool], adj: &[[u32; 2]]| {
+                    for (on, &[_, e]) in on.iter_mut().zip(adj) {
+                        *on = active[e as usize];
+                    }
+                };
+                #[cfg(feature = "parallel")]
+                if n >= PARALLEL_COPY_MIN {
+                    use rayon::prelude::*;
+                    let chunk = 8 * BLOCK;
+                    self.on.par_chunks_mut(chunk).zip(adj.par_chunks(chunk)).for_each(|(on, a)| flags(on, a));
+                    return;
+                }
+                flags(&mut self.on, adj);
+            }
+            return;
+        }
+        let degree = |i: usize| g.offsets[i + 1] - g.offsets[i];
+        self.start.clear();
+        self.start.push(0);
+        let mut total = 0;
+        self.start.extend((0..n).map(|k| {
+            total += degree(list.point(k));
+            total
+        }));
+        self.adj.resize(total as usize, [0, 0]);
+        self.on.resize(total as usize, false);
+        let start = &self.start;
+        // The entries of the slots of block b, from its points' rows.
+        let fill = |b: usize, adj: &mut [[u32; 2]], on: &mut [bool]| {
+            let mut p = 0;
+            for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                let i = list.point(k);
+                let row = &g.adjacency[g.offsets[i] as usize..g.offsets[i + 1] as usize];
+                for (&(j, e), (a, o)) in row.iter().zip(adj[p..].iter_mut().zip(&mut on[p..])) {
+                    *a = [list.slot(j as usize) as u32, e];
+                    *o = g.active[e as usize];
+                }
+                p += row.len();
+            }
+        };
+        // Split at the blocks' first entries.
+        let blocks = n.div_ceil(BLOCK);
+        let mut parts = Vec::with_capacity(blocks);
+        let (mut adj, mut on) = (&mut self.adj[..], &mut self.on[..]);
+        for b in 0..blocks {
+            let len = (start[((b + 1) * BLOCK).min(n)] - start[b * BLOCK]) as usize;
+            let (a, rest_a) = adj.split_at_mut(len);
+            let (o, rest_o) = on.split_at_mut(len);
+            parts.push((b, a, o));
+            (adj, on) = (rest_a, rest_o);
+        }
+        #[cfg(feature = "parallel")]
+        if n >= PARALLEL_COPY_MIN {
+            use rayon::prelude::*;
+            parts.into_par_iter().for_each(|(b, a, o)| fill(b, a, o));
+        } else {
+            parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+        }
+        #[cfg(not(feature = "parallel"))]
+        parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+        self.active.clear();
+        self.active.extend_from_slice(g.active);
+        self.key = Some((list.builds(), g.version));
+    }
+
+    /// The edges at slot `k` of the graph of the last [`SlotGraph::sync`],
+    /// as `[slot of the other end, edge index]`, in ascending index of the
+    /// other point, and whether each is on.
+    #[inline(always)]
+    pub fn row(&self, k: usize) -> (&[[u32; 2]], &[bool]) {
+        let r = self.start[k] as usize..self.start[k + 1] as usize;
+        (&self.adj[r.clone()], &self.on[r])
+    }
+
+    /// Bytes held by the copy.
+    pub fn bytes(&self) -> usize {
+        8 * self.adj.capacity() + 4 * self.start.capacity() + self.on.capacity() + self.active.capacity()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::initial::Uniform;
+    use crate::math::Vector;
+    use crate::topology::Topology;
+
+    fn cloud<const D: usize>(seed: u64, n: usize, side: f64) -> Vec<f64> {
+        let mut u = Uniform::new(seed);
+        let (lo, hi) = (Vector::<D>::zeros(), Vector::<D>::repeat(side));
+        (0..n).flat_map(|_| u.in_box(&lo, &hi).as_slice().to_vec()).collect()
+    }
+
+    #[test]
+    fn slot_order_graph_rows_are_the_ascending_neighbours() {
+        let n = 600;
+        let mut x = cloud::<2>(11, n, 25.0);
+        let mut list = VerletList::<2>::new();
+        let mut sg = SlotGraph::new();
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        let mut u = crate::initial::Uniform::new(12);
+        let mut edges: Vec<[u32; 2]> = (0..1500)
+            .map(|_| {
+                let (i, j) = ((u.unit() * n as f64) as u32, (u.unit() * n as f64) as u32);
+                [i.min(j), i.max(j)]
+            })
+            .filter(|[i, j]| i != j)
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        // Unsorted (a fixed topology's order) and sorted (a proximity graph's).
+        let mut shuffled = edges.clone();
+        shuffled.reverse();
+        shuffled.swap(3, 700);
+        let graph = |edges: &[[u32; 2]]| {
+            let pairs: Vec<[usize; 2]> = edges.iter().map(|&[i, j]| [i as usize, j as usize]).collect();
+            let mut t = Topology::fixed(n, &pairs).unwrap();
+            (0..edges.len()).filter(|e| e % 3 == 0).for_each(|e| t.toggle(e));
+            t
+        };
+        let check = |list: &VerletList<2>, sg: &SlotGraph, edges: &[[u32; 2]], on_if: fn(usize) -> bool| {
+            for i in 0..n {
+                let mut expected: Vec<(u32, u32)> = edges
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(e, &[a, b])| {
+                        (a as usize == i).then_some((b, e as u32)).or(((b as usize) == i).then_some((a, e as u32)))
+                    })
+                    .collect();
+                expected.sort_unstable();
+                let (row, on) = sg.row(list.slot(i));
+                let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
+                assert_eq!(row, expected, "agent {i}");
+                let flags: Vec<bool> = row.iter().map(|&(_, e)| on_if(e as usize)).collect();
+                assert_eq!(on, &flags[..], "agent {i}");
+            }
+        };
+        for e in [&shuffled, &edges] {
+            let mut t = graph(e);
+            sg.sync(&list, t.rows());
+            check(&list, &sg, e, |e| e % 3 != 0);
+            // Flags flipped with the same rows: gathered again.
+            (0..e.len()).for_each(|e| t.toggle(e));
+            sg.sync(&list, t.rows());
+            check(&list, &sg, e, |e| e % 3 == 0);
+        }
+        // New slots after a rebuild.
+        x.iter_mut().for_each(|c| *c = 25.0 - *c);
+        assert!(list.update(&x, n, 1.5, 0.0, 0.3, |_| 0));
+        assert_eq!(list.builds(), 2);
+        sg.sync(&list, graph(&edges).rows());
+        check(&list, &sg, &edges, |e| e % 3 != 0);
+        list.copy_velocities(&x);
+        assert_eq!(list.velocity(list.slot(17)).as_slice(), &x[34..36]);
+    }
+}
