@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use skein_core::integrate::{Integrator, OdeSystem, SemiImplicitEuler};
+use skein_core::integrate::{OdeSystem, SemiImplicitEuler};
 use skein_core::model::SearchMode;
 use skein_core::simulate::{Observer, RunSettings, Sample, StepInfo, simulate};
 

@@ -348,31 +348,8 @@ impl Writer {
 impl Writer {
     fn write_sample<const D: usize>(&mut self, s: &Sample<'_, D>) -> std::io::Result<()> {
         let m = s.model;
-        let n = m.n();
         if let Some(w) = &mut self.trajectory {
-            let l = m.leader.state(s.t);
-            w.float(s.t)?;
-            w.int(0)?;
-            w.text("leader")?;
-            for k in 0..D {
-                w.float(l.x[k])?;
-            }
-            for k in 0..D {
-                w.float(l.v[k])?;
-            }
-            w.end_row()?;
-            for i in 0..self.agents {
-                w.float(s.t)?;
-                w.int(i as i64 + 1)?;
-                w.text(m.structure.role(i).as_str())?;
-                for k in 0..D {
-                    w.float(s.y[i * D + k])?;
-                }
-                for k in 0..D {
-                    w.float(s.y[(n + i) * D + k])?;
-                }
-                w.end_row()?;
-            }
+            write_trajectory_rows(w, m, s.t, s.y, self.agents)?;
         }
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
@@ -430,7 +407,7 @@ impl<const D: usize> Observer<D> for Writer {
 fn failure_reason(e: &SimError) -> String {
     let (agent, quantity, source) = match e {
         SimError::Integrator { agent, quantity, source, .. } => (agent, quantity, source),
-        SimError::Event { .. } => return e.to_string(),
+        _ => return e.to_string(),
     };
     match source {
         IntegrateError::NonFinite { t, index } => format!(
@@ -442,8 +419,44 @@ fn failure_reason(e: &SimError) -> String {
     }
 }
 
+/// The trajectory rows of one sample at `t`, state `y`: the leader's, then
+/// those of the first `agents` agents with their roles in `model`.
+pub fn write_trajectory_rows<const D: usize>(
+    w: &mut Table,
+    model: &Model<D>,
+    t: f64,
+    y: &[f64],
+    agents: usize,
+) -> std::io::Result<()> {
+    let n = model.n();
+    let l = model.leader.state(t);
+    w.float(t)?;
+    w.int(0)?;
+    w.text("leader")?;
+    for k in 0..D {
+        w.float(l.x[k])?;
+    }
+    for k in 0..D {
+        w.float(l.v[k])?;
+    }
+    w.end_row()?;
+    for i in 0..agents {
+        w.float(t)?;
+        w.int(i as i64 + 1)?;
+        w.text(model.structure.role(i).as_str())?;
+        for k in 0..D {
+            w.float(y[i * D + k])?;
+        }
+        for k in 0..D {
+            w.float(y[(n + i) * D + k])?;
+        }
+        w.end_row()?;
+    }
+    Ok(())
+}
+
 /// `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`).
-fn trajectory_columns(dim: usize) -> Vec<Column> {
+pub fn trajectory_columns(dim: usize) -> Vec<Column> {
     let axes = &["x", "y", "z"][..dim];
     let mut columns = vec![Column::float("t").repeating(), Column::int("id"), Column::text("role")];
     columns.extend(axes.iter().map(|a| Column::float(*a)));

@@ -8,8 +8,24 @@
 //! each module is named after the concept it implements there.
 //!
 //! This crate opens no file, prints nothing and reads no clock: front ends
-//! (the `skein` CLI) drive it through [`simulate::simulate`] and its
-//! [`simulate::Observer`]s.
+//! (the `skein` CLI) drive it through [`simulation::Simulation`] — stepped
+//! by hand, or run with [`simulation::Observer`]s ([`simulate::simulate`])
+//! — and a vehicle's own controller calls [`Model::agent_control`], the
+//! code the simulation runs for each agent. [`prelude`] has what a program
+//! needs:
+//!
+//! ```
+//! use skein_core::prelude::*;
+//!
+//! // The paper's 5-agent case, run for 10 s with Dormand–Prince.
+//! let (model, y0) = skein_core::test_models::paper_fig4();
+//! let mut sim = Simulation::new(&model, Box::new(Dopri5::new(y0.len(), Dopri5Options::default())), &y0)?;
+//! sim.advance_to(10.0)?;
+//! let v_l = model.leader.state(10.0).v;
+//! let spread = (0..4).map(|i| (model.velocity(sim.y(), i) - v_l).norm()).fold(0.0, f64::max);
+//! assert!(spread < 0.1, "the velocities approach the leader's: {spread}");
+//! # Ok::<(), SimError>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod analysis;

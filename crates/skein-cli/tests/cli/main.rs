@@ -11,6 +11,7 @@ mod missions;
 mod parquet;
 mod pictures;
 mod presets;
+mod stepping;
 mod sweep;
 mod validate;
 

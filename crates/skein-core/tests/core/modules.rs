@@ -136,10 +136,10 @@ fn the_module_graph_has_no_cycle() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let g = graph(&sources(&src));
     assert!(g.len() > 20, "the modules were found: {:?}", g.keys());
-    assert!(g["simulation"].contains("model"), "references were found: {g:?}");
     if let Some(cycle) = find_cycle(&g) {
         panic!("modules import each other in a cycle: {}", cycle.join(" → "));
     }
+    assert!(g["simulation"].contains("model"), "references were found: {g:?}");
     // Neither the communication model nor the events know the model.
     for low in ["comm", "events", "neighbors"] {
         assert!(!g[low].contains("model"), "{low} imports model: {:?}", g[low]);
