@@ -14,7 +14,7 @@ struct Every10s;
 
 impl Observer<2> for Every10s {
     fn sample(&mut self, s: &Sample<'_, 2>) -> ControlFlow<()> {
-        if s.index % 1000 == 0 {
+        if s.index.is_multiple_of(1000) {
             let m = s.model.sample_metrics(s.t, s.y);
             println!(
                 "t = {:>4.1} s   max |v_i − v_l| = {:.3e}   |x_AA − x_l| = {:.3e}",
