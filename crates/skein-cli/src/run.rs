@@ -54,7 +54,9 @@ use skein_core::comm::{Comm, Counts, Tier};
 use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
-use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
+use skein_core::simulate::{
+    Observer, Outcome, RunReport, RunSettings, Sample, SimError, Simulation, StepInfo, simulate,
+};
 
 use crate::outdir::{Marker, Placed, Staging, Target, io_failure};
 use crate::progress::{Progress, Tee};
@@ -359,31 +361,8 @@ impl Writer {
 impl Writer {
     fn write_sample<const D: usize>(&mut self, s: &Sample<'_, D>) -> std::io::Result<()> {
         let m = s.model;
-        let n = m.n();
         if let Some(w) = &mut self.trajectory {
-            let l = m.leader.state(s.t);
-            w.float(s.t)?;
-            w.int(0)?;
-            w.text("leader")?;
-            for k in 0..D {
-                w.float(l.x[k])?;
-            }
-            for k in 0..D {
-                w.float(l.v[k])?;
-            }
-            w.end_row()?;
-            for i in 0..self.agents {
-                w.float(s.t)?;
-                w.int(i as i64 + 1)?;
-                w.text(m.structure.role(i).as_str())?;
-                for k in 0..D {
-                    w.float(s.y[i * D + k])?;
-                }
-                for k in 0..D {
-                    w.float(s.y[(n + i) * D + k])?;
-                }
-                w.end_row()?;
-            }
+            write_trajectory_rows(w, m, s.t, s.y, self.agents)?;
         }
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
@@ -406,7 +385,7 @@ impl Writer {
         for e in &tr.formation {
             w.float(*e)?;
         }
-        if let (Some(c), Some(track)) = (&m.comm, &tr.comm) {
+        if let (Some(c), Some(track)) = (s.comm, &tr.comm) {
             let (total, last) = (c.total(), track.last);
             // Message counts, far below 2⁶³.
             for count in [total.sent, total.delivered, total.lost] {
@@ -456,7 +435,7 @@ const REPRESENTABLE: f64 = 1e150;
 fn failure_reason(e: &SimError, largest: f64) -> String {
     let (agent, quantity, source) = match e {
         SimError::Integrator { agent, quantity, source, .. } => (agent, quantity, source),
-        SimError::Event { .. } => return e.to_string(),
+        _ => return e.to_string(),
     };
     let t = match source {
         IntegrateError::NonFinite { t, .. } | IntegrateError::StepTooSmall { t, .. } => format_time(*t),
@@ -476,8 +455,44 @@ fn failure_reason(e: &SimError, largest: f64) -> String {
     }
 }
 
+/// The trajectory rows of one sample at `t`, state `y`: the leader's, then
+/// those of the first `agents` agents with their roles in `model`.
+pub fn write_trajectory_rows<const D: usize>(
+    w: &mut Table,
+    model: &Model<D>,
+    t: f64,
+    y: &[f64],
+    agents: usize,
+) -> std::io::Result<()> {
+    let n = model.n();
+    let l = model.leader.state(t);
+    w.float(t)?;
+    w.int(0)?;
+    w.text("leader")?;
+    for k in 0..D {
+        w.float(l.x[k])?;
+    }
+    for k in 0..D {
+        w.float(l.v[k])?;
+    }
+    w.end_row()?;
+    for i in 0..agents {
+        w.float(t)?;
+        w.int(i as i64 + 1)?;
+        w.text(model.structure.role(i).as_str())?;
+        for k in 0..D {
+            w.float(y[i * D + k])?;
+        }
+        for k in 0..D {
+            w.float(y[(n + i) * D + k])?;
+        }
+        w.end_row()?;
+    }
+    Ok(())
+}
+
 /// `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`).
-fn trajectory_columns(dim: usize) -> Vec<Column> {
+pub fn trajectory_columns(dim: usize) -> Vec<Column> {
     let axes = &["x", "y", "z"][..dim];
     let mut columns = vec![Column::float("t").repeating(), Column::int("id"), Column::text("role")];
     columns.extend(axes.iter().map(|a| Column::float(*a)));
@@ -557,7 +572,7 @@ fn run_into<const D: usize>(
     dir: &Path,
     quiet: bool,
 ) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
+    let crate::scenario::Built { mut model, y0, integrator, settings } = built;
     fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
     let out = &scenario.output;
     let obstacles = !model.obstacles.list.is_empty();
@@ -577,7 +592,7 @@ fn run_into<const D: usize>(
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
     let mut observers = Tee(writer, Progress::new(settings.t_end, quiet));
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut observers);
+    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut observers)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     let Tee(writer, progress) = observers;
     progress.finish();
@@ -594,8 +609,8 @@ fn run_into<const D: usize>(
 
     let summary = summarize(
         scenario,
-        &model,
-        integrator.name(),
+        &sim,
+        sim.integrator().name(),
         settings,
         &report,
         &run,
@@ -622,17 +637,17 @@ pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
 }
 
 fn run_summary_dim<const D: usize>(scenario: &Scenario) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = scenario.build::<D>()?;
+    let crate::scenario::Built { mut model, y0, integrator, settings } = scenario.build::<D>()?;
     let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut fold);
+    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut fold)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     let Fold { run, tracker, interrupted } = fold;
     Ok(summarize(
         scenario,
-        &model,
-        integrator.name(),
+        &sim,
+        sim.integrator().name(),
         settings,
         &report,
         &run,
@@ -686,7 +701,7 @@ fn new_tracker<const D: usize>(scenario: &Scenario, model: &Model<D>) -> Tracker
 /// its samples and steps, `lambda` the initial `λ_min(La)`.
 fn summarize<const D: usize>(
     scenario: &Scenario,
-    model: &Model<D>,
+    sim: &Simulation<D>,
     integrator: &'static str,
     settings: RunSettings,
     report: &RunReport,
@@ -696,6 +711,7 @@ fn summarize<const D: usize>(
     lambda: Option<f64>,
     wall_time_s: f64,
 ) -> Summary {
+    let model = sim.model();
     let last = run.last.expect("the initial sample is always written");
     let t = format_time(report.t);
     let (status, reason) = match &report.outcome {
@@ -798,7 +814,7 @@ fn summarize<const D: usize>(
         steps_rejected: report.stats.steps_rejected,
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
-        comm: model.comm.as_deref().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
+        comm: sim.comm().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
     }
 }
 
