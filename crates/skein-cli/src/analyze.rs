@@ -17,12 +17,12 @@
 //!
 //! [`report`] renders it as text, [`to_json`] as JSON (`--json`).
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use serde_json::{Value, json};
 use skein_core::analysis::{Analysis, Eigenvalue, Length, analyze};
 use skein_core::topology::TopologyMode;
 
-use crate::scenario::Scenario;
+use crate::scenario::{Built, BuiltModel, Scenario};
 
 /// Largest `N` for which the matrices are printed.
 pub const PRINT_MATRICES_MAX: usize = 20;
@@ -51,15 +51,18 @@ pub struct Analyzed {
 
 /// Builds `scenario` and analyses it at `t_0`.
 pub fn analyze_scenario(scenario: &Scenario) -> Result<Analyzed> {
-    match scenario.dim {
-        2 => analyze_dim::<2>(scenario),
-        3 => analyze_dim::<3>(scenario),
-        d => bail!("dim: expected 2 or 3, found {d}"),
+    analyze_built(scenario, scenario.build_model()?)
+}
+
+/// [`analyze_scenario`] of the model that validation built.
+pub fn analyze_built(scenario: &Scenario, built: BuiltModel) -> Result<Analyzed> {
+    match built {
+        BuiltModel::D2(b) => analyze_dim::<2>(scenario, b),
+        BuiltModel::D3(b) => analyze_dim::<3>(scenario, b),
     }
 }
 
-fn analyze_dim<const D: usize>(scenario: &Scenario) -> Result<Analyzed> {
-    let built = scenario.build::<D>()?;
+fn analyze_dim<const D: usize>(scenario: &Scenario, built: Built<D>) -> Result<Analyzed> {
     let mut model = built.model;
     let analysis = analyze(&model, &built.y0);
     let n = model.n();

@@ -3,13 +3,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use skein_cli::analyze::{analyze_scenario, report, to_json};
+use skein_cli::analyze::{analyze_built, report, to_json};
 use skein_cli::presets::{self, PRESETS};
-use skein_cli::run::{RunOptions, describe, run, stop_on_signals};
-use skein_cli::scenario::Scenario;
-use skein_cli::validate::{ValidateOptions, validate};
+use skein_cli::run::{RunOptions, describe, run_built, stop_on_signals};
+use skein_cli::validate::{ValidateOptions, Validated, validate};
 
 /// `println!` to stdout that takes a closed pipe (`skein … | head`) as
 /// the reader being done rather than panicking.
@@ -160,6 +159,8 @@ enum Command {
         /// Preset name.
         name: String,
     },
+    /// Print the reference of every scenario key (Markdown; docs/keys.md).
+    Keys,
 }
 
 /// The scenario text and where it came from (a path or `preset NAME`).
@@ -171,22 +172,21 @@ fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<(String, St
         }
         (None, name) => {
             let name = name.unwrap_or_else(|| PRESETS[0].name.to_string());
-            let Some(p) = presets::find(&name) else {
-                bail!("no preset named {name:?}; `skein presets` lists them");
-            };
+            let p = presets::lookup(&name)?;
             Ok((p.toml.to_string(), format!("preset {name}")))
         }
     }
 }
 
-/// Validates, prints every diagnostic to stderr; the scenario, or exit status 2.
-fn checked(text: &str, origin: &str, opts: &ValidateOptions) -> Result<Scenario, ExitCode> {
+/// Validates, prints every diagnostic to stderr; the scenario and its
+/// model, or exit status 2.
+fn checked(text: &str, origin: &str, opts: &ValidateOptions) -> Result<Validated, ExitCode> {
     let v = validate(text, origin, opts);
     for d in &v.diagnostics {
         eprintln!("{d}");
     }
     let (e, w) = (v.errors(), v.warnings());
-    v.scenario.ok_or_else(|| {
+    v.into_result().map_err(|_| {
         eprintln!("{origin}: {e} error{}, {w} warning{}", plural(e), plural(w));
         ExitCode::from(2)
     })
@@ -247,13 +247,14 @@ fn main() -> ExitCode {
             quiet,
         } => (|| {
             let (text, origin) = load(scenario, preset)?;
-            let s = match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
-                Ok(s) => s,
-                Err(code) => return Ok(code),
-            };
+            let Validated { scenario: s, built, .. } =
+                match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
+                    Ok(v) => v,
+                    Err(code) => return Ok(code),
+                };
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
             stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
-            let summary = run(&s, &RunOptions { out: out.clone(), force, quiet })?;
+            let summary = run_built(&s, built, &RunOptions { out: out.clone(), force, quiet })?;
             out!("{}", describe(&summary, &out));
             if plot {
                 report_plots(&skein_cli::plot::plot(&out)?);
@@ -294,11 +295,11 @@ fn main() -> ExitCode {
         Command::Analyze { scenario, preset, json, seed } => (|| {
             let (text, origin) = load(scenario, preset)?;
             // Analysis reports the connectivity itself, so a cut-off agent is no error here.
-            let s = match checked(&text, &origin, &ValidateOptions { strict: false, allow_large: true, seed }) {
-                Ok(s) => s,
+            let v = match checked(&text, &origin, &ValidateOptions { strict: false, allow_large: true, seed }) {
+                Ok(v) => v,
                 Err(code) => return Ok(code),
             };
-            let a = analyze_scenario(&s)?;
+            let a = analyze_built(&v.scenario, v.built)?;
             if json {
                 out!("{}", serde_json::to_string_pretty(&to_json(&a))?);
             } else {
@@ -310,7 +311,7 @@ fn main() -> ExitCode {
             let text = std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
             let origin = file.display().to_string();
             Ok(match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed: None }) {
-                Ok(s) => {
+                Ok(Validated { scenario: s, .. }) => {
                     let w = s.agent_count();
                     out!("{origin}: valid ({w} agent{}, dim {})", plural(w), s.dim);
                     ExitCode::SUCCESS
@@ -332,13 +333,14 @@ fn main() -> ExitCode {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Preset { name } => match presets::find(&name) {
-            Some(p) => {
-                out_raw!("{}", p.toml);
-                Ok(ExitCode::SUCCESS)
-            }
-            None => Err(anyhow::anyhow!("no preset named {name:?}; `skein presets` lists them")),
-        },
+        Command::Preset { name } => presets::lookup(&name).map_err(Into::into).map(|p| {
+            out_raw!("{}", p.toml);
+            ExitCode::SUCCESS
+        }),
+        Command::Keys => {
+            out_raw!("{}", skein_scenario::schema::reference());
+            Ok(ExitCode::SUCCESS)
+        }
     };
     match result {
         Ok(code) => code,

@@ -48,7 +48,7 @@ use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, SimError, StepInfo, simulate};
 
 use crate::progress::{Progress, Tee};
-use crate::scenario::Scenario;
+use crate::scenario::{Built, BuiltModel, Scenario};
 use crate::table::{Column, Table};
 
 /// Where and how to write a run.
@@ -474,15 +474,18 @@ fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column>
 
 /// Runs `scenario` and writes its output folder; returns the summary.
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
-    match scenario.dim {
-        2 => run_dim::<2>(scenario, opts),
-        3 => run_dim::<3>(scenario, opts),
-        d => bail!("dim: expected 2 or 3, found {d}"),
+    run_built(scenario, scenario.build_model()?, opts)
+}
+
+/// [`run`] from the model that validation built.
+pub fn run_built(scenario: &Scenario, built: BuiltModel, opts: &RunOptions) -> Result<Summary> {
+    match built {
+        BuiltModel::D2(b) => run_dim::<2>(scenario, b, opts),
+        BuiltModel::D3(b) => run_dim::<3>(scenario, b, opts),
     }
 }
 
-fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
-    let built = scenario.build::<D>()?;
+fn run_dim<const D: usize>(scenario: &Scenario, built: Built<D>, opts: &RunOptions) -> Result<Summary> {
     if opts.out.exists() && !opts.force {
         bail!("{} exists: pass --force to replace it (nothing was written)", opts.out.display());
     }
@@ -500,13 +503,8 @@ fn run_dim<const D: usize>(scenario: &Scenario, opts: &RunOptions) -> Result<Sum
     }
 }
 
-fn run_into<const D: usize>(
-    scenario: &Scenario,
-    built: crate::scenario::Built<D>,
-    dir: &Path,
-    quiet: bool,
-) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = built;
+fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, quiet: bool) -> Result<Summary> {
+    let Built { mut model, y0, mut integrator, settings } = built;
     fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
     let out = &scenario.output;
     let obstacles = !model.obstacles.list.is_empty();
@@ -563,15 +561,19 @@ fn run_into<const D: usize>(
 /// summary to the bit but for `wall_time_s`) without the trajectory,
 /// `metrics.csv` or progress bar. `skein sweep` runs each of its points so.
 pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
-    match scenario.dim {
-        2 => run_summary_dim::<2>(scenario),
-        3 => run_summary_dim::<3>(scenario),
-        d => bail!("dim: expected 2 or 3, found {d}"),
+    run_summary_built(scenario, scenario.build_model()?)
+}
+
+/// [`run_summary`] from the model that validation built.
+pub fn run_summary_built(scenario: &Scenario, built: BuiltModel) -> Result<Summary> {
+    match built {
+        BuiltModel::D2(b) => run_summary_dim::<2>(scenario, b),
+        BuiltModel::D3(b) => run_summary_dim::<3>(scenario, b),
     }
 }
 
-fn run_summary_dim<const D: usize>(scenario: &Scenario) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, mut integrator, settings } = scenario.build::<D>()?;
+fn run_summary_dim<const D: usize>(scenario: &Scenario, built: Built<D>) -> Result<Summary> {
+    let Built { mut model, y0, mut integrator, settings } = built;
     let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();

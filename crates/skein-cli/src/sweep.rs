@@ -11,7 +11,7 @@
 //! - `KEY` is a dotted path into the scenario TOML (`gains.a`,
 //!   `potential.d_a`, `seed`, `alliances.0.offset`; an array index as a
 //!   number). It is checked against the validator's schema
-//!   ([`crate::validate::check_key_path`]): an unknown key is an error, a
+//!   ([`crate::keypath::check_key_path`]): an unknown key is an error, a
 //!   known optional key the file leaves out is created.
 //! - `VALUES` is a comma-separated list of TOML values (`0,0.05,0.1`,
 //!   `"sigma","quadratic"`, `[1.0, 2.0],[2.0, 1.0]`; a bare word is a
@@ -22,7 +22,8 @@
 //! - Each value is set into the parsed scenario, which is then validated by
 //!   [`crate::validate::validate`] exactly as a file is: a wrong type or a
 //!   bad value is the validator's error, naming the key and the value. Every
-//!   point is validated before any run starts; one bad point runs none.
+//!   point is validated before any run starts; one bad point runs none. Each
+//!   run starts from the model its validation built.
 //!
 //! Each run is [`crate::run::run_summary`], the computation of `skein run`
 //! with nothing written but its summary. Runs are spread over `--threads`
@@ -58,11 +59,12 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::run::{Summary, publish, run_summary, staging_dir, stop_on_signals, stop_requested};
-use crate::scenario::{Scenario, sha256_hex};
-use crate::validate::{
-    Diagnostic, PathSegment, Severity, ValidateOptions, check_key_path, display_key_path, parse_key_path, validate,
-};
+use std::sync::Mutex;
+
+use crate::keypath::{PathSegment, check_key_path, display_key_path, parse_key_path, set_path};
+use crate::run::{Summary, publish, run_summary_built, staging_dir, stop_on_signals, stop_requested};
+use crate::scenario::{BuiltModel, Scenario, sha256_hex};
+use crate::validate::{Diagnostic, Severity, ValidateOptions, validate};
 
 /// The most runs one sweep may have (values × seeds).
 pub const MAX_RUNS: usize = 1_000_000;
@@ -378,76 +380,12 @@ pub fn parse_seeds(text: &str) -> Result<Vec<u64>> {
     Ok(seeds)
 }
 
-/// Sets `value` at `path` in `root`, creating the tables on the way that
-/// the file leaves out. An index must be into an array the file has.
-pub fn set_path(root: &mut toml::Table, path: &[PathSegment], value: toml::Value) -> Result<(), String> {
-    if path.is_empty() {
-        return Err("found an empty key path, expected a key".into());
-    }
-    let mut v = toml::Value::Table(std::mem::take(root));
-    let result = set_in(&mut v, "", path, value);
-    if let toml::Value::Table(t) = v {
-        *root = t;
-    }
-    result
-}
-
-/// [`set_path`] below the value `v` found at `at`.
-fn set_in(v: &mut toml::Value, at: &str, path: &[PathSegment], value: toml::Value) -> Result<(), String> {
-    let (seg, rest) = path.split_first().expect("set_path checks for an empty path");
-    let here = match seg {
-        PathSegment::Key(k) if at.is_empty() => k.clone(),
-        PathSegment::Key(k) => format!("{at}.{k}"),
-        PathSegment::Index(i) => format!("{at}[{i}]"),
-    };
-    let slot = match (seg, v) {
-        (PathSegment::Key(k), toml::Value::Table(t)) => {
-            if rest.is_empty() {
-                t.insert(k.clone(), value);
-                return Ok(());
-            }
-            match (t.contains_key(k), &rest[0]) {
-                (true, _) => t.get_mut(k).expect("checked"),
-                (false, PathSegment::Key(_)) => t.entry(k.clone()).or_insert(toml::Value::Table(toml::Table::new())),
-                (false, PathSegment::Index(i)) => {
-                    return Err(format!("`{here}` is not in the scenario, so it has no element {i} to set"));
-                }
-            }
-        }
-        (PathSegment::Index(i), toml::Value::Array(a)) => {
-            let len = a.len();
-            let Some(item) = a.get_mut(*i) else {
-                let elements = if len == 1 { "element" } else { "elements" };
-                return Err(format!(
-                    "found the index {i}, expected one below {len}: `{at}` has {len} {elements} in the scenario"
-                ));
-            };
-            if rest.is_empty() {
-                *item = value;
-                return Ok(());
-            }
-            item
-        }
-        (seg, other) => {
-            let found = match seg {
-                PathSegment::Key(k) => format!("key `{k}`"),
-                PathSegment::Index(i) => format!("element {i}"),
-            };
-            let place = if at.is_empty() { "the scenario".to_string() } else { format!("`{at}`") };
-            return Err(format!("{place} is {} in the file, which has no {found}", article(other.type_str())));
-        }
-    };
-    set_in(slot, &here, rest, value)
-}
-
-fn article(t: &str) -> String {
-    if t.starts_with(['a', 'e', 'i', 'o', 'u']) { format!("an {t}") } else { format!("a {t}") }
-}
-
 /// One run to do.
 struct Point {
     value: toml::Value,
     scenario: Scenario,
+    /// The model the validation built, taken by the run.
+    built: Mutex<Option<BuiltModel>>,
 }
 
 /// Every point of the sweep, validated, and every diagnostic (the points
@@ -467,8 +405,7 @@ fn plan(
         let mut table = base.clone();
         let label = format!("{origin} with {key} = {value}");
         if let Err(message) = set_path(&mut table, path, value.clone()) {
-            let (severity, key) = (Severity::Error, key.clone());
-            diagnostics.push(Diagnostic { severity, file: label, key, position: None, message });
+            diagnostics.push(Diagnostic::error(&label, &key, message));
             continue;
         }
         let edited = toml::to_string(&table).with_context(|| format!("{label}: writing the edited scenario"))?;
@@ -480,10 +417,10 @@ fn plan(
             let bad = v.errors() > 0;
             // Lines and columns would point into the edited text, which no one sees.
             diagnostics.extend(v.diagnostics.into_iter().map(|d| Diagnostic { position: None, ..d }));
-            match v.scenario {
-                Some(mut s) if !bad => {
+            match (v.scenario, v.built) {
+                (Some(mut s), Some(built)) if !bad => {
                     s.sha256 = sha256_hex(&edited);
-                    points.push(Point { value: value.clone(), scenario: s });
+                    points.push(Point { value: value.clone(), scenario: s, built: Mutex::new(Some(built)) });
                 }
                 // The remaining seeds would repeat the value's errors.
                 _ => break,
@@ -520,7 +457,12 @@ fn run_points(points: &[Point], threads: usize, mut done: impl FnMut(usize, Opti
                     }
                     let p = &points[k];
                     // A panic would be a bug of skein's; it still ends one run, not the sweep.
-                    let ran = std::panic::catch_unwind(AssertUnwindSafe(|| pool.install(|| run_summary(&p.scenario))));
+                    let built = p.built.lock().ok().and_then(|mut b| b.take());
+                    let run = || match built {
+                        Some(b) => run_summary_built(&p.scenario, b),
+                        None => crate::run::run_summary(&p.scenario),
+                    };
+                    let ran = std::panic::catch_unwind(AssertUnwindSafe(|| pool.install(run)));
                     let row = match ran {
                         Ok(Ok(s)) if s.status == "interrupted" => None,
                         Ok(Ok(s)) => Some(Row::new(p.value.clone(), s.seed, &s)),
@@ -820,30 +762,6 @@ mod tests {
         assert!(parse_seeds("3..3").unwrap_err().to_string().contains("is empty"));
         assert!(parse_seeds("-1..3").unwrap_err().to_string().contains("whole numbers"));
         assert!(parse_seeds("").unwrap_err().to_string().contains("empty"));
-    }
-
-    fn path(p: &str) -> Vec<PathSegment> {
-        parse_key_path(p).unwrap()
-    }
-
-    #[test]
-    fn setting_a_path_creates_missing_tables_only() {
-        let mut t: toml::Table = toml::from_str("[gains]\na = 1.0\n[[alliances]]\noffset = [0.0, 0.0]\n").unwrap();
-        set_path(&mut t, &path("gains.a"), Float(2.0)).unwrap();
-        set_path(&mut t, &path("analysis.settle_tolerance"), Float(0.1)).unwrap();
-        set_path(&mut t, &path("alliances.0.offset.1"), Float(3.0)).unwrap();
-        set_path(&mut t, &path("seed"), Integer(4)).unwrap();
-        let want: toml::Table = toml::from_str(
-            "seed = 4\n[gains]\na = 2.0\n[analysis]\nsettle_tolerance = 0.1\n[[alliances]]\noffset = [0.0, 3.0]\n",
-        )
-        .unwrap();
-        assert_eq!(t, want);
-        let e = set_path(&mut t, &path("alliances.2.aa"), Integer(1)).unwrap_err();
-        assert_eq!(e, "found the index 2, expected one below 1: `alliances` has 1 element in the scenario");
-        let e = set_path(&mut t, &path("obstacles.0.detect"), Float(1.0)).unwrap_err();
-        assert!(e.contains("`obstacles` is not in the scenario"), "{e}");
-        let e = set_path(&mut t, &path("gains.a.b"), Float(1.0)).unwrap_err();
-        assert_eq!(e, "`gains.a` is a float in the file, which has no key `b`");
     }
 
     #[test]

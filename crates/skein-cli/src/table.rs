@@ -52,7 +52,7 @@ use crate::scenario::OutputFormat;
 /// Rows per Parquet row group unless `[output] row_group_rows` says
 /// otherwise: 65 536, about 3 MB of values for a 2-D trajectory (7 columns,
 /// 45 bytes a row), in the range Parquet readers handle well.
-pub const DEFAULT_ROW_GROUP_ROWS: usize = 65_536;
+pub const DEFAULT_ROW_GROUP_ROWS: usize = skein_scenario::scenario::DEFAULT_ROW_GROUP_ROWS;
 
 /// Initial capacity of a column builder, at most: a huge `row_group_rows`
 /// must not reserve its memory before any row exists.

@@ -140,7 +140,7 @@ fn an_agent_without_a_path_to_an_aa_is_flagged_and_does_not_reach_the_leader_vel
 #[test]
 fn a_dwell_far_above_the_bound_is_reported_as_violating_it() {
     let tmp = tempfile::tempdir().unwrap();
-    let base = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/proximity-2x6.toml")).unwrap();
+    let base = skein_cli::presets::find("proximity-2x6").unwrap().toml.to_string();
     assert!(base.contains("dwell = 0.1"));
     fs::write(tmp.path().join("slow.toml"), base.replace("dwell = 0.1", "dwell = 5.0")).unwrap();
     let json: Value = serde_json::from_str(&stdout(&skein(&["analyze", "slow.toml", "--json"], tmp.path()))).unwrap();
@@ -252,7 +252,7 @@ fn formation_error_of_paper_fig4_from_the_trajectory() {
 #[test]
 fn large_swarms_print_sizes_instead_of_matrices() {
     let tmp = tempfile::tempdir().unwrap();
-    let base = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/proximity-2x6.toml")).unwrap();
+    let base = skein_cli::presets::find("proximity-2x6").unwrap().toml.to_string();
     let text = stdout(&skein(&["analyze", "--preset", "proximity-2x6"], tmp.path()));
     assert!(text.contains("La = L + B:"), "12 agents: matrices printed");
     // 30 agents in one alliance, a path graph: 29 edges, La has 30 + 2·29 non-zeros.

@@ -1,9 +1,10 @@
 //! # Built-in presets
 //!
-//! Scenario files kept in `crates/skein-cli/presets/` and embedded in the
-//! binary. `skein presets` lists them; `skein preset NAME` prints one.
+//! Scenario files kept in `crates/skein-scenario/presets/` and embedded in
+//! the library. `skein presets` lists them; `skein preset NAME` prints one.
 
 /// A built-in scenario: name, one-line description, TOML text.
+#[derive(Debug)]
 pub struct Preset {
     /// Name, as given to `--preset`.
     pub name: &'static str,
@@ -75,4 +76,43 @@ pub const PRESETS: &[Preset] = &[
 /// The preset called `name`.
 pub fn find(name: &str) -> Option<&'static Preset> {
     PRESETS.iter().find(|p| p.name == name)
+}
+
+/// A preset name that no preset has, and the name it is likely a typo of.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "no preset named {name:?}{}; `skein presets` lists them",
+    suggestion.map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default()
+)]
+pub struct UnknownPreset {
+    /// The name asked for.
+    pub name: String,
+    /// The closest preset name, if it is close enough to be a typo.
+    pub suggestion: Option<&'static str>,
+}
+
+/// The preset called `name`, or why there is none (with a "did you mean").
+pub fn lookup(name: &str) -> Result<&'static Preset, UnknownPreset> {
+    find(name).ok_or_else(|| {
+        let names: Vec<&'static str> = PRESETS.iter().map(|p| p.name).collect();
+        UnknownPreset { name: name.to_string(), suggestion: crate::schema::suggest(name, &names) }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mistyped_preset_name_gets_a_suggestion() {
+        let e = lookup("paper-fig44").unwrap_err();
+        assert_eq!(e.suggestion, Some("paper-fig4"));
+        assert_eq!(
+            e.to_string(),
+            "no preset named \"paper-fig44\" (did you mean `paper-fig4`?); `skein presets` lists them"
+        );
+        assert_eq!(lookup("swarm-1k").unwrap_err().suggestion, Some("swarm-10k"));
+        assert_eq!(lookup("hover").unwrap_err().suggestion, None);
+        assert_eq!(lookup("failover").map(|p| p.name), Ok("failover"));
+    }
 }

@@ -10,7 +10,6 @@
 //! scenario's `seed` in a fixed order: the leader's position (if boxed), then
 //! every agent's position in id order, then every agent's velocity.
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use skein_core::comm::{Comm, CommConfig, Hold, Link, Phase, Sensing};
 use skein_core::control::{BetweenAlliances, ControlLaw, DEFAULT_K_SHAPE, Limits};
@@ -29,6 +28,19 @@ use skein_core::structure::TakeoverRule;
 use skein_core::structure::{Alliance, Structure};
 use skein_core::topology::{Crossings, Proximity, Topology};
 use skein_core::{Model, ModelError, Vector};
+
+use crate::error::{Diagnostic, ScenarioError};
+use crate::schema::{Bound, Kind};
+
+/// The builder's result: its error is the key at fault and what is wrong.
+type Result<T, E = KeyProblem> = std::result::Result<T, E>;
+
+/// Returns a [`KeyProblem`] from a `"KEY: MESSAGE"` text (see [`KeyProblem::parse`]).
+macro_rules! bail {
+    ($($t:tt)*) => {
+        return Err(KeyProblem::parse(&format!($($t)*)))
+    };
+}
 
 /// A whole scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -152,153 +164,129 @@ pub struct LimitsSection {
     pub speed_band: Option<f64>,
 }
 
-/// The keys of one link tier, in `[comm]` (defaults for every tier) and in
-/// `[comm.leader]`, `[comm.intra]`, `[comm.inter]` (README "Communication").
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LinkSection {
-    /// Beacon rate in Hz (default `inf`: continuous, the true state).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rate: Option<f64>,
-    /// Fixed delay in s (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub latency: Option<f64>,
-    /// Random extra delay, uniform in `[0, jitter]` s (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub jitter: Option<f64>,
-    /// Bernoulli loss probability (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss: Option<f64>,
-    /// Distance where the distance loss starts rising (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss_start: Option<f64>,
-    /// Distance where the distance loss reaches 1 (default `inf`: none).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss_range: Option<f64>,
-    /// Age in s at which a held message is dropped (default 1; `inf`: never).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub staleness: Option<f64>,
-    /// Windows `[t0, t1]` of 100 % loss (default none).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub outages: Option<Vec<[f64; 2]>>,
+/// Declares the keys of one radio link tier once: each line gives the
+/// key, its Rust type, its [`Kind`](crate::schema::Kind), its default and
+/// its doc. From it come [`LinkSection`] (and its merge over `[comm]`, its
+/// core [`Link`], whose field of the same name each key sets), the same keys
+/// in [`CommSection`] as the defaults of every tier, and the schema table
+/// [`COMM_LINK`]. A new link parameter is one line here and its field in
+/// the core's [`Link`].
+macro_rules! link_keys {
+    (
+        $( $(#[doc = $doc:literal])+ $name:ident: $ty:ty = $kind:expr, $default:literal; )+
+        ---
+        $(#[$comm_meta:meta])*
+        pub struct CommSection { $($own:tt)* }
+    ) => {
+        /// The keys of one link tier, in `[comm]` (defaults for every tier) and in
+        /// `[comm.leader]`, `[comm.intra]`, `[comm.inter]` (README "Communication").
+        #[derive(Debug, Clone, Default, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct LinkSection {
+            $(
+                $(#[doc = $doc])+
+                #[serde(default, skip_serializing_if = "Option::is_none")]
+                pub $name: Option<$ty>,
+            )+
+        }
+
+        /// The link keys of every tier, declared with [`LinkSection`].
+        pub const COMM_LINK: &[crate::schema::Field] = &[
+            $( crate::schema::opt(stringify!($name), $kind, $default, concat!($($doc),+)), )+
+        ];
+
+        #[allow(clippy::clone_on_copy)]
+        impl LinkSection {
+            /// These keys over `base`.
+            fn over(&self, base: &LinkSection) -> LinkSection {
+                LinkSection { $( $name: self.$name.clone().or_else(|| base.$name.clone()), )+ }
+            }
+
+            /// Whether this table sets the key `name`.
+            fn sets(&self, name: &str) -> bool {
+                match name {
+                    $( stringify!($name) => self.$name.is_some(), )+
+                    _ => false,
+                }
+            }
+
+            /// The core link: each key given, else the continuous link's value.
+            fn link(&self) -> Link {
+                let d = Link::CONTINUOUS;
+                Link { $( $name: self.$name.clone().unwrap_or_else(|| d.$name.clone()), )+ }
+            }
+        }
+
+        $(#[$comm_meta])*
+        pub struct CommSection {
+            $(
+                $(#[doc = $doc])+
+                #[serde(default, skip_serializing_if = "Option::is_none")]
+                pub $name: Option<$ty>,
+            )+
+            $($own)*
+        }
+
+        #[allow(clippy::clone_on_copy)]
+        impl CommSection {
+            /// The `[comm]`-level tier keys.
+            fn defaults(&self) -> LinkSection {
+                LinkSection { $( $name: self.$name.clone(), )+ }
+            }
+        }
+    };
 }
 
-impl LinkSection {
-    /// These keys over `base`.
-    fn over(&self, base: &LinkSection) -> LinkSection {
-        LinkSection {
-            rate: self.rate.or(base.rate),
-            latency: self.latency.or(base.latency),
-            jitter: self.jitter.or(base.jitter),
-            loss: self.loss.or(base.loss),
-            loss_start: self.loss_start.or(base.loss_start),
-            loss_range: self.loss_range.or(base.loss_range),
-            staleness: self.staleness.or(base.staleness),
-            outages: self.outages.clone().or_else(|| base.outages.clone()),
-        }
+link_keys! {
+    /// Beacon rate in Hz (`inf`: continuous, the true state).
+    rate: f64 = crate::schema::INF_OK, "inf";
+    /// Fixed delay in s.
+    latency: f64 = Kind::Num(Bound::NonNegative), "0";
+    /// Random extra delay, uniform in `[0, jitter]` s.
+    jitter: f64 = Kind::Num(Bound::NonNegative), "0";
+    /// Bernoulli loss probability.
+    loss: f64 = Kind::Num(Bound::Unit), "0";
+    /// Distance where the distance loss starts rising.
+    loss_start: f64 = Kind::Num(Bound::NonNegative), "0";
+    /// Distance where the distance loss reaches 1 (`inf`: none).
+    loss_range: f64 = crate::schema::INF_OK, "inf";
+    /// Age in s at which a held message is dropped (`inf`: never).
+    staleness: f64 = crate::schema::INF_OK, "1";
+    /// Windows `[t0, t1]` of 100 % loss.
+    outages: Vec<[f64; 2]> = Kind::Windows, "none";
+    ---
+    /// `[comm]`: the communication model (core [`skein_core::comm`]). Its
+    /// first keys are a [`LinkSection`]'s, the defaults of every tier
+    /// (declared once, by `link_keys!`; serde cannot combine `flatten` with
+    /// `deny_unknown_fields`, and an unknown key must stay an error).
+    #[derive(Debug, Clone, Default, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct CommSection {
+        /// `zoh` (default) or `extrapolate`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub hold: Option<HoldKey>,
+        /// `exact` (default) or `sampled`: what the pair potential reads.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub sensing: Option<SensingKey>,
+        /// Sensing rate in Hz with `sensing = "sampled"` (default: the intra tier's rate).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub sensing_rate: Option<f64>,
+        /// `random` (default) or `aligned` beacon phases.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub phase: Option<PhaseKey>,
+        /// Virtual leader → AA.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub leader: Option<LinkSection>,
+        /// Inside an alliance.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub intra: Option<LinkSection>,
+        /// Between alliances.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub inter: Option<LinkSection>,
     }
-
-    /// Whether this table sets the key `name`.
-    fn sets(&self, name: &str) -> bool {
-        match name {
-            "rate" => self.rate.is_some(),
-            "latency" => self.latency.is_some(),
-            "jitter" => self.jitter.is_some(),
-            "loss" => self.loss.is_some(),
-            "loss_start" => self.loss_start.is_some(),
-            "loss_range" => self.loss_range.is_some(),
-            "staleness" => self.staleness.is_some(),
-            "outages" => self.outages.is_some(),
-            _ => false,
-        }
-    }
-
-    fn link(&self) -> Link {
-        let d = Link::CONTINUOUS;
-        Link {
-            rate: self.rate.unwrap_or(d.rate),
-            latency: self.latency.unwrap_or(d.latency),
-            jitter: self.jitter.unwrap_or(d.jitter),
-            loss: self.loss.unwrap_or(d.loss),
-            loss_start: self.loss_start.unwrap_or(d.loss_start),
-            loss_range: self.loss_range.unwrap_or(d.loss_range),
-            staleness: self.staleness.unwrap_or(d.staleness),
-            outages: self.outages.clone().unwrap_or_default(),
-        }
-    }
-}
-
-/// `[comm]`: the communication model (core [`skein_core::comm`]).
-///
-/// Its first eight keys are a [`LinkSection`]'s, spelled out again rather
-/// than `#[serde(flatten)]`ed: serde cannot combine `flatten` with
-/// `deny_unknown_fields`, and an unknown key must stay an error.
-/// `CommSection::defaults` gives them back as one `LinkSection`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CommSection {
-    /// Defaults of every tier: beacon rate (Hz).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rate: Option<f64>,
-    /// Defaults of every tier: fixed delay (s).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub latency: Option<f64>,
-    /// Defaults of every tier: random extra delay (s).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub jitter: Option<f64>,
-    /// Defaults of every tier: loss probability.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss: Option<f64>,
-    /// Defaults of every tier: distance where the distance loss starts.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss_start: Option<f64>,
-    /// Defaults of every tier: distance where the distance loss reaches 1.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub loss_range: Option<f64>,
-    /// Defaults of every tier: staleness limit (s).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub staleness: Option<f64>,
-    /// Defaults of every tier: outage windows.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub outages: Option<Vec<[f64; 2]>>,
-    /// `zoh` (default) or `extrapolate`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub hold: Option<HoldKey>,
-    /// `exact` (default) or `sampled`: what the pair potential reads.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sensing: Option<SensingKey>,
-    /// Sensing rate in Hz with `sensing = "sampled"` (default: the intra tier's rate).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sensing_rate: Option<f64>,
-    /// `random` (default) or `aligned` beacon phases.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub phase: Option<PhaseKey>,
-    /// Virtual leader → AA.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub leader: Option<LinkSection>,
-    /// Inside an alliance.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub intra: Option<LinkSection>,
-    /// Between alliances.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub inter: Option<LinkSection>,
 }
 
 impl CommSection {
-    /// The `[comm]`-level tier keys.
-    fn defaults(&self) -> LinkSection {
-        LinkSection {
-            rate: self.rate,
-            latency: self.latency,
-            jitter: self.jitter,
-            loss: self.loss,
-            loss_start: self.loss_start,
-            loss_range: self.loss_range,
-            staleness: self.staleness,
-            outages: self.outages.clone(),
-        }
-    }
-
     /// The core parameters with the scenario's `seed`, checked (errors
     /// name the key: `comm.leader.loss`; the first of [`CommSection::problems`]).
     pub fn config(&self, seed: u64) -> Result<CommConfig, ModelError> {
@@ -574,7 +562,7 @@ pub struct OutputSection {
     /// File format of the trajectory and metrics tables (default `csv`).
     pub format: OutputFormat,
     /// Rows per Parquet row group (default
-    /// [`crate::table::DEFAULT_ROW_GROUP_ROWS`] = 65 536): the most rows a
+    /// [`DEFAULT_ROW_GROUP_ROWS`] = 65 536): the most rows a
     /// Parquet table holds in memory.
     pub row_group_rows: usize,
 }
@@ -585,10 +573,13 @@ impl Default for OutputSection {
             trajectory: true,
             trajectory_agents: None,
             format: OutputFormat::default(),
-            row_group_rows: crate::table::DEFAULT_ROW_GROUP_ROWS,
+            row_group_rows: DEFAULT_ROW_GROUP_ROWS,
         }
     }
 }
+
+/// Rows per Parquet row group unless `[output] row_group_rows` says otherwise.
+pub const DEFAULT_ROW_GROUP_ROWS: usize = 65_536;
 
 /// `[output] format`: which files hold the trajectory and metrics tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -901,6 +892,22 @@ impl KeyProblem {
     fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
         Self { key: key.into(), message: message.into() }
     }
+
+    /// From the builder's `"KEY: MESSAGE"` texts: the key is what comes
+    /// before the first `": "` (no key path holds one).
+    fn parse(text: &str) -> Self {
+        match text.split_once(": ") {
+            Some((key, message)) => Self::new(key, message),
+            None => Self::new("", text),
+        }
+    }
+}
+
+impl From<ModelError> for KeyProblem {
+    /// A problem the core found, for the file as a whole (its message names the parameter).
+    fn from(e: ModelError) -> Self {
+        Self::new("", e.to_string())
+    }
 }
 
 impl std::fmt::Display for KeyProblem {
@@ -1080,7 +1087,7 @@ impl LeaderSection {
             ModelError::Mission { waypoint: Some(k), message } => {
                 KeyProblem::new(format!("leader.waypoints[{k}]"), message).into()
             }
-            other => anyhow::anyhow!("leader: {other}"),
+            other => KeyProblem::new("leader", other.to_string()),
         })
     }
 }
@@ -1387,7 +1394,7 @@ impl ObstacleSection {
             }
             _ => Obstacle::round(get(&self.center, "center")?, self.radius.unwrap_or(0.0), self.detect, self.critical),
         };
-        o.map_err(|e| anyhow::anyhow!("obstacles[{k}]: {e}"))
+        o.map_err(|e| KeyProblem::new(format!("obstacles[{k}]"), e.to_string()))
     }
 }
 
@@ -1455,14 +1462,41 @@ pub struct InitialState<const D: usize> {
     pub velocities: Vec<Vector<D>>,
 }
 
+/// A built scenario in its dimension.
+pub enum BuiltModel {
+    /// `dim = 2`.
+    D2(Built<2>),
+    /// `dim = 3`.
+    D3(Built<3>),
+}
+
+impl BuiltModel {
+    /// The 2-D build, if this is one.
+    pub fn into_2d(self) -> Option<Built<2>> {
+        match self {
+            BuiltModel::D2(b) => Some(b),
+            BuiltModel::D3(_) => None,
+        }
+    }
+
+    /// The 3-D build, if this is one.
+    pub fn into_3d(self) -> Option<Built<3>> {
+        match self {
+            BuiltModel::D3(b) => Some(b),
+            BuiltModel::D2(_) => None,
+        }
+    }
+}
+
 /// A scenario turned into what the core runs.
 pub struct Built<const D: usize> {
     /// The model.
     pub model: Model<D>,
     /// Initial state `[x; v]`.
     pub y0: Vec<f64>,
-    /// The integrator.
-    pub integrator: Box<dyn Integrator>,
+    /// The integrator (`Send`, so that a built model can be handed to
+    /// another thread, as `skein sweep` does).
+    pub integrator: Box<dyn Integrator + Send>,
     /// End time and output grid.
     pub settings: RunSettings,
 }
@@ -1510,12 +1544,24 @@ fn index(id: usize, n: usize, key: &str) -> Result<usize> {
 
 impl Scenario {
     /// Parses a scenario from TOML text; `origin` names the file in errors.
-    pub fn parse(text: &str, origin: &str) -> Result<Self> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+    /// The first syntax error is the only one reported (see [`crate::syntax`]).
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        if let Some(d) = crate::syntax::first_error(text, origin) {
+            return Err(ScenarioError::one(d));
+        }
+        let mut s: Scenario = toml::from_str(text).map_err(|e| {
+            let mut d = Diagnostic::error(origin, "", e.message());
+            d.position = e.span().map(|s| crate::syntax::line_col(text, s.start));
+            ScenarioError::one(d)
+        })?;
         s.origin = origin.to_string();
         s.sha256 = sha256_hex(text);
         if s.dim != 2 && s.dim != 3 {
-            bail!("{origin}: dim: expected 2 or 3, found {}", s.dim);
+            return Err(ScenarioError::one(Diagnostic::error(
+                origin,
+                "dim",
+                format!("found {}, expected 2 or 3", s.dim),
+            )));
         }
         Ok(s)
     }
@@ -1530,11 +1576,68 @@ impl Scenario {
         self.swarm.as_ref().map_or(self.agents.len(), |s| s.count)
     }
 
-    /// Builds the model, the initial state and the integrator; checks every
-    /// parameter the core needs on the way. Errors name the scenario's origin
-    /// and the key.
-    pub fn build<const D: usize>(&self) -> Result<Built<D>> {
-        self.build_unnamed().map_err(|e| anyhow::anyhow!("{}: {e:#}", self.origin))
+    /// Builds the model, the initial state and the integrator in the
+    /// scenario's dimension; checks every parameter the core needs on the
+    /// way. Errors name the scenario's origin and the key.
+    pub fn build_model(&self) -> Result<BuiltModel, ScenarioError> {
+        match self.dim {
+            2 => self.build::<2>().map(BuiltModel::D2),
+            _ => self.build::<3>().map(BuiltModel::D3),
+        }
+    }
+
+    /// [`Scenario::build`] in `D` dimensions (the scenario's `dim`).
+    pub fn build<const D: usize>(&self) -> Result<Built<D>, ScenarioError> {
+        self.build_unnamed().map_err(|p| ScenarioError::one(Diagnostic::error(&self.origin, &p.key, p.message)))
+    }
+
+    /// The rules between keys that need no model: `output_dt ≤ t_end`,
+    /// `d_safe < d_a < range`, the bump beyond the collision cap,
+    /// `row_group_rows ≥ 1`. The validator reports every one, the builder
+    /// stops at the first; each is written here only.
+    pub fn consistency(&self) -> Vec<KeyProblem> {
+        let mut out = Vec::new();
+        let sim = &self.sim;
+        if sim.t_end > 0.0 && sim.output_dt > sim.t_end {
+            out.push(KeyProblem::new(
+                "sim.output_dt",
+                format!("found {}, expected at most sim.t_end = {}", sim.output_dt, sim.t_end),
+            ));
+        }
+        let p = &self.potential;
+        if p.d_safe.is_finite() && p.d_a.is_finite() && p.d_safe >= p.d_a {
+            out.push(KeyProblem::new(
+                "potential.d_safe",
+                format!("found {}, expected less than potential.d_a = {}", p.d_safe, p.d_a),
+            ));
+        }
+        if p.d_a.is_finite() && p.range.is_finite() && p.d_a >= p.range {
+            out.push(KeyProblem::new(
+                "potential.d_a",
+                format!("found {}, expected less than potential.range = {}", p.d_a, p.range),
+            ));
+        }
+        // The bump must start beyond the collision cap: h ‖range‖_σ > r_0 + ε (r_1 − r_0).
+        let ordered = 0.0 <= p.d_safe && p.d_safe < p.d_a && p.d_a < p.range && p.range.is_finite();
+        if ordered && p.sigma > 0.0 && p.sigma.is_finite() && p.collision_cap > 0.0 && p.collision_cap < 1.0 {
+            let norm = |x: f64| skein_core::sigma::sigma_norm_of_length(x, p.sigma);
+            let (r0, r1, r2) = (norm(p.d_safe), norm(p.d_a), norm(p.range));
+            let cap = r0 + p.collision_cap * (r1 - r0);
+            if p.h > 0.0 && p.h < 1.0 && p.h * r2 <= cap {
+                out.push(KeyProblem::new(
+                    "potential.h",
+                    format!(
+                        "found {}, expected more than {:.4}: the bump must start beyond the collision cap, h·‖range‖_σ > ‖d_safe‖_σ + collision_cap·(‖d_a‖_σ − ‖d_safe‖_σ) = {cap:.4}",
+                        p.h,
+                        cap / r2
+                    ),
+                ));
+            }
+        }
+        if self.output.row_group_rows == 0 {
+            out.push(KeyProblem::new("output.row_group_rows", "found 0, expected a whole number ≥ 1"));
+        }
+        out
     }
 
     fn build_unnamed<const D: usize>(&self) -> Result<Built<D>> {
@@ -1543,13 +1646,10 @@ impl Scenario {
         let sim = &self.sim;
         positive(sim.t_end, "sim.t_end")?;
         positive(sim.output_dt, "sim.output_dt")?;
-        if sim.output_dt > sim.t_end {
-            bail!("sim.output_dt: expected at most sim.t_end = {}, found {}", sim.t_end, sim.output_dt);
+        if let Some(p) = self.consistency().into_iter().next() {
+            return Err(p);
         }
         positive(self.analysis.settle_tolerance, "analysis.settle_tolerance")?;
-        if self.output.row_group_rows == 0 {
-            bail!("output.row_group_rows: expected a whole number ≥ 1, found 0");
-        }
         positive(self.analysis.aa_settle_tolerance, "analysis.aa_settle_tolerance")?;
         let pair = PairPotential::new(p.k, p.sigma, p.h, p.d_safe, p.d_a, p.range, p.collision_cap)?;
         let kind = match g.leader_potential {
@@ -1617,7 +1717,7 @@ impl Scenario {
             let members = &structure.alliances()[a].members;
             let slots = kind.slots(members, structure.alliances()[a].aa, d).map_err(|e| {
                 let at = if al.slots.is_some() { "slots" } else { "shape" };
-                anyhow::anyhow!("{key}.{at}: {e}")
+                KeyProblem::new(format!("{key}.{at}"), e.to_string())
             })?;
             if let Some(slots) = &slots {
                 let closest = min_slot_distance(slots);
@@ -1647,7 +1747,8 @@ impl Scenario {
                 Topology::fixed(n, &edges)?
             }
             TopologyModeKey::Proximity => {
-                let need = |v: Option<f64>, key: &str| v.with_context(|| format!("{key}: required in proximity mode"));
+                let need =
+                    |v: Option<f64>, key: &str| v.ok_or_else(|| KeyProblem::new(key, "required in proximity mode"));
                 let mut prox = Proximity::new(
                     need(t.r_s, "topology.r_s")?,
                     need(t.r_nb, "topology.r_nb")?,
@@ -1683,7 +1784,7 @@ impl Scenario {
         velocities.iter().for_each(|v| y0.extend_from_slice(v.as_slice()));
 
         let len = y0.len();
-        let integrator: Box<dyn Integrator> = match sim.integrator {
+        let integrator: Box<dyn Integrator + Send> = match sim.integrator {
             IntegratorKind::Dopri5 => {
                 positive(sim.rtol, "sim.rtol")?;
                 positive(sim.atol, "sim.atol")?;
@@ -1714,12 +1815,13 @@ impl Scenario {
             takeover_delay: f.takeover_delay,
         };
         let limits = self.limits_of::<D>(&velocities)?;
-        let events = Schedule::new(self.events_of::<D>(n, structure.alliances().len())?);
+        let events = self.events_of::<D>(n, structure.alliances().len())?;
         let comm = match &self.comm {
-            Some(c) => Some(Box::new(Comm::new(c.config(self.seed)?, n)?)),
+            Some(c) => Some(Comm::new(c.config(self.seed)?, n)?),
             None => None,
         };
-        let model = Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm };
+        let model =
+            assemble_model(law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm);
         Ok(Built { model, y0, integrator, settings: RunSettings { t_end: sim.t_end, output_dt: sim.output_dt } })
     }
 
@@ -1871,11 +1973,11 @@ impl Scenario {
                     None => (0..s.count).map(|_| rng.in_box(&lo, &hi)).collect(),
                     Some(d) => {
                         positive(d, "swarm.min_spacing")?;
-                        spaced_points(rng, s.count, &lo, &hi, d).with_context(|| {
-                            format!(
+                        spaced_points(rng, s.count, &lo, &hi, d).ok_or_else(|| {
+                            KeyProblem::parse(&format!(
                                 "swarm.min_spacing: cannot place {} agents {d} apart in swarm.position_box",
                                 s.count
-                            )
+                            ))
                         })?
                     }
                 };
@@ -1905,4 +2007,24 @@ impl Scenario {
             }
         }
     }
+}
+
+/// The core model from its parts: the one place that constructs a
+/// [`Model`] (its events scheduled, its radio links started).
+#[allow(clippy::too_many_arguments)]
+fn assemble_model<const D: usize>(
+    law: ControlLaw,
+    structure: Structure<D>,
+    topology: Topology,
+    leader: Leader<D>,
+    obstacles: Obstacles<D>,
+    neighbors: NeighborSearch<D>,
+    formation: Formation,
+    limits: Vec<Limits>,
+    events: Vec<Event<D>>,
+    comm: Option<Comm<D>>,
+) -> Model<D> {
+    let events = Schedule::new(events);
+    let comm = comm.map(Box::new);
+    Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm }
 }

@@ -36,55 +36,16 @@
 //!    `strict` turns into an error.
 
 use std::collections::HashMap;
-use std::fmt;
 use std::ops::Range;
 
-use skein_core::Vector;
+use skein_core::{Model, Vector};
 use toml::de::{DeTable, DeValue};
 
-use crate::scenario::{InitialState, MAX_AGENTS, Scenario};
+pub use crate::scenario::BuiltModel;
+use crate::scenario::{Built, InitialState, MAX_AGENTS, MissionKey, Scenario, TopologyModeKey};
+use crate::schema::{Bound, Field, Kind, SCENARIO, quoted, suggest, unknown_key};
 
-/// How serious a [`Diagnostic`] is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Severity {
-    /// The scenario cannot run.
-    Error,
-    /// The scenario runs, but an assumption of the model fails.
-    Warning,
-}
-
-/// One problem of a scenario file.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Diagnostic {
-    /// Error or warning.
-    pub severity: Severity,
-    /// The file (or `preset NAME`).
-    pub file: String,
-    /// Key path, `""` for the file as a whole.
-    pub key: String,
-    /// 1-based line and column of the value, where the file gives one.
-    pub position: Option<(usize, usize)>,
-    /// What was found and what is expected.
-    pub message: String,
-}
-
-impl fmt::Display for Diagnostic {
-    /// `error: FILE:LINE:COL: KEY: MESSAGE`, leaving out what is unknown.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let sev = match self.severity {
-            Severity::Error => "error",
-            Severity::Warning => "warning",
-        };
-        write!(f, "{sev}: {}", self.file)?;
-        if let Some((line, col)) = self.position {
-            write!(f, ":{line}:{col}")?;
-        }
-        if !self.key.is_empty() {
-            write!(f, ": {}", self.key)?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
+pub use crate::error::{Diagnostic, Severity};
 
 /// What the caller allows.
 #[derive(Debug, Clone, Copy, Default)]
@@ -98,12 +59,36 @@ pub struct ValidateOptions {
 }
 
 /// The outcome of [`validate`].
-#[derive(Debug)]
 pub struct Validation {
     /// Every problem found, in file order.
     pub diagnostics: Vec<Diagnostic>,
     /// The scenario (seed applied), when there is no error.
     pub scenario: Option<Scenario>,
+    /// The model the last pass built, when there is no error: what a run
+    /// starts from, so that nothing builds it again.
+    pub built: Option<BuiltModel>,
+}
+
+/// A scenario that passed validation: itself, its warnings and its model.
+pub struct Validated {
+    /// The scenario (seed applied).
+    pub scenario: Scenario,
+    /// The warnings (no errors).
+    pub diagnostics: Vec<Diagnostic>,
+    /// The model, its initial state and integrator.
+    pub built: BuiltModel,
+}
+
+impl Validation {
+    /// The validated scenario and its model, or every diagnostic as the error.
+    pub fn into_result(self) -> Result<Validated, crate::ScenarioError> {
+        match (self.scenario, self.built) {
+            (Some(scenario), Some(built)) if self.diagnostics.iter().all(|d| d.severity != Severity::Error) => {
+                Ok(Validated { scenario, diagnostics: self.diagnostics, built })
+            }
+            _ => Err(crate::ScenarioError { diagnostics: self.diagnostics }),
+        }
+    }
 }
 
 impl Validation {
@@ -135,8 +120,17 @@ const LIST_MAX: usize = 10;
 
 /// Validates the scenario `text` read from `origin`.
 pub fn validate(text: &str, origin: &str, opts: &ValidateOptions) -> Validation {
-    let mut ctx = Ctx { origin, text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new(), skip_typed: false };
+    let mut ctx = Ctx {
+        origin,
+        text,
+        spans: HashMap::new(),
+        out: Vec::new(),
+        dropped: Vec::new(),
+        skip_typed: false,
+        built: None,
+    };
     let scenario = ctx.run(opts);
+    let built = ctx.built.take();
     let Ctx { mut out, .. } = ctx;
     if opts.strict {
         for d in &mut out {
@@ -146,7 +140,9 @@ pub fn validate(text: &str, origin: &str, opts: &ValidateOptions) -> Validation 
     // File order; the problems without a position last.
     out.sort_by_key(|d| d.position.unwrap_or((usize::MAX, usize::MAX)));
     let ok = !out.iter().any(|d| d.severity == Severity::Error);
-    Validation { diagnostics: out, scenario: scenario.filter(|_| ok) }
+    let scenario = scenario.filter(|_| ok);
+    let built = built.filter(|_| ok && scenario.is_some());
+    Validation { diagnostics: out, scenario, built }
 }
 
 struct Ctx<'a> {
@@ -159,6 +155,8 @@ struct Ctx<'a> {
     dropped: Vec<String>,
     /// A bad value that cannot be left out: no typed pass.
     skip_typed: bool,
+    /// What the last pass built.
+    built: Option<BuiltModel>,
 }
 
 impl Ctx<'_> {
@@ -194,12 +192,7 @@ impl Ctx<'_> {
     }
 
     fn line_col(&self, offset: usize) -> (usize, usize) {
-        let offset = offset.min(self.text.len());
-        let before = &self.text.as_bytes()[..offset];
-        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-        let start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-        let col = String::from_utf8_lossy(&before[start..]).chars().count() + 1;
-        (line, col)
+        crate::syntax::line_col(self.text, offset)
     }
 
     /// The position of `key`, or of the nearest enclosing key the file has.
@@ -215,7 +208,18 @@ impl Ctx<'_> {
     }
 
     fn push(&mut self, severity: Severity, key: &str, position: Option<(usize, usize)>, message: String) {
-        self.out.push(Diagnostic { severity, file: self.origin.to_string(), key: key.to_string(), position, message });
+        let mut d = Diagnostic::error(self.origin, key, message);
+        d.severity = severity;
+        d.position = position;
+        self.out.push(d);
+    }
+
+    /// [`Ctx::push`] with a "did you mean" suggestion.
+    fn push_suggesting(&mut self, key: &str, position: Option<(usize, usize)>, message: String, hint: Option<String>) {
+        self.push(Severity::Error, key, position, message);
+        if let Some(d) = self.out.last_mut() {
+            d.suggestion = hint;
+        }
     }
 
     fn error(&mut self, key: &str, message: String) {
@@ -233,14 +237,11 @@ impl Ctx<'_> {
     }
 
     fn run(&mut self, opts: &ValidateOptions) -> Option<Scenario> {
-        let (root, syntax) = DeTable::parse_recoverable(self.text);
-        if !syntax.is_empty() {
-            for e in syntax {
-                let pos = e.span().map(|s| self.line_col(s.start));
-                self.push(Severity::Error, "", pos, format!("TOML syntax: {}", e.message()));
-            }
+        if let Some(d) = crate::syntax::first_error(self.text, self.origin) {
+            self.out.push(d);
             return None;
         }
+        let Ok(root) = DeTable::parse(self.text) else { return None };
         let root = root.into_inner();
         let dim = self.check_dim(&root);
         self.check_table(&root, SCENARIO, "", dim);
@@ -263,11 +264,11 @@ impl Ctx<'_> {
         if let Some(seed) = opts.seed {
             s.seed = seed;
         }
-        match dim {
-            Some(2) => self.check_scenario::<2>(&s, opts),
-            Some(3) => self.check_scenario::<3>(&s, opts),
-            _ => {}
-        }
+        self.built = match dim {
+            Some(2) => self.check_scenario::<2>(&s, opts).map(BuiltModel::D2),
+            Some(3) => self.check_scenario::<3>(&s, opts).map(BuiltModel::D3),
+            _ => None,
+        };
         Some(s)
     }
 
@@ -297,7 +298,8 @@ impl Ctx<'_> {
                 None => {
                     let pos = Some(self.line_col(k.span().start));
                     self.drop_key(&key);
-                    self.push(Severity::Error, &key, pos, unknown_key(name, fields, path));
+                    let (message, hint) = unknown_key(name, fields, path);
+                    self.push_suggesting(&key, pos, message, hint);
                 }
             }
         }
@@ -364,9 +366,10 @@ impl Ctx<'_> {
             Kind::Choice(options) => {
                 let DeValue::String(s) = v else { return self.type_error(key, v, kind, dim) };
                 if !options.contains(&s.as_ref()) {
-                    let hint = suggest(s, options).map(|s| format!("; did you mean \"{s}\"?")).unwrap_or_default();
+                    let hint = suggest(s, options).map(|s| format!("\"{s}\""));
                     self.drop_key(key);
-                    self.error(key, format!("found \"{s}\", expected one of {}{hint}", quoted(options)));
+                    let pos = self.position_of(key);
+                    self.push_suggesting(key, pos, format!("found \"{s}\", expected one of {}", quoted(options)), hint);
                 }
             }
             Kind::Text => {
@@ -482,16 +485,17 @@ impl Ctx<'_> {
 
     // ---- pass 2: consistency ------------------------------------------------
 
-    fn check_scenario<const D: usize>(&mut self, s: &Scenario, opts: &ValidateOptions) {
+    fn check_scenario<const D: usize>(&mut self, s: &Scenario, opts: &ValidateOptions) -> Option<Built<D>> {
         let before = self.out.len();
-        self.check_sim_and_potential(s);
+        for p in s.consistency() {
+            self.error(&p.key, p.message);
+        }
         self.check_agents(s);
         self.check_leader::<D>(s);
         let n = s.agent_count();
         self.check_topology(s, n);
         self.check_alliances(s, n);
         self.check_obstacles::<D>(s);
-        self.check_output(s);
         self.check_comm(s);
         let size_ok = self.check_size::<D>(s, n, opts);
         if size_ok && n <= MAX_AGENTS {
@@ -501,20 +505,28 @@ impl Ctx<'_> {
             }
         }
         if self.out.len() > before || self.has_errors() {
-            return;
+            return None;
         }
         // ---- pass 3: the model ----
         let built = match s.build::<D>() {
             Ok(b) => b,
             Err(e) => {
-                let msg = format!("{e:#}");
-                let msg = msg.strip_prefix(&format!("{}: ", s.origin)).unwrap_or(&msg).to_string();
-                return self.error("", msg);
+                for mut d in e.diagnostics {
+                    d.position = self.position_of(&d.key);
+                    self.out.push(d);
+                }
+                return None;
             }
         };
-        let mut model = built.model;
+        self.check_connectivity(s, &built.model, &built.y0);
+        Some(built)
+    }
+
+    /// The connectivity assumption at t0 (a warning): the topology sampled
+    /// at `y0` on a copy, so that the model handed on is as built.
+    fn check_connectivity<const D: usize>(&mut self, s: &Scenario, model: &Model<D>, y0: &[f64]) {
         let n = model.n();
-        let proximity = s.topology.mode == crate::scenario::TopologyModeKey::Proximity;
+        let proximity = s.topology.mode == TopologyModeKey::Proximity;
         if proximity && n > CONNECTIVITY_MAX_PROXIMITY {
             return self.warning(
                 "topology",
@@ -523,8 +535,10 @@ impl Ctx<'_> {
                 ),
             );
         }
-        model.resample_topology(&built.y0);
-        let cut = model.topology.cut_off_from(|i| model.structure.is_aa(i));
+        let mut topology = model.topology.clone();
+        let st = &model.structure;
+        topology.resample::<D>(&y0[..st.len() * D], |i, j| st.alliance_of(i) == st.alliance_of(j));
+        let cut = topology.cut_off_from(|i| st.is_aa(i));
         if !cut.is_empty() {
             let ids = id_list(&cut);
             let chain = if proximity { "neighbours closer than topology.r_nb" } else { "topology.edges" };
@@ -536,43 +550,6 @@ impl Ctx<'_> {
                     if cut.len() == 1 { "has" } else { "have" },
                 ),
             );
-        }
-    }
-
-    fn check_sim_and_potential(&mut self, s: &Scenario) {
-        let sim = &s.sim;
-        if sim.t_end > 0.0 && sim.output_dt > sim.t_end {
-            self.error("sim.output_dt", format!("found {}, expected at most sim.t_end = {}", sim.output_dt, sim.t_end));
-        }
-        let p = &s.potential;
-        if p.d_safe.is_finite() && p.d_a.is_finite() && p.d_safe >= p.d_a {
-            self.error("potential.d_safe", format!("found {}, expected less than potential.d_a = {}", p.d_safe, p.d_a));
-        }
-        if p.d_a.is_finite() && p.range.is_finite() && p.d_a >= p.range {
-            self.error("potential.d_a", format!("found {}, expected less than potential.range = {}", p.d_a, p.range));
-        }
-        // The bump must start beyond the collision cap: h ‖range‖_σ > r_0 + ε (r_1 − r_0).
-        let ordered = 0.0 <= p.d_safe && p.d_safe < p.d_a && p.d_a < p.range && p.range.is_finite();
-        if ordered && p.sigma > 0.0 && p.sigma.is_finite() && p.collision_cap > 0.0 && p.collision_cap < 1.0 {
-            let norm = |x: f64| skein_core::sigma::sigma_norm_of_length(x, p.sigma);
-            let (r0, r1, r2) = (norm(p.d_safe), norm(p.d_a), norm(p.range));
-            let cap = r0 + p.collision_cap * (r1 - r0);
-            if p.h > 0.0 && p.h < 1.0 && p.h * r2 <= cap {
-                self.error(
-                    "potential.h",
-                    format!(
-                        "found {}, expected more than {:.4}: the bump must start beyond the collision cap, h·‖range‖_σ > ‖d_safe‖_σ + collision_cap·(‖d_a‖_σ − ‖d_safe‖_σ) = {cap:.4}",
-                        p.h,
-                        cap / r2
-                    ),
-                );
-            }
-        }
-    }
-
-    fn check_output(&mut self, s: &Scenario) {
-        if s.output.row_group_rows == 0 {
-            self.error("output.row_group_rows", "found 0, expected a whole number ≥ 1".into());
         }
     }
 
@@ -629,7 +606,7 @@ impl Ctx<'_> {
     fn check_topology(&mut self, s: &Scenario, n: usize) {
         let t = &s.topology;
         match t.mode {
-            crate::scenario::TopologyModeKey::Fixed => {
+            TopologyModeKey::Fixed => {
                 let Some(edges) = &t.edges else {
                     return self
                         .error("topology.edges", "missing: expected an edge list [[i, j], …] in fixed mode".into());
@@ -659,7 +636,7 @@ impl Ctx<'_> {
                     }
                 }
             }
-            crate::scenario::TopologyModeKey::Proximity => {
+            TopologyModeKey::Proximity => {
                 let mut get = |v: Option<f64>, name: &str| {
                     if v.is_none() {
                         self.error(
@@ -792,15 +769,12 @@ impl Ctx<'_> {
         if let Some(b) = &lead.position_box {
             self.check_box(b, "leader.position_box");
         }
-        if !ok || lead.mission_key() == crate::scenario::MissionKey::Constant {
+        if !ok || lead.mission_key() == MissionKey::Constant {
             return;
         }
         let built = lead.start::<D>(&mut skein_core::initial::Uniform::new(s.seed)).and_then(|x0| lead.leader::<D>(x0));
-        if let Err(e) = built {
-            match e.downcast_ref::<crate::scenario::KeyProblem>() {
-                Some(p) => self.error(&p.key.clone(), p.message.clone()),
-                None => self.error("leader", format!("{e:#}")),
-            }
+        if let Err(p) = built {
+            self.error(&p.key, p.message);
         }
     }
 
@@ -931,121 +905,6 @@ impl Ctx<'_> {
     }
 }
 
-/// "found an unknown key `name`, expected one of … in [path]; did you mean …?"
-fn unknown_key(name: &str, fields: &[Field], path: &str) -> String {
-    let names: Vec<&str> = fields.iter().map(|f| f.name).collect();
-    let hint = suggest(name, &names).map(|s| format!("; did you mean `{s}`?")).unwrap_or_default();
-    let within = if path.is_empty() { "at the top level".to_string() } else { format!("in [{path}]") };
-    format!("found an unknown key `{name}`, expected one of {} {within}{hint}", names.join(", "))
-}
-
-// ---- key paths (`skein sweep --param`) ---------------------------------------
-
-/// One step of a key path: a key of a table or an index into an array.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum PathSegment {
-    /// A key of a table.
-    Key(String),
-    /// An element of an array (0-based).
-    Index(usize),
-}
-
-/// Parses a key path: keys separated by dots, an array index as a number
-/// (`alliances.0.offset`) or in brackets as the diagnostics write it
-/// (`alliances[0].offset`).
-pub fn parse_key_path(path: &str) -> Result<Vec<PathSegment>, String> {
-    let dotted = path.replace('[', ".").replace(']', "");
-    if path.trim().is_empty() {
-        return Err("found an empty key path, expected a key such as gains.a".into());
-    }
-    dotted
-        .split('.')
-        .map(|part| match part {
-            "" => Err(format!("found an empty key in {path:?}, expected keys separated by single dots")),
-            p if p.bytes().all(|b| b.is_ascii_digit()) => {
-                p.parse().map(PathSegment::Index).map_err(|_| format!("found the index {p} in {path:?}, too large"))
-            }
-            p => Ok(PathSegment::Key(p.to_string())),
-        })
-        .collect()
-}
-
-/// A key path as the diagnostics write it: `alliances[0].offset`.
-pub fn display_key_path(path: &[PathSegment]) -> String {
-    let mut s = String::new();
-    for seg in path {
-        match seg {
-            PathSegment::Key(k) if s.is_empty() => s.push_str(k),
-            PathSegment::Key(k) => {
-                s.push('.');
-                s.push_str(k);
-            }
-            PathSegment::Index(i) => s.push_str(&format!("[{i}]")),
-        }
-    }
-    s
-}
-
-/// Where a key path stands in the schema.
-#[derive(Clone, Copy)]
-enum Node {
-    Table(&'static [Field]),
-    Tables(&'static [Field]),
-    Leaf(&'static Kind),
-}
-
-/// Checks a key path against the scenario schema of the validator: every
-/// key must be one the file format knows at that place (a missing optional
-/// key is fine), every index must be into an array. The value it will hold
-/// is checked later, by [`validate`] on the edited scenario.
-pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
-    const NUMBER: Kind = Kind::Num(Bound::Any);
-    const INT: Kind = Kind::Int;
-    const VECTOR: Kind = Kind::Vector;
-    const IDS: Kind = Kind::Ids;
-    let node = |kind: &'static Kind| match kind {
-        Kind::Table(f) => Node::Table(f),
-        Kind::Tables(f) => Node::Tables(f),
-        k => Node::Leaf(k),
-    };
-    let mut at = Node::Table(SCENARIO);
-    for (k, seg) in path.iter().enumerate() {
-        let here = display_key_path(&path[..k]);
-        at = match (at, seg) {
-            (Node::Table(fields), PathSegment::Key(name)) => match fields.iter().find(|f| f.name == name) {
-                Some(f) => node(&f.kind),
-                None => return Err(unknown_key(name, fields, &here)),
-            },
-            (Node::Tables(fields), PathSegment::Index(_)) => Node::Table(fields),
-            (Node::Leaf(Kind::Vector), PathSegment::Index(_)) => Node::Leaf(&NUMBER),
-            (Node::Leaf(Kind::Box), PathSegment::Index(_)) => Node::Leaf(&VECTOR),
-            (Node::Leaf(Kind::Ids), PathSegment::Index(_)) => Node::Leaf(&INT),
-            (Node::Leaf(Kind::Edges), PathSegment::Index(_)) => Node::Leaf(&IDS),
-            (at, seg) => {
-                let holds = match at {
-                    Node::Table(_) => "a table".to_string(),
-                    Node::Tables(_) => "an array of tables".to_string(),
-                    Node::Leaf(kind) => kind.expected(None),
-                };
-                let found = match seg {
-                    PathSegment::Key(name) => format!("the key `{name}`"),
-                    PathSegment::Index(i) => format!("the index {i}"),
-                };
-                if k == 0 {
-                    return Err(format!("found {found} at the top level, expected a key"));
-                }
-                let expected = match at {
-                    Node::Table(_) => "a key of it",
-                    Node::Tables(_) => "an index into it",
-                    Node::Leaf(_) => "the path to end there",
-                };
-                return Err(format!("found {found} after `{here}`, which holds {holds}, expected {expected}"));
-            }
-        };
-    }
-    Ok(())
-}
-
 /// The pairs `(i, j, d)`, `i < j`, of points at distance `d ≤ r`, sorted,
 /// by the core's cell grid (exact duplicates when `r = 0`).
 fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f64)> {
@@ -1106,10 +965,6 @@ fn describe(v: &DeValue<'_>) -> String {
     }
 }
 
-fn quoted(options: &[&str]) -> String {
-    options.iter().map(|o| format!("\"{o}\"")).collect::<Vec<_>>().join(", ")
-}
-
 /// 1-based ids of 0-based agents, as `3, 5, 8` (at most [`LIST_MAX`], then `…`).
 fn id_list(agents: &[usize]) -> String {
     let mut s: Vec<String> = agents.iter().take(LIST_MAX).map(|i| (i + 1).to_string()).collect();
@@ -1128,337 +983,9 @@ fn human_bytes(b: f64) -> String {
     }
 }
 
-/// The closest of `options` to `word` by edit distance (Damerau–Levenshtein),
-/// if it is close enough to be a typo: at most 1 edit for words of up to 4
-/// characters, else at most a third of the word.
-fn suggest<'o>(word: &str, options: &[&'o str]) -> Option<&'o str> {
-    let limit = (word.chars().count() / 3).max(1);
-    options
-        .iter()
-        .map(|o| (strsim::damerau_levenshtein(word, o), *o))
-        .filter(|(d, _)| *d <= limit)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, o)| o)
-}
-
-// ---- the schema -----------------------------------------------------------
-
-/// One-key bounds on a number.
-#[derive(Debug, Clone, Copy)]
-enum Bound {
-    Any,
-    Positive,
-    NonNegative,
-    /// In the open interval (0, 1).
-    Open01,
-    /// In the closed interval [0, 1].
-    Unit,
-    /// `> 0`, and `inf` is allowed.
-    PositiveOrInf,
-}
-
-impl Bound {
-    fn holds(self, x: f64) -> bool {
-        match self {
-            Bound::Any => true,
-            Bound::Positive => x > 0.0,
-            Bound::NonNegative => x >= 0.0,
-            Bound::Open01 => x > 0.0 && x < 1.0,
-            Bound::Unit => (0.0..=1.0).contains(&x),
-            Bound::PositiveOrInf => x > 0.0,
-        }
-    }
-
-    fn allows_inf(self) -> bool {
-        matches!(self, Bound::PositiveOrInf)
-    }
-
-    /// [`Bound::text`] after a space, or nothing.
-    fn suffix(self) -> String {
-        if let Bound::Any = self { String::new() } else { format!(" {}", self.text()) }
-    }
-
-    fn text(self) -> &'static str {
-        match self {
-            Bound::Any => "",
-            Bound::Positive => "> 0",
-            Bound::NonNegative => "≥ 0",
-            Bound::Open01 => "in (0, 1)",
-            Bound::Unit => "in [0, 1]",
-            Bound::PositiveOrInf => "> 0 (or inf)",
-        }
-    }
-}
-
-/// What a key holds.
-#[derive(Clone, Copy)]
-enum Kind {
-    /// A whole number ≥ 0.
-    Int,
-    /// `dim`: 2 or 3 (the value is checked by `check_dim`, the type here).
-    Dim,
-    /// A number (integer or float), finite, within a bound.
-    Num(Bound),
-    /// One of the strings.
-    Choice(&'static [&'static str]),
-    /// Any string.
-    Text,
-    /// `true` or `false`.
-    Bool,
-    /// `dim` numbers.
-    Vector,
-    /// `[[min…], [max…]]`.
-    Box,
-    /// `[[…], [… ], …]`: points of `dim` numbers each.
-    Points,
-    /// Time windows `[[t0, t1], …]`.
-    Windows,
-    /// Agent ids.
-    Ids,
-    /// `[[i, j], …]`.
-    Edges,
-    /// A table.
-    Table(&'static [Field]),
-    /// An array of tables.
-    Tables(&'static [Field]),
-}
-
-impl Kind {
-    fn expected(&self, dim: Option<usize>) -> String {
-        let d = dim.map_or_else(|| "dim".to_string(), |d| d.to_string());
-        match self {
-            Kind::Int => "a whole number ≥ 0".into(),
-            Kind::Dim => "2 or 3".into(),
-            Kind::Num(Bound::Any) => "a number".into(),
-            Kind::Num(b) => format!("a number {}", b.text()),
-            Kind::Choice(o) => format!("one of {}", quoted(o)),
-            Kind::Text => "a string".into(),
-            Kind::Bool => "true or false".into(),
-            Kind::Vector => format!("an array of {d} numbers"),
-            Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
-            Kind::Points => format!("an array of points, each an array of {d} numbers"),
-            Kind::Windows => "an array of windows [[t0, t1], …]".into(),
-            Kind::Ids => "an array of agent ids".into(),
-            Kind::Edges => "an array of edges [[i, j], …]".into(),
-            Kind::Table(_) => "a table".into(),
-            Kind::Tables(_) => "an array of tables".into(),
-        }
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Field {
-    name: &'static str,
-    kind: Kind,
-    required: bool,
-}
-
-const fn req(name: &'static str, kind: Kind) -> Field {
-    Field { name, kind, required: true }
-}
-
-const fn opt(name: &'static str, kind: Kind) -> Field {
-    Field { name, kind, required: false }
-}
-
-const POS: Kind = Kind::Num(Bound::Positive);
-
-const SIM: &[Field] = &[
-    req("t_end", POS),
-    req("output_dt", POS),
-    opt("integrator", Kind::Choice(&["dopri5", "rk4", "semi-implicit-euler"])),
-    opt("rtol", POS),
-    opt("atol", POS),
-    opt("dt", POS),
-    opt("neighbor_search", Kind::Choice(&["auto", "verlet", "grid", "all-pairs"])),
-    opt("verlet_skin", POS),
-];
-
-const POTENTIAL: &[Field] = &[
-    opt("k", POS),
-    opt("sigma", POS),
-    opt("h", Kind::Num(Bound::Open01)),
-    opt("d_safe", Kind::Num(Bound::NonNegative)),
-    opt("d_a", POS),
-    opt("range", POS),
-    opt("between_alliances", Kind::Choice(&["repulsive", "full"])),
-    opt("collision_cap", Kind::Num(Bound::Open01)),
-    opt("k_obstacle", POS),
-    opt("obstacle_model", Kind::Choice(&["rings", "literal"])),
-];
-
-const GAINS: &[Field] =
-    &[opt("a", POS), opt("b", POS), opt("k_l", POS), opt("leader_potential", Kind::Choice(&["sigma", "quadratic"]))];
-
-const LEADER: &[Field] = &[
-    opt("mission", Kind::Choice(&["constant", "waypoints", "circle", "lemniscate"])),
-    opt("position", Kind::Vector),
-    opt("position_box", Kind::Box),
-    opt("velocity", Kind::Vector),
-    opt("acceleration", Kind::Vector),
-    opt("waypoints", Kind::Points),
-    opt("speed", POS),
-    opt("max_acceleration", POS),
-    opt("center", Kind::Vector),
-    opt("radius", POS),
-    opt("direction", Kind::Choice(&["counterclockwise", "clockwise"])),
-    opt("start_angle", Kind::Num(Bound::Any)),
-    opt("size", POS),
-    opt("period", POS),
-];
-
-const TOPOLOGY: &[Field] = &[
-    req("mode", Kind::Choice(&["fixed", "proximity"])),
-    opt("edges", Kind::Edges),
-    opt("r_s", POS),
-    opt("r_nb", POS),
-    opt("r_a", POS),
-    opt("dwell", POS),
-    opt("within_alliance", Kind::Bool),
-    opt("crossings", Kind::Choice(&["locate", "step-end"])),
-];
-
-const SHAPES: &[&str] = &["lattice", "line", "column", "wedge", "diamond", "circle", "custom"];
-
-const ALLIANCE: &[Field] = &[
-    req("aa", Kind::Int),
-    req("members", Kind::Ids),
-    opt("offset", Kind::Vector),
-    opt("shape", Kind::Choice(SHAPES)),
-    opt("spacing", POS),
-    opt("wedge_angle", POS),
-    opt("slots", Kind::Points),
-];
-
-const AGENT: &[Field] = &[
-    req("id", Kind::Int),
-    req("position", Kind::Vector),
-    opt("velocity", Kind::Vector),
-    opt("max_speed", POS),
-    opt("max_acceleration", POS),
-];
-
-const FORMATION: &[Field] = &[
-    opt("k_shape", POS),
-    opt("frame", Kind::Choice(&["world", "heading"])),
-    opt("takeover", Kind::Choice(&["nearest-anchor", "highest-degree"])),
-    opt("takeover_delay", Kind::Num(Bound::NonNegative)),
-];
-
-const LIMITS: &[Field] = &[opt("max_speed", POS), opt("max_acceleration", POS), opt("speed_band", POS)];
-
-const EVENT: &[Field] = &[
-    req("t", Kind::Num(Bound::NonNegative)),
-    opt("fail", Kind::Ids),
-    opt("d_a", POS),
-    opt("alliance", Kind::Int),
-    opt("shape", Kind::Choice(SHAPES)),
-    opt("spacing", POS),
-    opt("wedge_angle", POS),
-    opt("slots", Kind::Points),
-    opt("offset", Kind::Vector),
-    opt("leader", Kind::Table(LEADER)),
-];
-
-const SWARM: &[Field] = &[
-    req("count", Kind::Int),
-    req("position_box", Kind::Box),
-    opt("velocity_box", Kind::Box),
-    opt("min_spacing", POS),
-    opt("alliance_size", Kind::Int),
-];
-
-const OUTPUT: &[Field] = &[
-    opt("trajectory", Kind::Bool),
-    opt("trajectory_agents", Kind::Int),
-    opt("format", Kind::Choice(&["csv", "parquet", "both"])),
-    opt("row_group_rows", Kind::Int),
-];
-
-const ANALYSIS: &[Field] = &[opt("settle_tolerance", POS), opt("aa_settle_tolerance", POS)];
-
-const OBSTACLE: &[Field] = &[
-    opt("kind", Kind::Choice(&["point", "circle", "sphere", "wall"])),
-    opt("center", Kind::Vector),
-    opt("radius", Kind::Num(Bound::NonNegative)),
-    req("detect", POS),
-    req("critical", Kind::Num(Bound::NonNegative)),
-    opt("from", Kind::Vector),
-    opt("to", Kind::Vector),
-    opt("point", Kind::Vector),
-    opt("normal", Kind::Vector),
-];
-
-const INF_OK: Kind = Kind::Num(Bound::PositiveOrInf);
-
-const COMM_LINK: &[Field] = &[
-    opt("rate", INF_OK),
-    opt("latency", Kind::Num(Bound::NonNegative)),
-    opt("jitter", Kind::Num(Bound::NonNegative)),
-    opt("loss", Kind::Num(Bound::Unit)),
-    opt("loss_start", Kind::Num(Bound::NonNegative)),
-    opt("loss_range", INF_OK),
-    opt("staleness", INF_OK),
-    opt("outages", Kind::Windows),
-];
-
-/// `a` then `b` as one table, at compile time (`N` = both lengths).
-const fn concat<const N: usize>(a: &[Field], b: &[Field]) -> [Field; N] {
-    assert!(a.len() + b.len() == N);
-    let mut out = [opt("", Kind::Int); N];
-    let mut k = 0;
-    while k < N {
-        out[k] = if k < a.len() { a[k] } else { b[k - a.len()] };
-        k += 1;
-    }
-    out
-}
-
-/// `[comm]`'s own keys; beside them, every [`COMM_LINK`] key as the tiers' default.
-const COMM_OWN: &[Field] = &[
-    opt("hold", Kind::Choice(&["zoh", "extrapolate"])),
-    opt("sensing", Kind::Choice(&["exact", "sampled"])),
-    opt("sensing_rate", POS),
-    opt("phase", Kind::Choice(&["random", "aligned"])),
-    opt("leader", Kind::Table(COMM_LINK)),
-    opt("intra", Kind::Table(COMM_LINK)),
-    opt("inter", Kind::Table(COMM_LINK)),
-];
-
-const COMM: &[Field] = &concat::<{ COMM_LINK.len() + COMM_OWN.len() }>(COMM_LINK, COMM_OWN);
-
-const SCENARIO: &[Field] = &[
-    req("name", Kind::Text),
-    req("dim", Kind::Dim),
-    opt("seed", Kind::Int),
-    req("sim", Kind::Table(SIM)),
-    opt("potential", Kind::Table(POTENTIAL)),
-    opt("gains", Kind::Table(GAINS)),
-    req("leader", Kind::Table(LEADER)),
-    req("topology", Kind::Table(TOPOLOGY)),
-    opt("alliances", Kind::Tables(ALLIANCE)),
-    opt("agents", Kind::Tables(AGENT)),
-    opt("swarm", Kind::Table(SWARM)),
-    opt("obstacles", Kind::Tables(OBSTACLE)),
-    opt("output", Kind::Table(OUTPUT)),
-    opt("analysis", Kind::Table(ANALYSIS)),
-    opt("formation", Kind::Table(FORMATION)),
-    opt("limits", Kind::Table(LIMITS)),
-    opt("events", Kind::Tables(EVENT)),
-    opt("comm", Kind::Table(COMM)),
-];
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn suggestions_are_typos_only() {
-        assert_eq!(suggest("d_saf", &["d_safe", "d_a", "range"]), Some("d_safe"));
-        assert_eq!(suggest("rangee", &["d_safe", "d_a", "range"]), Some("range"));
-        assert_eq!(suggest("substeps", &["t_end", "dt", "rtol"]), None);
-        assert_eq!(suggest("dopri", &["dopri5", "rk4"]), Some("dopri5"));
-    }
 
     #[test]
     fn close_pairs_match_brute_force() {
@@ -1495,53 +1022,67 @@ mod tests {
         assert_eq!(t, toml::from_str::<toml::Table>("a = 1\n[s]\ny = 2\n").unwrap());
     }
 
-    #[test]
-    fn key_paths_follow_the_schema() {
-        let check = |p: &str| check_key_path(&parse_key_path(p).unwrap());
-        for good in [
-            "gains.a",
-            "potential.d_a",
-            "seed",
-            "topology.dwell",
-            "alliances.0.offset",
-            "alliances[0].offset.1",
-            "analysis.settle_tolerance",
-            "swarm.position_box.1.0",
-            "topology.edges.2.1",
-        ] {
-            assert_eq!(check(good), Ok(()), "{good}");
-        }
-        assert_eq!(
-            check("gains.aa").unwrap_err(),
-            "found an unknown key `aa`, expected one of a, b, k_l, leader_potential in [gains]; did you mean `a`?"
-        );
-        assert!(check("sede").unwrap_err().contains("at the top level; did you mean `seed`?"));
-        assert!(check("alliances[1].ofset").unwrap_err().contains("in [alliances[1]]; did you mean `offset`?"));
-        assert_eq!(
-            check("gains.a.b").unwrap_err(),
-            "found the key `b` after `gains.a`, which holds a number > 0, expected the path to end there"
-        );
-        assert_eq!(
-            check("gains.0").unwrap_err(),
-            "found the index 0 after `gains`, which holds a table, expected a key of it"
-        );
-        assert_eq!(
-            check("alliances.aa").unwrap_err(),
-            "found the key `aa` after `alliances`, which holds an array of tables, expected an index into it"
-        );
-        assert_eq!(check("0").unwrap_err(), "found the index 0 at the top level, expected a key");
-        assert!(parse_key_path("gains..a").unwrap_err().contains("empty key"));
-        assert!(parse_key_path(" ").unwrap_err().contains("empty key path"));
-        assert_eq!(display_key_path(&parse_key_path("alliances.0.offset").unwrap()), "alliances[0].offset");
+    /// The paper-fig4 preset with `from` replaced by `to` (once).
+    fn fig4_with(from: &str, to: &str) -> String {
+        let text = crate::presets::find("paper-fig4").unwrap().toml;
+        assert_eq!(text.matches(from).count(), 1, "{from}");
+        text.replacen(from, to, 1)
     }
 
     #[test]
-    fn line_and_column_are_one_based() {
-        let text = "a = 1\nbb = 2\n";
-        let ctx =
-            Ctx { origin: "f", text, spans: HashMap::new(), out: Vec::new(), dropped: Vec::new(), skip_typed: false };
-        assert_eq!(ctx.line_col(0), (1, 1));
-        assert_eq!(ctx.line_col(6), (2, 1));
-        assert_eq!(ctx.line_col(11), (2, 6));
+    fn one_small_mistake_is_one_diagnostic_on_its_line() {
+        // (mistake, the line it is on, what the message says, the suggestion)
+        let cases = [
+            (fig4_with("rtol = 1e-6", "rtel = 1e-6"), 19, "unknown key `rtel`", Some("`rtol`")),
+            (fig4_with("seed = 8", "seed = 8.5"), 13, "found the float 8.5, expected a whole number", None),
+            (fig4_with("[3, 4]]", "[3, 4]"), 44, "array opened here and never closed", None),
+            (fig4_with("\"dopri5\"", "\"dopri4\""), 18, "found \"dopri4\", expected one of", Some("\"dopri5\"")),
+            (fig4_with("a = 10.0", "a = -10.0"), 32, "found -10, expected a number > 0", None),
+            (fig4_with("velocity = [1.0, 1.0]", "velocity = [1.0, 1,0]"), 39, "found 3 numbers, expected 2", None),
+        ];
+        for (text, line, says, hint) in cases {
+            let v = validate(&text, "f.toml", &ValidateOptions::default());
+            assert_eq!(v.diagnostics.len(), 1, "{says}: {:#?}", v.diagnostics);
+            let d = &v.diagnostics[0];
+            assert_eq!((d.severity, d.line()), (Severity::Error, Some(line)), "{d}");
+            assert!(d.message.contains(says), "{d}");
+            assert_eq!(d.suggestion.as_deref(), hint, "{d}");
+            assert!(v.scenario.is_none() && v.built.is_none());
+        }
+    }
+
+    #[test]
+    fn a_syntax_error_is_reported_once_with_its_line_quoted() {
+        let text = fig4_with("[3, 4]]", "[3, 4]");
+        let v = validate(&text, "f.toml", &ValidateOptions::default());
+        let shown = v.diagnostics[0].to_string();
+        let want = "error: f.toml:44:9: TOML syntax: found an array opened here and never closed, expected a `]` before line 46\n   |\n44 | edges = [[1, 2], [1, 3], [1, 4], [2, 4], [3, 4]\n   |         ^";
+        assert_eq!(shown, want);
+        assert_eq!(v.diagnostics.len(), 1);
+    }
+
+    #[test]
+    fn a_valid_scenario_hands_on_the_model_it_built() {
+        let text = crate::presets::find("hierarchy-3d").unwrap().toml;
+        let v = validate(text, "preset hierarchy-3d", &ValidateOptions::default()).into_result().unwrap();
+        let BuiltModel::D3(built) = v.built else { panic!("a 3-D scenario") };
+        let again = v.scenario.build::<3>().unwrap();
+        assert_eq!(built.y0, again.y0);
+        assert_eq!(built.model.n(), 12);
+        assert_eq!(built.model.topology.switches(), again.model.topology.switches());
+    }
+
+    #[test]
+    fn the_rules_between_keys_are_reported_by_the_validator_and_the_builder_alike() {
+        let text = fig4_with("output_dt = 0.01", "output_dt = 60.0");
+        let v = validate(&text, "f.toml", &ValidateOptions::default());
+        assert_eq!(v.diagnostics.len(), 1);
+        assert_eq!(
+            v.diagnostics[0].to_string(),
+            "error: f.toml:17:13: sim.output_dt: found 60, expected at most sim.t_end = 50"
+        );
+        let s = Scenario::parse(&text, "f.toml").unwrap();
+        let e = s.build::<2>().err().unwrap();
+        assert_eq!(e.to_string(), "f.toml: sim.output_dt: found 60, expected at most sim.t_end = 50");
     }
 }

@@ -1,0 +1,157 @@
+//! # TOML syntax errors
+//!
+//! A syntax error is reported once, as the first error the TOML parser
+//! finds, and nothing after it: the parser's recovery guesses, and what it
+//! reports after the first mistake is mostly the mistake again. The message
+//! quotes the line and puts a caret under the column.
+//!
+//! An array or inline table left open (`x = [1, 2` and no `]`) is only
+//! noticed by the parser lines later, where the next key cannot be an
+//! element; the error then points at the `[` (or `{`) that was never closed.
+
+use toml::de::DeTable;
+
+use crate::error::Diagnostic;
+
+/// 1-based line and column (in characters) of byte `offset` of `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = floor_char_boundary(text, offset.min(text.len()));
+    let before = &text[..offset];
+    let line = before.bytes().filter(|&b| b == b'\n').count() + 1;
+    let start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[start..].chars().count() + 1)
+}
+
+/// The largest char boundary of `text` at or below `offset`.
+fn floor_char_boundary(text: &str, mut offset: usize) -> usize {
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    offset
+}
+
+/// The first syntax error of `text` read from `origin`, if it has one.
+pub fn first_error(text: &str, origin: &str) -> Option<Diagnostic> {
+    let (_, errors) = DeTable::parse_recoverable(text);
+    let e = errors.first()?;
+    let at = e.span().map_or(text.len(), |s| s.start);
+    let (offset, message) = match unclosed(text, at) {
+        Some((open, bracket)) if line_col(text, open).0 < line_col(text, at).0 => {
+            let (what, close) = if bracket == b'[' { ("array", ']') } else { ("inline table", '}') };
+            let (line, _) = line_col(text, at);
+            (
+                open,
+                format!(
+                    "TOML syntax: found an {what} opened here and never closed, expected a `{close}` before line {line}"
+                ),
+            )
+        }
+        _ => (at, format!("TOML syntax: {}", e.message().trim_end())),
+    };
+    let position = line_col(text, offset);
+    let line = text.lines().nth(position.0 - 1).unwrap_or("").to_string();
+    let mut d = Diagnostic::error(origin, "", message);
+    d.position = Some(position);
+    d.source_line = Some(line);
+    Some(d)
+}
+
+/// The outermost array or inline table still open at byte `at` of `text`
+/// (its offset and its bracket), skipping strings, comments and table
+/// headers.
+fn unclosed(text: &str, at: usize) -> Option<(usize, u8)> {
+    let bytes = &text.as_bytes()[..at.min(text.len())];
+    let mut open: Vec<(usize, u8)> = Vec::new();
+    let mut line_start = true;
+    let mut k = 0;
+    while k < bytes.len() {
+        let b = bytes[k];
+        match b {
+            b'\n' => line_start = true,
+            b' ' | b'\t' | b'\r' => {}
+            b'#' => {
+                while k < bytes.len() && bytes[k] != b'\n' {
+                    k += 1;
+                }
+                continue;
+            }
+            b'"' | b'\'' => {
+                let triple = bytes[k..].starts_with(&[b, b, b]);
+                let len = if triple { 3 } else { 1 };
+                k += len;
+                while k < bytes.len() {
+                    if bytes[k] == b'\\' && b == b'"' {
+                        k += 2;
+                        continue;
+                    }
+                    if !triple && bytes[k] == b'\n' {
+                        break;
+                    }
+                    if bytes[k..].starts_with(&[b; 3][..len]) {
+                        k += len;
+                        break;
+                    }
+                    k += 1;
+                }
+                line_start = false;
+                continue;
+            }
+            b'[' if line_start && open.is_empty() => {
+                // A table header: `[name]` or `[[name]]`, to the end of its line.
+                while k < bytes.len() && bytes[k] != b'\n' {
+                    k += 1;
+                }
+                continue;
+            }
+            b'[' | b'{' => {
+                open.push((k, b));
+                line_start = false;
+            }
+            b']' | b'}' => {
+                open.pop();
+                line_start = false;
+            }
+            _ => line_start = false,
+        }
+        k += 1;
+    }
+    open.first().copied()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_and_column_are_one_based() {
+        let text = "a = 1\nbb = 2\n";
+        assert_eq!(line_col(text, 0), (1, 1));
+        assert_eq!(line_col(text, 6), (2, 1));
+        assert_eq!(line_col(text, 11), (2, 6));
+        assert_eq!(line_col("é = 1", 2), (1, 2));
+    }
+
+    #[test]
+    fn an_unclosed_array_points_at_its_bracket() {
+        let text = "name = \"x\"\n[sim]\nt = [1.0, 2.0\ndt = 0.1\n[gains]\na = 1\n";
+        let d = first_error(text, "f.toml").unwrap();
+        assert_eq!(d.position, Some((3, 5)));
+        assert_eq!(d.source_line.as_deref(), Some("t = [1.0, 2.0"));
+        assert!(d.message.contains("array opened here and never closed"), "{}", d.message);
+    }
+
+    #[test]
+    fn brackets_in_strings_comments_and_headers_are_not_arrays() {
+        let text = "s = \"[\" # [\n[[agents]]\nt = '''\n[\n'''\nx = [1,\n 2]\ny = = 1\n";
+        let d = first_error(text, "f").unwrap();
+        assert_eq!(d.line(), Some(8), "{d}");
+        assert!(unclosed(text, text.len()).is_none());
+    }
+
+    #[test]
+    fn a_mistake_on_one_line_is_reported_there_once() {
+        let d = first_error("a = 1\nb = = 2\nc = = 3\n", "f").unwrap();
+        assert_eq!(d.line(), Some(2));
+        assert!(first_error("a = 1\n", "f").is_none());
+    }
+}
