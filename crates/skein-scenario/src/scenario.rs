@@ -1001,7 +1001,7 @@ impl LeaderSection {
     /// point of the circle at `start_angle`, the lemniscate's centre.
     pub fn start<const D: usize>(&self, rng: &mut Uniform) -> Result<Vector<D>> {
         if let Some(p) = self.problems().into_iter().next() {
-            return Err(p.into());
+            return Err(p);
         }
         Ok(match self.mission_key() {
             MissionKey::Constant => match (&self.position, &self.position_box) {
@@ -1080,12 +1080,12 @@ impl LeaderSection {
     /// An impossible waypoint path names the waypoint at fault.
     pub fn leader<const D: usize>(&self, x0: Vector<D>) -> Result<Leader<D>> {
         if let Some(p) = self.problems().into_iter().next() {
-            return Err(p.into());
+            return Err(p);
         }
         let mission = self.mission::<D>("leader")?;
         Leader::new(x0, &mission).map_err(|e| match e {
             ModelError::Mission { waypoint: Some(k), message } => {
-                KeyProblem::new(format!("leader.waypoints[{k}]"), message).into()
+                KeyProblem::new(format!("leader.waypoints[{k}]"), message)
             }
             other => KeyProblem::new("leader", other.to_string()),
         })
@@ -1379,7 +1379,7 @@ impl ObstacleSection {
     /// The core obstacle `k` in `D` dimensions.
     pub fn obstacle<const D: usize>(&self, k: usize) -> Result<Obstacle<D>> {
         if let Some(p) = self.problems(k, D).into_iter().next() {
-            return Err(p.into());
+            return Err(p);
         }
         let key = |name: &str| format!("obstacles[{k}].{name}");
         let get = |v: &Option<Vec<f64>>, name: &str| -> Result<Vector<D>> {

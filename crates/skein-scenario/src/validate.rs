@@ -486,7 +486,6 @@ impl Ctx<'_> {
     // ---- pass 2: consistency ------------------------------------------------
 
     fn check_scenario<const D: usize>(&mut self, s: &Scenario, opts: &ValidateOptions) -> Option<Built<D>> {
-        let before = self.out.len();
         for p in s.consistency() {
             self.error(&p.key, p.message);
         }
@@ -504,7 +503,8 @@ impl Ctx<'_> {
                 self.check_initial_state(s, &init);
             }
         }
-        if self.out.len() > before || self.has_errors() {
+        // Warnings (a staleness every message reaches) do not stop the build.
+        if self.has_errors() {
             return None;
         }
         // ---- pass 3: the model ----
