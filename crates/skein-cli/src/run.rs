@@ -46,7 +46,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde::Serialize;
 use skein_core::Model;
 use skein_core::analysis::DENSE_MAX;
@@ -60,7 +60,7 @@ use skein_core::simulate::{
 
 use crate::outdir::{Marker, Placed, Staging, Target, io_failure};
 use crate::progress::{Progress, Tee};
-use crate::scenario::Scenario;
+use crate::scenario::{Built, BuiltModel, Scenario};
 use crate::table::{Column, Table};
 
 /// Where and how to write a run into one folder ([`run`]; [`run_to`] takes
@@ -528,7 +528,7 @@ fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column>
 /// (the result is then kept beside it, under the name the error gives).
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
     let target = Target::Exact { path: opts.out.clone(), force: opts.force };
-    match run_to(scenario, &target, opts.quiet)? {
+    match run_to(scenario, scenario.build_model()?, &target, opts.quiet)? {
         (summary, Placed::At(_)) => Ok(summary),
         (_, Placed::Kept { wanted, kept, why }) => Err(io_failure(
             anyhow::anyhow!(
@@ -541,20 +541,24 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Summary> {
     }
 }
 
-/// Runs `scenario` into `target` ([`crate::outdir`]): the summary and where
-/// the result was placed. Errors before the run (the target may not be
-/// written, the scenario does not build) write nothing; an error writing
-/// the output removes the staging folder and carries [`crate::outdir::IoFailure`].
-pub fn run_to(scenario: &Scenario, target: &Target, quiet: bool) -> Result<(Summary, Placed)> {
-    match scenario.dim {
-        2 => run_dim::<2>(scenario, target, quiet),
-        3 => run_dim::<3>(scenario, target, quiet),
-        d => bail!("dim: expected 2 or 3, found {d}"),
+/// Runs `scenario` from the model that validation built into `target`
+/// ([`crate::outdir`]): the summary and where the result was placed. Errors
+/// before the run (the target may not be written) write nothing; an error
+/// writing the output removes the staging folder and carries
+/// [`crate::outdir::IoFailure`].
+pub fn run_to(scenario: &Scenario, built: BuiltModel, target: &Target, quiet: bool) -> Result<(Summary, Placed)> {
+    match built {
+        BuiltModel::D2(b) => run_dim::<2>(scenario, b, target, quiet),
+        BuiltModel::D3(b) => run_dim::<3>(scenario, b, target, quiet),
     }
 }
 
-fn run_dim<const D: usize>(scenario: &Scenario, target: &Target, quiet: bool) -> Result<(Summary, Placed)> {
-    let built = scenario.build::<D>()?;
+fn run_dim<const D: usize>(
+    scenario: &Scenario,
+    built: Built<D>,
+    target: &Target,
+    quiet: bool,
+) -> Result<(Summary, Placed)> {
     let staging = Staging::begin(target, &Marker::now("run", &scenario.name, &scenario.sha256))?;
     match run_into::<D>(scenario, built, staging.dir(), quiet) {
         Ok(summary) => Ok((summary, staging.publish()?)),
@@ -566,13 +570,8 @@ fn run_dim<const D: usize>(scenario: &Scenario, target: &Target, quiet: bool) ->
     }
 }
 
-fn run_into<const D: usize>(
-    scenario: &Scenario,
-    built: crate::scenario::Built<D>,
-    dir: &Path,
-    quiet: bool,
-) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, integrator, settings } = built;
+fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, quiet: bool) -> Result<Summary> {
+    let Built { mut model, y0, integrator, settings } = built;
     fs::write(dir.join("scenario.toml"), scenario.to_toml()).context("writing scenario.toml")?;
     let out = &scenario.output;
     let obstacles = !model.obstacles.list.is_empty();
@@ -629,15 +628,19 @@ fn run_into<const D: usize>(
 /// summary to the bit but for `wall_time_s`) without the trajectory,
 /// `metrics.csv` or progress bar. `skein sweep` runs each of its points so.
 pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
-    match scenario.dim {
-        2 => run_summary_dim::<2>(scenario),
-        3 => run_summary_dim::<3>(scenario),
-        d => bail!("dim: expected 2 or 3, found {d}"),
+    run_summary_built(scenario, scenario.build_model()?)
+}
+
+/// [`run_summary`] from the model that validation built.
+pub fn run_summary_built(scenario: &Scenario, built: BuiltModel) -> Result<Summary> {
+    match built {
+        BuiltModel::D2(b) => run_summary_dim::<2>(scenario, b),
+        BuiltModel::D3(b) => run_summary_dim::<3>(scenario, b),
     }
 }
 
-fn run_summary_dim<const D: usize>(scenario: &Scenario) -> Result<Summary> {
-    let crate::scenario::Built { mut model, y0, integrator, settings } = scenario.build::<D>()?;
+fn run_summary_dim<const D: usize>(scenario: &Scenario, built: Built<D>) -> Result<Summary> {
+    let Built { mut model, y0, integrator, settings } = built;
     let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
     let lambda = initial_lambda_min(&mut model, &y0);
     let start = Instant::now();
