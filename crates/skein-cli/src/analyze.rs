@@ -1,6 +1,6 @@
 //! # `skein analyze`
 //!
-//! What a scenario promises before it is flown (MODEL.md §2, §5, §7), from
+//! What a scenario promises before it is flown (docs/model.md §3, §6, §8), from
 //! [`skein_core::analysis::analyze`] at `t_0`:
 //!
 //! - the adjacency `A`, the Laplacian `L`, the leader gains `B` and

@@ -10,7 +10,7 @@
 //!   Fig. 7. A 3-D run gets the x–y and x–z projections side by side.
 //! - `positions` (Fig. 5) and `velocities` (Fig. 6): each coordinate of each
 //!   agent and of the leader against time.
-//! - `energy`: `J = V_a + V_l + H` and its parts against time (MODEL.md §7),
+//! - `energy`: `J = V_a + V_l + H` and its parts against time (docs/model.md §8),
 //!   on a log scale (non-positive values leave a gap).
 //! - `errors`: `max_i |v_i − v_l|` and `max_a |x_AA − (x_l + c_a)|` against
 //!   time (log scale) with the settling tolerance

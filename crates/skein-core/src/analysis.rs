@@ -1,6 +1,6 @@
 //! # Graph spectra and the theorems' conditions
 //!
-//! MODEL.md §2: the connectivity assumption holds iff `La = L + B` is
+//! docs/model.md §3: the connectivity assumption holds iff `La = L + B` is
 //! positive definite, `λ_min(La) > 0`; `λ_m = min_t λ_min(La(t))` is the
 //! convergence-rate figure of Theorem 3. The algebraic connectivity
 //! `λ_2(L)` (second smallest eigenvalue of the Laplacian) is positive iff the
@@ -13,8 +13,8 @@
 //! component without an AA, so `λ_min(La) = 0` iff some agent has no path to
 //! an AA; and `λ_2(L) = 0` iff the graph has more than one component.
 //!
-//! [`analyze`] gathers what `skein analyze` reports before a run (MODEL.md
-//! §2, §5, §7): the spectra, the agents and alliances cut off from every AA,
+//! [`analyze`] gathers what `skein analyze` reports before a run (docs/model.md
+//! §3, §6, §8): the spectra, the agents and alliances cut off from every AA,
 //! `J(t_0)` and its parts, Theorem 2's dwell bound
 //! `τ_d* = min(r_s − r_nb, r_nb − r_a) √σ / (2 √(2 J⁺(t_0)))`, the closest
 //! initial pair and its margin over `d_safe`, and the potential's lengths in
@@ -141,7 +141,7 @@ pub struct Length {
     pub sigma: f64,
 }
 
-/// The pair potential's lengths (MODEL.md §5).
+/// The pair potential's lengths (docs/model.md §6).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Spacing {
     /// Safety distance `d_safe` ↔ `r_0`.

@@ -1,13 +1,13 @@
 //! # Communication: beacons, latency, loss and staleness
 //!
-//! MODEL.md §6 lets every agent read its neighbours' exact states at every
+//! docs/model.md §7 lets every agent read its neighbours' exact states at every
 //! instant. Real vehicles share state by radio. With a communication model
 //! ([`Comm`], the scenario's `[comm]`) each agent's controller uses only the
 //! latest message it has *received* from each neighbour, never the true
 //! state. Links come in three tiers ([`Tier`]), each with its own
 //! parameters ([`Link`]): `leader` (virtual leader → AA), `intra` (inside
 //! an alliance) and `inter` (between alliances). Only communication
-//! neighbours `C_i` exchange consensus messages, as in MODEL.md §2; the
+//! neighbours `C_i` exchange consensus messages, as in docs/model.md §3; the
 //! leader talks to the AAs.
 //!
 //! ```text
@@ -32,7 +32,7 @@
 //! distance from the virtual leader's position `x_l` to the AA.
 //!
 //! - A link with `rate = inf` is **continuous** (the default of every tier):
-//!   the receiver reads the true state, MODEL.md's ideal, except inside an
+//!   the receiver reads the true state, the ideal of docs/model.md §11 (exact shared states), except inside an
 //!   outage window, where it holds the state of the window's start (aged
 //!   and dropped like a message). Latency, jitter and loss need a finite rate.
 //! - **Sensing** for the pair potential is `exact` (default: the true
@@ -150,7 +150,7 @@ impl Default for Link {
 }
 
 impl Link {
-    /// The continuous, lossless link: MODEL.md's ideal.
+    /// The continuous, lossless link: the ideal of docs/model.md §11 (exact shared states).
     pub const CONTINUOUS: Link = Link {
         rate: f64::INFINITY,
         latency: 0.0,

@@ -1,6 +1,6 @@
 //! # Control law
 //!
-//! MODEL.md §6, the paper's eq. 7 in its no-collision form eq. 13:
+//! docs/model.md §7, the paper's eq. 7 in its no-collision form eq. 13:
 //!
 //! ```text
 //! u_i =   Σ_{j ∈ P_i}  φ_a'(d_ij) n_ij          pairwise potential (sensing)
@@ -23,7 +23,7 @@
 //! while the repulsive part of φ_a (collision avoidance) keeps acting between
 //! every pair; an AA's leader term then pulls it to `x_l + c_a + p_i`.
 //!
-//! **Vehicle limits** (MODEL.md §3 with saturation): `|u_i| ≤ u_max` by
+//! **Vehicle limits** (docs/model.md §4 with saturation): `|u_i| ≤ u_max` by
 //! scaling, and `|v_i| ≤ v_max` by removing the outward part `u·v̂` of the
 //! control, linearly over the band `[(1 − β) v_max, v_max]` and entirely at
 //! `v_max`, so that `d|v_i|/dt = u·v̂ ≤ 0` on the sphere `|v_i| = v_max`:
@@ -38,7 +38,7 @@
 //! anchor error `x_l + c_a − x_i`. `P_i` is every other agent within the
 //! interaction range (physical sensing, independent of the graph); between
 //! agents of different alliances only the repulsive part acts by default (a
-//! **\[choice\]**, [`BetweenAlliances`]). Obstacles add their force (MODEL.md §8).
+//! **\[choice\]**, [`BetweenAlliances`]). Obstacles add their force (docs/model.md §9).
 //!
 //! [`ControlLaw::control`] is the controller of one agent as a pure function
 //! of what that agent knows: its own state, the states it senses, the

@@ -1,6 +1,6 @@
 //! # Energy
 //!
-//! MODEL.md §7 (the paper's eq. 14–25):
+//! docs/model.md §8 (the paper's eq. 14–25):
 //!
 //! ```text
 //! V_a = ½ Σ_i Σ_{j≠i} ψ_ij(d_ij)      V_l = Σ_{i ∈ W} φ_l(d_il)

@@ -1,6 +1,6 @@
 //! # Virtual leader
 //!
-//! MODEL.md §3: the virtual leader is a reference point with second-order
+//! docs/model.md §4: the virtual leader is a reference point with second-order
 //! motion `ẋ_l = v_l, v̇_l = u_l`. Its motion is a *mission*, known in closed
 //! form, so it is not part of the integrated state: [`Leader::state`] gives
 //! `x_l(t), v_l(t), u_l(t)` analytically, and `u_l` is fed forward to every
@@ -46,7 +46,7 @@
 //! mission without a velocity of its own, from its velocity). The leader
 //! keeps a list of timed pieces; [`Leader::next_breakpoint`] gives the next
 //! time where `u_l` jumps (a piece boundary), which the driver stops on
-//! (MODEL.md §11). The state at a boundary is that of the piece beginning
+//! (docs/model.md §14). The state at a boundary is that of the piece beginning
 //! there.
 
 use crate::error::ModelError;

@@ -4,7 +4,7 @@
 //! virtual leader, active agents (AA) that lead alliances and hear the
 //! leader, and followers that talk only to their neighbours, driven by a
 //! second-order consensus law with artificial potential fields and collision
-//! and obstacle avoidance. `MODEL.md` of the project is the specification;
+//! and obstacle avoidance. docs/model.md is the specification;
 //! each module is named after the concept it implements there.
 //!
 //! This crate opens no file, prints nothing and reads no clock: front ends
@@ -59,3 +59,9 @@ pub mod topology;
 pub use error::ModelError;
 pub use math::Vector;
 pub use model::Model;
+
+/// The README's "Use skein as a library" example, compiled and run as a doc
+/// test so that it cannot go stale.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeLibraryExample;

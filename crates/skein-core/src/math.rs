@@ -1,6 +1,6 @@
 //! # Vector aliases
 //!
-//! One dimension type parameter `const D: usize` (2 or 3, MODEL.md §3) runs
+//! One dimension type parameter `const D: usize` (2 or 3, docs/model.md §4) runs
 //! through the crate; this module names the types it is used with and the
 //! flat-array views of the state.
 //!

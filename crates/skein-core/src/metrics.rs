@@ -260,7 +260,7 @@ impl Settling {
 }
 
 /// The information figures of a run with a communication model, folded
-/// over the output samples ([`Model::comm_sample`]).
+/// over the output samples ([`crate::comm::Comm::sample`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CommTrack {
     /// The last sample's figures.

@@ -1,6 +1,6 @@
 //! # Obstacles
 //!
-//! MODEL.md §8 (the paper's §5.4). An obstacle has a detection ring `r_det`
+//! docs/model.md §9 (the paper's §5.4). An obstacle has a detection ring `r_det`
 //! (outer) and a critical ring `r_crit` (inner), both measured from its
 //! *reference point* `q(x)`, the point of the obstacle an agent at `x` is
 //! measured from:
@@ -47,7 +47,7 @@ use crate::math::{Vector, vector_at};
 use crate::potential::PairPotential;
 use crate::sigma::{sigma_grad, sigma_norm_of_length};
 
-/// Which obstacle force (MODEL.md §8, a **\[choice\]**).
+/// Which obstacle force (docs/model.md §9, a **\[choice\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ObstacleModel {
     /// Barrier on the obstacle's own rings (default).
@@ -396,7 +396,7 @@ mod tests {
         let f = obs.force(&Vector::<2>::new(0.0, 1.9999));
         assert!(f[1] > 0.0 && f[1] < 1e-2, "{f}");
         // The literal reading is φ_a on the distance to the wall: repulsive
-        // nearer than d_a = 1, attractive beyond it (its known flaw, MODEL.md §8).
+        // nearer than d_a = 1, attractive beyond it (its known flaw, docs/model.md §9).
         let literal = obstacles(obs.list.clone(), ObstacleModel::Literal);
         let p = literal.literal.as_ref().unwrap();
         let f = literal.force(&Vector::<2>::new(0.0, 0.5));

@@ -1,6 +1,6 @@
 //! # Potentials
 //!
-//! MODEL.md §5, the paper's eq. 8–10. With `r_0 < r_1 < r_2` in σ-norm units
+//! docs/model.md §6, the paper's eq. 8–10. With `r_0 < r_1 < r_2` in σ-norm units
 //! (`r_0 = ‖d_safe‖_σ`, `r_1 = ‖d_a‖_σ`, `r_2 = ‖range‖_σ`), the pairwise action
 //! function is
 //!
@@ -16,7 +16,7 @@
 //! on the bump interval it is integrated by 32-point Gauss–Legendre. Keeping
 //! both constants makes φ_a continuous at `h r_2`, so the energy never jumps.
 //!
-//! **Collision guard** (MODEL.md §6, a **\[choice\]**): for
+//! **Collision guard** (docs/model.md §7, a **\[choice\]**): for
 //! `z ≤ z_c = r_0 + ε (r_1 − r_0)` the action is held at `φ_a'(z_c)` (a capped
 //! barrier) and the potential continues linearly with that slope, so the
 //! system stays a gradient system and never produces NaN. Default `ε = 0.01`.
@@ -419,7 +419,7 @@ fn gauss_legendre() -> ([f64; QUADRATURE_POINTS], [f64; QUADRATURE_POINTS]) {
     (nodes, weights)
 }
 
-/// Which leader potential an AA feels (MODEL.md §5, a **\[choice\]**).
+/// Which leader potential an AA feels (docs/model.md §6, a **\[choice\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LeaderPotentialKind {
     /// The paper's `φ_l(z) = ½ k_l z²` on `z = ‖e‖_σ` (default): quartic at its

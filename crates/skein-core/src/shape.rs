@@ -1,7 +1,7 @@
 //! # Formation shapes
 //!
 //! Besides the paper's lattice (one spacing `d_a` for every pair, the
-//! attraction of φ_a, MODEL.md §5), an alliance can fly a **shape**: each
+//! attraction of φ_a, docs/model.md §6), an alliance can fly a **shape**: each
 //! member `i` has a slot `p_i` relative to the alliance's anchor
 //! `x_l + c_a`, and the control law ([`crate::control`]) pulls every
 //! communication edge `i–j` inside the alliance towards the displacement
@@ -15,7 +15,7 @@
 //! leader's velocity), `y` to its left, `z` up (3-D). That frame is fixed at
 //! the leader's initial heading ([`SlotFrame::World`], default) or turns with
 //! the leader's current heading ([`SlotFrame::Heading`]; J may then rise
-//! while the leader turns, as MODEL.md §1 says of turning offsets).
+//! while the leader turns, as docs/model.md §2 says of turning offsets).
 //!
 //! The predefined shapes, for `n` members at spacing `d` (the AA takes slot
 //! 0, the anchor itself; the others follow in member order):

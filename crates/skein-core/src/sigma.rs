@@ -1,6 +1,6 @@
 //! # σ-norm and bump function
 //!
-//! MODEL.md §4, the paper's eq. 11–12 (after Olfati-Saber 2006):
+//! docs/model.md §5, the paper's eq. 11–12 (after Olfati-Saber 2006):
 //!
 //! ```text
 //! ‖z‖_σ   = ( sqrt(1 + σ|z|²) − 1 ) / σ,        σ > 0

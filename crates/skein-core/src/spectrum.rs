@@ -1,6 +1,6 @@
 //! # Sparse spectra: thick-restart Lanczos
 //!
-//! MODEL.md §2: the connectivity assumption is `λ_min(La) > 0` with
+//! docs/model.md §3: the connectivity assumption is `λ_min(La) > 0` with
 //! `La = L + B`, and the algebraic connectivity of the graph is `λ_2(L)`.
 //! For large swarms (up to `N = 10⁵` agents and beyond) the dense solver of
 //! [`crate::analysis`] is out of reach (`O(N³)` time, `O(N²)` memory); both

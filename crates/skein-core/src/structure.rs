@@ -1,6 +1,6 @@
 //! # Structure: virtual leader, alliances, roles
 //!
-//! MODEL.md §1 (the paper's §2). Three layers: the virtual leader (node 0, not
+//! docs/model.md §2 (the paper's §2). Three layers: the virtual leader (node 0, not
 //! a vehicle), one active agent (AA) per alliance, which hears the leader and
 //! its neighbours, and followers, which hear only their neighbours. Every
 //! agent belongs to exactly one alliance; each AA tracks its alliance's anchor
@@ -14,7 +14,7 @@
 //! nothing). When an AA fails, its alliance elects a new AA among its
 //! surviving members with what members know locally ([`TakeoverRule`], a
 //! **\[choice\]**): by default the member nearest the alliance's anchor
-//! (MODEL.md §1), ties to the lowest id. An alliance with no survivor has no
+//! (docs/model.md §2), ties to the lowest id. An alliance with no survivor has no
 //! AA; the others go on.
 
 use crate::error::ModelError;
@@ -60,7 +60,7 @@ pub struct Alliance<const D: usize> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TakeoverRule {
     /// The surviving member nearest the alliance's anchor `x_l + c_a`
-    /// (MODEL.md §1, default); ties to the lowest id.
+    /// (docs/model.md §2, default); ties to the lowest id.
     #[default]
     NearestAnchor,
     /// The surviving member with the most communication neighbours in its

@@ -1,6 +1,6 @@
 //! # Communication topology
 //!
-//! MODEL.md §2 (the paper's §3.1 and Definition 1, eq. 6). The communication
+//! docs/model.md §3 (the paper's §3.1 and Definition 1, eq. 6). The communication
 //! neighbours `C_i(t)` of agent `i`, with weights `a_ij = a*` (symmetric, the
 //! paper's simulation; the energy guarantee needs `a_ij = a_ji`), come from one
 //! of two modes (a **\[choice\]**, both available):
@@ -43,7 +43,7 @@ pub struct Proximity {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Crossings {
     /// Locate the earliest crossing by root finding on the dense output,
-    /// redo the step to end on it and switch there (MODEL.md §11; default).
+    /// redo the step to end on it and switch there (docs/model.md §14; default).
     /// Exact for the switched system, but every crossing ends a step: in a
     /// swarm of 10⁶ agents there are more crossings than steps.
     #[default]

@@ -27,9 +27,9 @@ impl<const D: usize> Observer<D> for Last {
 }
 
 fn run<const D: usize>(built: Built<D>) -> Result<Last, String> {
-    let Built { mut model, y0, mut integrator, settings } = built;
+    let Built { model, y0, integrator, settings } = built;
     let mut last = Last::default();
-    let report = simulate(&mut model, integrator.as_mut(), &y0, settings, &mut last);
+    let (report, _) = simulate(&model, integrator, &y0, settings, &mut last).map_err(|e| e.to_string())?;
     println!("reached t = {} s ({:?})", report.t, report.outcome);
     Ok(last)
 }

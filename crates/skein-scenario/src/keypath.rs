@@ -65,7 +65,7 @@ enum Node {
 /// Checks a key path against the scenario schema of the validator: every
 /// key must be one the file format knows at that place (a missing optional
 /// key is fine), every index must be into an array. The value it will hold
-/// is checked later, by [`validate`] on the edited scenario.
+/// is checked later, by [`crate::validate()`] on the edited scenario.
 pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
     const NUMBER: Kind = Kind::Num(crate::schema::Bound::Any);
     const INT: Kind = Kind::Int;

@@ -3,9 +3,9 @@
 //! Every key of a scenario file is one row of a table here: its name, what
 //! it holds ([`Kind`], with the one-key bound of a number), whether it is
 //! required, its default and a one-line doc. From these rows come the
-//! validator's schema pass and its messages ([`crate::validate`]), the key
+//! validator's schema pass and its messages ([`crate::validate()`]), the key
 //! paths of `skein sweep` ([`crate::keypath::check_key_path`]) and the key
-//! reference ([`reference`], `skein keys`, `docs/keys.md`). The serde
+//! reference ([`reference()`], `skein keys`, `docs/keys.md`). The serde
 //! structs of [`crate::scenario`] hold the same keys; the tests of this
 //! module check, for every table, that the struct has exactly its keys,
 //! that a required key is one serde requires, and that the default written

@@ -32,7 +32,7 @@
 //! 3. **The model**, only when nothing above failed: [`Scenario::build`]
 //!    (the one place that constructs the model; any error it still finds is
 //!    reported too) and the connectivity assumption at t0 (the paper's
-//!    §4.2, MODEL.md §1–2: every agent has a path to an AA), a warning that
+//!    §4.2, docs/model.md §2–3: every agent has a path to an AA), a warning that
 //!    `strict` turns into an error.
 
 use std::collections::HashMap;
@@ -545,7 +545,7 @@ impl Ctx<'_> {
             self.warning(
                 "topology",
                 format!(
-                    "the connectivity assumption fails at t0: {} {ids} {} no path to an AA; expected a chain of {chain} from every agent to an AA (paper §4.2, MODEL.md §1–2); --strict makes this an error",
+                    "the connectivity assumption fails at t0: {} {ids} {} no path to an AA; expected a chain of {chain} from every agent to an AA (paper §4.2, docs/model.md §2–3); --strict makes this an error",
                     if cut.len() == 1 { "agent" } else { "agents" },
                     if cut.len() == 1 { "has" } else { "have" },
                 ),

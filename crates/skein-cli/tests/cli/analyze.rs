@@ -1,5 +1,5 @@
 //! `skein analyze` and the new run metrics, end to end: the paper's example
-//! (its printed L has a sign typo, MODEL.md §2), and the counter-examples
+//! (its printed L has a sign typo, docs/model.md §3), and the counter-examples
 //! that the analyser flags and the run confirms.
 
 use std::fs;

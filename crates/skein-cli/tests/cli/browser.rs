@@ -155,8 +155,12 @@ fn viewer_loads_plays_and_moves_in_chromium() {
     let mut dom = String::new();
     for budget in [4000, 10_000, 25_000] {
         dom = dom_of(&chrome, &html, "play&speed=20", budget);
-        assert_eq!(body_attr(&dom, "playing").as_deref(), Some("1"), "still playing");
-        t = body_attr(&dom, "t").unwrap().parse().unwrap();
+        // A page not ready within the budget has no state yet: try a larger one.
+        let playing = body_attr(&dom, "playing");
+        t = body_attr(&dom, "t").and_then(|v| v.parse().ok()).unwrap_or(0.0);
+        // Playing, or stopped at the end of the 50 s run after playing it through.
+        let ended = playing.as_deref() == Some("0") && t >= 49.99;
+        assert!(playing.is_none() || playing.as_deref() == Some("1") || ended, "stopped at t = {t}: {playing:?}");
         if t > 0.1 {
             break;
         }

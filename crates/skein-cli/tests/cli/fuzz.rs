@@ -11,7 +11,7 @@ use skein_cli::presets::PRESETS;
 use skein_cli::scenario::Scenario;
 use skein_cli::validate::{Severity, ValidateOptions, validate};
 
-/// Inputs per run of the test (the closing note of issue 3 quotes it).
+/// Inputs per run of the test.
 const CASES: u32 = 20_000;
 
 const VALUES: &[&str] = &[

@@ -29,7 +29,7 @@ fn hierarchy_12_each_aa_reaches_its_own_anchor() {
     let lastm = m.last.unwrap();
     assert!(lastm.max_velocity_error < 1e-6, "{}", lastm.max_velocity_error);
     assert!(m.energy_max_increase / (1.0 + m.energy_initial.abs()) < 1e-9, "J rose by {}", m.energy_max_increase);
-    // Each alliance ends as the paper's 4-agent square (side 0.897, MODEL.md §9),
+    // Each alliance ends as the paper's 4-agent square (side 0.897, docs/model.md §16),
     // and the alliances keep their anchors' distances (6.4 m), far beyond d_a.
     for al in model.structure.alliances() {
         let mut d: Vec<f64> = Vec::new();

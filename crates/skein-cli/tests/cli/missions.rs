@@ -29,9 +29,9 @@ fn run_preset(dir: &Path, name: &str) -> serde_json::Value {
     s
 }
 
-/// MODEL.md §9, Fig. 7. Measured (this commit): min clearance 0.752 m,
+/// docs/model.md §16, Fig. 7. Measured (this commit): min clearance 0.752 m,
 /// final velocity error 2.31e-3, AA error 0.167 (the σ-norm leader
-/// potential converges algebraically, MODEL.md §5), formation error 0.151,
+/// potential converges algebraically, docs/model.md §6), formation error 0.151,
 /// velocity settled (1e-2) at 27.4 s.
 #[test]
 fn paper_fig7_keeps_out_of_the_critical_rings_and_regroups() {

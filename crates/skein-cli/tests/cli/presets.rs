@@ -1,5 +1,5 @@
 //! The presets do what their comments promise, and the paper's §5 numbers
-//! come out (MODEL.md §5, §9).
+//! come out (docs/model.md §6, §16).
 
 use skein_cli::presets::PRESETS;
 use skein_cli::scenario::{LeaderPotentialKey, Scenario};
@@ -54,7 +54,7 @@ fn check_paper_seed(seed: u64, quadratic: bool, velocity_bound: f64, aa_bound: f
 
 #[test]
 fn paper_fig4_over_100_seeds() {
-    // The σ-norm leader potential converges only algebraically (MODEL.md §5):
+    // The σ-norm leader potential converges only algebraically (docs/model.md §6):
     // AA error ≈ sqrt(b/(k_l t)) ≈ 0.14 at 50 s.
     let late = (0..100).filter(|&seed| check_paper_seed(seed, false, 5e-3, 0.25)).count();
     assert!(late <= 5, "{late} of 100 seeds gathered late");
@@ -68,7 +68,7 @@ fn paper_fig4_with_quadratic_leader_potential_converges_exponentially() {
 
 /// Snapshot of the paper's Fig. 4: with all four followers in range of one
 /// another, they settle as a square of side 0.897 with diagonals 1.269
-/// (MODEL.md §9), and AA 1 trails the leader by ≈ sqrt(b/(k_l t)).
+/// (docs/model.md §16), and AA 1 trails the leader by ≈ sqrt(b/(k_l t)).
 #[test]
 fn paper_fig4_settles_as_the_papers_square() {
     let Ran { metrics, model, last: y, .. } = run_2d(&preset("paper-fig4"));
@@ -86,7 +86,7 @@ fn paper_fig4_settles_as_the_papers_square() {
     for diag in &d[4..] {
         assert!((diag - 1.269).abs() < 1e-3, "diagonals {d:?}");
     }
-    // Velocity error ≈ 1.5e-3 at 50 s, AA error ≈ 0.14 (MODEL.md §5).
+    // Velocity error ≈ 1.5e-3 at 50 s, AA error ≈ 0.14 (docs/model.md §6).
     assert!((1e-3..2e-3).contains(&last.max_velocity_error), "{}", last.max_velocity_error);
     assert!((0.12..0.16).contains(&last.aa_position_error), "{}", last.aa_position_error);
 }

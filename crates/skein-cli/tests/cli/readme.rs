@@ -595,6 +595,10 @@ fn readme_command_output_blocks_and_messages() {
         if let Some((head, _)) = line.split_once(" failed; ") {
             return format!("{head} failed; (wall times)");
         }
+        // A default sweep folder is `out/<name>-sweep/<stamp>`, new each time.
+        if let Some((head, _)) = line.split_once("-sweep/") {
+            return format!("{head}-sweep/<stamp>");
+        }
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.len() > 10 && fields[0].parse::<f64>().is_ok() {
             return fields[..fields.len() - 1].join(" ");

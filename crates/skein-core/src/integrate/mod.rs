@@ -1,7 +1,7 @@
 //! # Integrators
 //!
 //! Time steppers for `ẏ = f(t, y)` behind one small trait, so that the model
-//! never knows which method runs it (MODEL.md §11):
+//! never knows which method runs it (docs/model.md §14):
 //!
 //! - [`Dopri5`]: Dormand–Prince 5(4) ("ode45"), adaptive steps with error
 //!   control per component, FSAL, and 4th-order dense output;

@@ -8,7 +8,7 @@
 //!   ([`lone_aa_error`]).
 //! - [`random_formation`]: seeded random swarms of a few alliances, in
 //!   either topology mode, with initial pairs well apart; the energy J of
-//!   any of them never increases (MODEL.md §7).
+//!   any of them never increases (docs/model.md §8).
 
 use crate::control::{BetweenAlliances, ControlLaw};
 use crate::initial::Uniform;
@@ -22,7 +22,7 @@ use crate::structure::{Alliance, Structure};
 use crate::topology::{Proximity, Topology};
 
 /// The paper's gains: `k = 10, σ = 1, h = 0.2, d_safe = 0, d_a = 1, range = 10,
-/// a = b = k_l = 10` (MODEL.md §9), with the given leader potential.
+/// a = b = k_l = 10` (docs/model.md §16), with the given leader potential.
 pub fn paper_law(leader: LeaderPotentialKind) -> ControlLaw {
     ControlLaw {
         pair: PairPotential::new(10.0, 1.0, 0.2, 0.0, 1.0, 10.0, 0.01).expect("paper parameters are valid"),

@@ -31,7 +31,7 @@ use skein_core::test_models::formation::{lone_aa, paper_law, random_formation};
 use skein_core::topology::Topology;
 use skein_core::{ModelError, Vector};
 
-/// The paper's Fig. 4 set-up (MODEL.md §9): AA 1 and three followers, edges
+/// The paper's Fig. 4 set-up (docs/model.md §16): AA 1 and three followers, edges
 /// 1-2, 1-3, 1-4, 2-4, 3-4, leader velocity (1, 1); fixed start points in
 /// [0, 20]², the quadratic leader potential (exponential convergence).
 fn fig4() -> (Model<2>, Vec<f64>) {

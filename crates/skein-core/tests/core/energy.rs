@@ -1,4 +1,4 @@
-//! J never increases (MODEL.md §7): along any solution with symmetric weights
+//! J never increases (docs/model.md §8): along any solution with symmetric weights
 //! and no obstacles, `dJ/dt = −ṽᵀ (La ⊗ I) ṽ ≤ 0`, whatever the switching.
 
 use proptest::prelude::*;
@@ -44,7 +44,7 @@ proptest! {
     }
 }
 
-/// Without the 'J must not jump' constants of MODEL.md §5 the energy would
+/// Without the 'J must not jump' constants of docs/model.md §6 the energy would
 /// jump by `F(h r_2) + Q` whenever a pair crosses `h r_2`; with them a run
 /// where pairs cross it keeps J monotone to integration accuracy.
 #[test]

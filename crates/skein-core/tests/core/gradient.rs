@@ -1,4 +1,4 @@
-//! The potential part of `u_i` is exactly `−∇_{x_i}(V_a + V_l)` (MODEL.md §7):
+//! The potential part of `u_i` is exactly `−∇_{x_i}(V_a + V_l)` (docs/model.md §8):
 //! checked against central finite differences of the energy.
 
 use skein_core::Model;

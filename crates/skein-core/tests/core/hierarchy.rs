@@ -1,5 +1,5 @@
 //! The hierarchy at work: formation shapes, failures, AA take-over and
-//! timed events (MODEL.md §1, §7, §11).
+//! timed events (docs/model.md §2, §8, §14).
 
 use skein_core::Vector;
 use skein_core::control::Limits;

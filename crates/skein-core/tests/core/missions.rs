@@ -1,4 +1,4 @@
-//! Leader missions (MODEL.md §3, `leader` module): the analytic state is
+//! Leader missions (docs/model.md §4, `leader` module): the analytic state is
 //! consistent (`v = dx/dt`, `u = dv/dt`), waypoint paths keep `|u_l| ≤
 //! a_max` and the cruise speed, pass each interior waypoint at the arc's
 //! offset, are continuous at their breakpoints, and the driver stops on

@@ -1,4 +1,4 @@
-//! The paper's theorems (MODEL.md §7), checked from the runs themselves over
+//! The paper's theorems (docs/model.md §8), checked from the runs themselves over
 //! 240 seeded random scenarios: both topology modes, one and several
 //! alliances, 2-D and 3-D.
 //!
@@ -9,7 +9,7 @@
 //! - Theorem 3: when `λ_m = min_t λ_min(La(t)) > 0`, every `|v_i − v_l| → 0`.
 //! - Theorem 4: with one AA, its position error tends to 0.
 //!
-//! The leader potential is the quadratic one (MODEL.md §5), with which the
+//! The leader potential is the quadratic one (docs/model.md §6), with which the
 //! errors fall exponentially, so that "tends to 0" can be checked at a
 //! finite time; with the paper's σ-norm potential they fall only like a
 //! power of t (checked on paper-fig4 by the CLI tests).
