@@ -7,6 +7,7 @@ mod gradient;
 mod hierarchy;
 mod lone_aa;
 mod missions;
+mod model_doc;
 mod modules;
 mod scale;
 mod spectrum;
