@@ -137,11 +137,13 @@ pub(crate) fn check_stop(before: bool) -> Result<()> {
 pub(crate) const FONT: &str = "sans-serif";
 
 const LEADER: RGBColor = RGBColor(0, 0, 0);
-const AA: RGBColor = RGBColor(214, 39, 40);
+/// The AAs' red (shared with the video export).
+pub(crate) const AA: RGBColor = RGBColor(214, 39, 40);
 const EDGE: RGBColor = RGBColor(110, 110, 110);
 const RING: RGBColor = RGBColor(230, 120, 0);
-/// Colours of followers (by alliance) and of agents in the time plots.
-const PALETTE: [RGBColor; 9] = [
+/// Colours of followers (by alliance) and of agents in the time plots
+/// (shared with the video export, as in the viewer).
+pub(crate) const PALETTE: [RGBColor; 9] = [
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),

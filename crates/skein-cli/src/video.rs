@@ -29,7 +29,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use plotters::prelude::*;
 
-use crate::plot::{FONT, register_fonts};
+use crate::plot::{AA, FONT, PALETTE, register_fonts};
 use crate::rundata::RunData;
 use crate::view::{edge_keyframes, frame_budget};
 
@@ -47,19 +47,6 @@ pub const MAX_PIXELS: u64 = 500_000_000;
 /// time, a longer one is sped up to 10 s.
 pub const DEFAULT_MAX_SECONDS: f64 = 10.0;
 
-/// Follower colours by alliance, the viewer's palette.
-const PALETTE: [RGBColor; 9] = [
-    RGBColor(0x1f, 0x77, 0xb4),
-    RGBColor(0x2c, 0xa0, 0x2c),
-    RGBColor(0xff, 0x7f, 0x0e),
-    RGBColor(0x94, 0x67, 0xbd),
-    RGBColor(0x8c, 0x56, 0x4b),
-    RGBColor(0xe3, 0x77, 0xc2),
-    RGBColor(0x7f, 0x7f, 0x7f),
-    RGBColor(0xbc, 0xbd, 0x22),
-    RGBColor(0x17, 0xbe, 0xcf),
-];
-const AA_RED: RGBColor = RGBColor(0xd6, 0x27, 0x28);
 const AA_EDGE: RGBColor = RGBColor(0x7a, 0x0d, 0x0e);
 const ORANGE: RGBColor = RGBColor(0xe6, 0x78, 0x00);
 const GREY: RGBColor = RGBColor(90, 90, 90);
@@ -417,7 +404,7 @@ impl<'a> Scene<'a> {
         if self.trail_frames > 0 {
             let from = f.saturating_sub(self.trail_frames);
             for b in 1..=d.n {
-                let colour = if d.is_aa(b) { AA_RED.mix(0.6) } else { RGBColor(31, 119, 180).mix(0.35) };
+                let colour = if d.is_aa(b) { AA.mix(0.6) } else { PALETTE[0].mix(0.35) };
                 let mut path: Vec<(i32, i32)> = (from..=f).map(|g| px(&self.body(g, b))).collect();
                 path.push(px(&cur[b]));
                 root.draw(&PathElement::new(path, colour.stroke_width(1)))?;
@@ -454,7 +441,7 @@ impl<'a> Scene<'a> {
         for i in order {
             let c = px(&cur[i]);
             if d.is_aa(i) {
-                root.draw(&Circle::new(c, r + 2, AA_RED.filled()))?;
+                root.draw(&Circle::new(c, r + 2, AA.filled()))?;
                 root.draw(&Circle::new(c, r + 2, AA_EDGE.stroke_width(1)))?;
             } else {
                 root.draw(&Circle::new(c, r, PALETTE[alliance[i - 1] % PALETTE.len()].filled()))?;
