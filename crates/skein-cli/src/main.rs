@@ -9,7 +9,7 @@ use skein_cli::analyze::{analyze_built, report, to_json};
 use skein_cli::outdir::{self, EXIT_FAILED, EXIT_IO, Placed, Target};
 use skein_cli::presets::{self, PRESETS};
 use skein_cli::run::{describe, run_to, stop_on_signals};
-use skein_cli::validate::{ValidateOptions, Validated, validate};
+use skein_cli::validate::{REPORT_MAX, ValidateOptions, Validated, validate};
 
 /// `println!` to stdout that takes a closed pipe (`skein … | head`) as
 /// the reader being done rather than panicking.
@@ -234,8 +234,10 @@ enum Command {
 fn load(scenario: Option<PathBuf>, preset: Option<String>) -> Result<(String, String)> {
     match (scenario, preset) {
         (Some(path), _) => {
-            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            Ok((text, path.display().to_string()))
+            let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            let origin = path.display().to_string();
+            let text = skein_scenario::syntax::decode(bytes, &origin)?;
+            Ok((text, origin))
         }
         (None, name) => {
             let name = name.unwrap_or_else(|| PRESETS[0].name.to_string());
@@ -251,6 +253,10 @@ fn checked(text: &str, origin: &str, opts: &ValidateOptions) -> Result<Validated
     let v = validate(text, origin, opts);
     for d in &v.diagnostics {
         eprintln!("{d}");
+    }
+    if v.omitted() > 0 {
+        let n = v.omitted();
+        eprintln!("{origin}: and {n} more problem{} (the first {REPORT_MAX} in file order are listed)", plural(n));
     }
     let (e, w) = (v.errors(), v.warnings());
     v.into_result().map_err(|_| {

@@ -137,6 +137,14 @@ pub struct Marker {
     pub pid: u32,
     /// The host it ran on (a pid means something only there).
     pub host: String,
+    /// The writing process's start time (clock ticks after boot, from
+    /// `/proc/PID/stat`): a pid reused by another process has another.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub process_start: Option<u64>,
+    /// The host's boot (`/proc/sys/kernel/random/boot_id`): no process of
+    /// an earlier boot runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boot_id: Option<String>,
 }
 
 impl Marker {
@@ -151,7 +159,19 @@ impl Marker {
             started: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
             pid: std::process::id(),
             host: host_name(),
+            process_start: process_start(std::process::id()),
+            boot_id: boot_id(),
         }
+    }
+
+    /// Whether the process that wrote this marker still runs (on this
+    /// host): its pid exists and, where the marker records them, in the
+    /// same boot and with the same start time.
+    fn writer_running(&self) -> bool {
+        fn same<T: PartialEq>(recorded: &Option<T>, now: Option<T>) -> bool {
+            recorded.is_none() || now.is_none() || *recorded == now
+        }
+        same(&self.boot_id, boot_id()) && process_alive(self.pid) && same(&self.process_start, process_start(self.pid))
     }
 
     /// The marker of folder `dir`, if it has one skein wrote (a regular file, parsed).
@@ -565,7 +585,7 @@ fn clean_stale_in(parent: &Path, base: Option<&str>) -> Vec<String> {
         }
         let path = parent.join(&name);
         match Marker::read(&path) {
-            Some(m) if m.pid == pid && m.host == host && !process_alive(pid) => match fs::remove_dir_all(&path) {
+            Some(m) if m.pid == pid && m.host == host && !m.writer_running() => match fs::remove_dir_all(&path) {
                 Ok(()) => lines.push(format!(
                     "removed {}: the staging folder of a skein run (pid {pid}, started {}) that ended without finishing",
                     path.display(),
@@ -582,6 +602,19 @@ fn clean_stale_in(parent: &Path, base: Option<&str>) -> Vec<String> {
     }
     lines.sort();
     lines
+}
+
+/// The start time of process `pid` in clock ticks after boot: field 22 of
+/// `/proc/PID/stat` (the fields after the parenthesised command name).
+fn process_start(pid: u32) -> Option<u64> {
+    let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (_, after_name) = stat.rsplit_once(')')?;
+    after_name.split_whitespace().nth(19)?.parse().ok()
+}
+
+/// This boot's id, where the kernel gives one.
+fn boot_id() -> Option<String> {
+    Some(fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?.trim().to_string())
 }
 
 /// Whether process `pid` exists (`kill(pid, 0)`; one of another user counts).
@@ -674,6 +707,34 @@ mod tests {
         assert!(placed.iter().all(|p| Marker::read(p).is_some()));
         assert_eq!(fs::canonicalize(root.join(LATEST)).unwrap(), fs::canonicalize(&placed[1]).unwrap());
         assert_eq!(resolve_latest(&root), root.join(LATEST));
+    }
+
+    #[test]
+    fn a_staging_folder_whose_pid_was_reused_is_stale() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        let pid = child.id();
+        let start = process_start(pid).expect("/proc/PID/stat of a running child");
+        assert_eq!(process_start(pid), Some(start));
+        let write = |name: &str, start: u64| {
+            let dir = tmp.path().join(staging_name(name, pid));
+            fs::create_dir(&dir).unwrap();
+            let m = Marker { pid, process_start: Some(start), ..marker() };
+            fs::write(dir.join(MARKER), serde_json::to_string(&m).unwrap()).unwrap();
+            dir
+        };
+        // The child that wrote it still runs: kept.
+        let live = write("live", start);
+        // Another process had the pid before (another start time): removed.
+        let reused = write("reused", start + 1);
+        let lines = clean_stale_in(tmp.path(), None);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(live.exists() && !reused.exists(), "{lines:?}");
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        // Once the child is gone, its own folder is stale too.
+        assert_eq!(clean_stale_in(tmp.path(), None).len(), 1);
+        assert!(!live.exists());
     }
 
     #[test]

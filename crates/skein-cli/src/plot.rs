@@ -919,7 +919,7 @@ fn positive_runs<'a>(t: &'a [f64], v: &'a [f64]) -> Vec<Vec<(f64, f64)>> {
     let mut runs = Vec::new();
     let mut cur = Vec::new();
     for (&t, &v) in t.iter().zip(v) {
-        if log_drawable(v) {
+        if log_drawable(v) && drawable(t) {
             cur.push((t, v));
         } else if !cur.is_empty() {
             runs.push(std::mem::take(&mut cur));
@@ -1144,6 +1144,10 @@ mod tests {
         let t = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
         let v = [1.0, 2.0, 0.0, -1.0, 3.0, f64::INFINITY];
         assert_eq!(positive_runs(&t, &v), vec![vec![(0.0, 1.0), (1.0, 2.0)], vec![(4.0, 3.0)]]);
+        // A time that cannot be placed on the axis breaks the run too.
+        let t = [0.0, 1.0, f64::NAN, 3.0, 1e305, 5.0];
+        let v = [1.0; 6];
+        assert_eq!(positive_runs(&t, &v), vec![vec![(0.0, 1.0), (1.0, 1.0)], vec![(3.0, 1.0)], vec![(5.0, 1.0)]]);
     }
 
     #[test]

@@ -145,9 +145,10 @@ impl RunData {
             );
         }
         let scenario_path = dir.join("scenario.toml");
-        let text = std::fs::read_to_string(&scenario_path).with_context(|| {
+        let bytes = std::fs::read(&scenario_path).with_context(|| {
             format!("reading {} (written by `skein run`; rerun the scenario)", scenario_path.display())
         })?;
+        let text = skein_scenario::syntax::decode(bytes, &scenario_path.display().to_string())?;
         let scenario = Scenario::parse(&text, &scenario_path.display().to_string())?;
         // An edited file must still describe a valid run (ids, edges, obstacles).
         let structure = match scenario.dim {

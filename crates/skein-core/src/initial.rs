@@ -33,13 +33,36 @@ impl Uniform {
     }
 }
 
+/// An upper bound on how many points with every pair at least `d` apart
+/// fit in the box `[min, max]` (side lengths `L_k`):
+///
+/// - in 2-D, Oler's inequality for a convex region of area `A` and
+///   perimeter `P`: `n ≤ 2A / (√3 d²) + P / (2d) + 1` (exact for a
+///   segment, asymptotically the hexagonal packing);
+/// - in 3-D, the balls of radius `d/2` around the points are disjoint and
+///   lie in the box grown by `d/2` on every side: `n ≤ Π(L_k + d) / (π d³ / 6)`.
+///
+/// A count above it cannot be placed by any method.
+pub fn max_spaced_points<const D: usize>(min: &Vector<D>, max: &Vector<D>, d: f64) -> f64 {
+    let side = |k: usize| (max[k] - min[k]).max(0.0);
+    match D {
+        2 => {
+            let (a, b) = (side(0), side(1));
+            2.0 * a * b / (3f64.sqrt() * d * d) + (a + b) / d + 1.0
+        }
+        _ => (0..D).map(|k| side(k) + d).product::<f64>() / (std::f64::consts::PI / 6.0 * d.powi(D as i32)),
+    }
+}
+
 /// `n` points uniform in the box `[min, max)` with every pair at least
 /// `min_spacing` apart, by dart throwing (random sequential adsorption):
 /// candidates are drawn one after another and kept when no kept point is
 /// closer; a hash grid of cells `min_spacing` wide makes each test O(1).
 /// `None` when `100·n + 1000` candidates in all are not enough
 /// (the box is too small for that spacing; random packings jam near 55 %
-/// area coverage in 2-D).
+/// area coverage in 2-D), or as soon as the rate of the last block of
+/// candidates, kept up to the end of the budget, would place too few: the
+/// free area only shrinks, so the rate only falls.
 pub fn spaced_points<const D: usize>(
     rng: &mut Uniform,
     n: usize,
@@ -47,16 +70,35 @@ pub fn spaced_points<const D: usize>(
     max: &Vector<D>,
     min_spacing: f64,
 ) -> Option<Vec<Vector<D>>> {
+    throw_darts(rng, n, min, max, min_spacing).0
+}
+
+/// [`spaced_points`] and the number of candidates it drew.
+fn throw_darts<const D: usize>(
+    rng: &mut Uniform,
+    n: usize,
+    min: &Vector<D>,
+    max: &Vector<D>,
+    min_spacing: f64,
+) -> (Option<Vec<Vector<D>>>, usize) {
     use std::collections::HashMap;
     let mut cells: HashMap<[i64; D], Vec<u32>> = HashMap::with_capacity(n);
     let mut points: Vec<Vector<D>> = Vec::with_capacity(n);
     let cell_of = |p: &Vector<D>| -> [i64; D] { std::array::from_fn(|k| (p[k] / min_spacing).floor() as i64) };
     let budget = 100 * n + 1000;
+    let block = n.max(10_000);
+    let mut kept_at_block_start = 0;
     let r2 = min_spacing * min_spacing;
-    for _ in 0..budget {
-        if points.len() == n {
-            break;
+    let mut tried = 0;
+    while tried < budget && points.len() < n {
+        if tried > 0 && tried % block == 0 {
+            let rate = (points.len() - kept_at_block_start) as f64 / block as f64;
+            if rate * ((budget - tried) as f64) < (n - points.len()) as f64 {
+                return (None, tried);
+            }
+            kept_at_block_start = points.len();
         }
+        tried += 1;
         let p = rng.in_box(min, max);
         let c = cell_of(&p);
         let mut free = true;
@@ -89,12 +131,45 @@ pub fn spaced_points<const D: usize>(
             points.push(p);
         }
     }
-    (points.len() == n).then_some(points)
+    ((points.len() == n).then_some(points), tried)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_packing_bound_holds_for_known_packings_and_is_tight_on_a_segment() {
+        let o2 = Vector::<2>::zeros();
+        // A segment of length 10 holds 11 points 1 apart, and no more.
+        assert_eq!(max_spaced_points(&o2, &Vector::<2>::new(10.0, 0.0), 1.0), 11.0);
+        // A square grid of 11 × 11 points 1 apart fits in [0, 10]²; the
+        // hexagonal packing holds about 2/√3 per unit area.
+        let square = max_spaced_points(&o2, &Vector::<2>::new(10.0, 10.0), 1.0);
+        assert!(square >= 121.0 && square < 2.0 * 100.0 / 3f64.sqrt() + 21.0 + 1e-9, "{square}");
+        // 3-D: a cubic grid of 11³ points 1 apart in [0, 10]³.
+        let o3 = Vector::<3>::zeros();
+        assert!(max_spaced_points(&o3, &Vector::<3>::from_element(10.0), 1.0) >= 1331.0);
+        // Dart throwing never places more than the bound allows.
+        let hi = Vector::<2>::new(3.0, 2.0);
+        let bound = max_spaced_points(&o2, &hi, 1.0).floor() as usize;
+        assert!(spaced_points(&mut Uniform::new(1), bound + 1, &o2, &hi, 1.0).is_none());
+    }
+
+    #[test]
+    fn dart_throwing_gives_up_early_once_its_rate_cannot_finish() {
+        // 9 000 points 1 apart in a 100 × 100 square: below the packing
+        // bound (≈ 11 748) but above random jamming (0.547 of the area,
+        // ≈ 7 100 disks of diameter 1 in 101²).
+        let (lo, hi) = (Vector::<2>::zeros(), Vector::<2>::new(100.0, 100.0));
+        assert!(max_spaced_points(&lo, &hi, 1.0) > 9_000.0);
+        let (points, tried) = throw_darts(&mut Uniform::new(3), 9_000, &lo, &hi, 1.0);
+        assert!(points.is_none());
+        assert!(tried < 100 * 9_000 / 4, "gave up after {tried} candidates");
+        // What fits is placed, every pair at least 1 apart.
+        let x = spaced_points(&mut Uniform::new(3), 4_000, &lo, &hi, 1.0).expect("4 000 fit");
+        assert!(x.iter().enumerate().all(|(i, p)| x[..i].iter().all(|q| (p - q).norm() >= 1.0)));
+    }
 
     #[test]
     fn same_seed_same_stream_and_inside_the_box() {

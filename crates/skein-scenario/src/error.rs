@@ -120,14 +120,22 @@ impl Diagnostic {
 /// found with them), in file order.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub struct ScenarioError {
-    /// Every diagnostic; at least one is an error.
+    /// The diagnostics listed (at most [`crate::validate::REPORT_MAX`], the
+    /// first in file order); at least one is an error.
     pub diagnostics: Vec<Diagnostic>,
+    /// Errors found beyond the listed ones.
+    pub omitted: usize,
 }
 
 impl ScenarioError {
     /// The error of one diagnostic.
     pub fn one(d: Diagnostic) -> Self {
-        Self { diagnostics: vec![d] }
+        Self { diagnostics: vec![d], omitted: 0 }
+    }
+
+    /// The error of these diagnostics, all listed.
+    pub fn new(diagnostics: Vec<Diagnostic>) -> Self {
+        Self { diagnostics, omitted: 0 }
     }
 
     /// The errors, without the warnings.
@@ -137,13 +145,18 @@ impl ScenarioError {
 }
 
 impl fmt::Display for ScenarioError {
-    /// One `FILE:LINE:COL: KEY: MESSAGE` line per error.
+    /// One `FILE:LINE:COL: KEY: MESSAGE` line per listed error, then
+    /// `and N more errors` when some are not listed.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (k, d) in self.errors().enumerate() {
             if k > 0 {
                 writeln!(f)?;
             }
             d.located(f)?;
+        }
+        if self.omitted > 0 {
+            let s = if self.omitted == 1 { "" } else { "s" };
+            write!(f, "\nand {} more error{s}", self.omitted)?;
         }
         Ok(())
     }

@@ -451,6 +451,15 @@ impl ShapeSpec<'_> {
         if self.slots.is_some() && shape != ShapeKey::Custom {
             bail!("{key}.slots: only a custom shape takes slots (shape = \"custom\")");
         }
+        if self.spacing.is_some() && matches!(shape, ShapeKey::Lattice | ShapeKey::Custom) {
+            let (name, instead) = match shape {
+                ShapeKey::Lattice => {
+                    ("lattice", "a lattice keeps every pair at potential.d_a (an event's d_a changes it)")
+                }
+                _ => ("custom", "a custom shape's slots are given as they are"),
+            };
+            bail!("{key}.spacing: found a spacing with shape = \"{name}\", expected none: {instead}");
+        }
         if self.wedge_angle.is_some() && shape != ShapeKey::Wedge {
             bail!("{key}.wedge_angle: only a wedge takes a wedge_angle (shape = \"wedge\")");
         }
@@ -1442,6 +1451,11 @@ fn tile_alliances<const D: usize>(
         .collect()
 }
 
+/// The largest number of `[[events]]` a scenario may have: each applies
+/// in O(N) (a take-over, a new set of slots), and a run stops its step on
+/// each, so that ten thousand of them keep a run's event work bounded.
+pub const MAX_EVENTS: usize = 10_000;
+
 /// The largest number of agents a scenario may have (the state alone of
 /// 10⁷ agents in 3-D is 480 MB).
 pub const MAX_AGENTS: usize = 10_000_000;
@@ -1632,6 +1646,50 @@ impl Scenario {
                         cap / r2
                     ),
                 ));
+            }
+        }
+        if self.events.len() > MAX_EVENTS {
+            out.push(KeyProblem::new(
+                format!("events[{MAX_EVENTS}]"),
+                format!("found {} [[events]], expected at most {MAX_EVENTS}", self.events.len()),
+            ));
+        }
+        // A key that the chosen topology mode never reads is a mistake, not a no-op.
+        let t = &self.topology;
+        match t.mode {
+            TopologyModeKey::Fixed => {
+                let proximity_only = [
+                    ("r_s", t.r_s.map(|x| x.to_string())),
+                    ("r_nb", t.r_nb.map(|x| x.to_string())),
+                    ("r_a", t.r_a.map(|x| x.to_string())),
+                    ("dwell", t.dwell.map(|x| x.to_string())),
+                    ("within_alliance", t.within_alliance.then(|| "true".to_string())),
+                    (
+                        "crossings",
+                        t.crossings.map(|c| match c {
+                            CrossingsKey::Locate => "\"locate\"".to_string(),
+                            CrossingsKey::StepEnd => "\"step-end\"".to_string(),
+                        }),
+                    ),
+                ];
+                for (name, value) in proximity_only {
+                    if let Some(v) = value {
+                        out.push(KeyProblem::new(
+                            format!("topology.{name}"),
+                            format!(
+                                "found {v} in fixed mode, expected no topology.{name}: only proximity mode reads it (fixed mode's graph is topology.edges)"
+                            ),
+                        ));
+                    }
+                }
+            }
+            TopologyModeKey::Proximity => {
+                if t.edges.is_some() {
+                    out.push(KeyProblem::new(
+                        "topology.edges",
+                        "found an edge list in proximity mode, expected none: proximity mode finds the neighbours within topology.r_nb (mode = \"fixed\" uses the edges)",
+                    ));
+                }
             }
         }
         if self.output.row_group_rows == 0 {
@@ -1976,6 +2034,13 @@ impl Scenario {
                     None => (0..s.count).map(|_| rng.in_box(&lo, &hi)).collect(),
                     Some(d) => {
                         positive(d, "swarm.min_spacing")?;
+                        let fit = skein_core::initial::max_spaced_points(&lo, &hi, d).floor();
+                        if s.count as f64 > fit {
+                            bail!(
+                                "swarm.min_spacing: found {d}, at which at most {fit} agents fit in swarm.position_box (a packing bound: Oler's inequality in 2-D, the balls' volume in 3-D); expected a spacing that leaves room for swarm.count = {}",
+                                s.count
+                            );
+                        }
                         spaced_points(rng, s.count, &lo, &hi, d).ok_or_else(|| {
                             KeyProblem::parse(&format!(
                                 "swarm.min_spacing: cannot place {} agents {d} apart in swarm.position_box",

@@ -11,7 +11,7 @@
 
 use toml::de::DeTable;
 
-use crate::error::Diagnostic;
+use crate::error::{Diagnostic, ScenarioError};
 
 /// 1-based line and column (in characters) of byte `offset` of `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -22,6 +22,30 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, before[start..].chars().count() + 1)
 }
 
+/// 1-based line and column (in characters) of each of the byte `offsets`
+/// of `text`, in one pass when they ascend: O(text + Σ column) for any
+/// count.
+pub fn line_cols(text: &str, offsets: &[usize]) -> Vec<(usize, usize)> {
+    let (mut line, mut line_start, mut scanned) = (1, 0, 0);
+    offsets
+        .iter()
+        .map(|&offset| {
+            let offset = floor_char_boundary(text, offset.min(text.len()));
+            if offset < scanned {
+                return line_col(text, offset);
+            }
+            for (k, &b) in text.as_bytes()[scanned..offset].iter().enumerate() {
+                if b == b'\n' {
+                    line += 1;
+                    line_start = scanned + k + 1;
+                }
+            }
+            scanned = offset;
+            (line, text[line_start..offset].chars().count() + 1)
+        })
+        .collect()
+}
+
 /// The largest char boundary of `text` at or below `offset`.
 fn floor_char_boundary(text: &str, mut offset: usize) -> usize {
     while !text.is_char_boundary(offset) {
@@ -30,10 +54,68 @@ fn floor_char_boundary(text: &str, mut offset: usize) -> usize {
     offset
 }
 
+/// The bytes of a scenario file as text: UTF-8 (a leading byte-order mark
+/// is dropped), or an error naming the file, the byte offset and line of
+/// the first byte that is not, and the fix.
+pub fn decode(bytes: Vec<u8>, origin: &str) -> Result<String, ScenarioError> {
+    let utf16 = match bytes.get(..2) {
+        Some([0xFF, 0xFE]) => Some("UTF-16 little-endian (it starts with the bytes FF FE)"),
+        Some([0xFE, 0xFF]) => Some("UTF-16 big-endian (it starts with the bytes FE FF)"),
+        _ => None,
+    };
+    if let Some(what) = utf16 {
+        let mut d = Diagnostic::error(
+            origin,
+            "",
+            format!("found a file in {what}, expected UTF-8: save the scenario as UTF-8"),
+        );
+        d.position = Some((1, 1));
+        return Err(ScenarioError::one(d));
+    }
+    let body = bytes.strip_prefix(b"\xEF\xBB\xBF").map_or(0, |_| 3);
+    match String::from_utf8(bytes) {
+        Ok(mut text) => {
+            text.drain(..body);
+            Ok(text)
+        }
+        Err(e) => {
+            let bytes = e.as_bytes();
+            let at = e.utf8_error().valid_up_to();
+            let line = bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+            let line_start = bytes[..at].iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+            // The valid prefix of the line gives the column in characters.
+            let column = std::str::from_utf8(&bytes[line_start..at]).map_or(1, |s| s.chars().count() + 1);
+            let mut d = Diagnostic::error(
+                origin,
+                "",
+                format!(
+                    "found the byte 0x{:02X} at byte offset {at} (line {line}), which is not UTF-8, expected a UTF-8 text file",
+                    bytes[at]
+                ),
+            );
+            d.position = Some((line, column));
+            Err(ScenarioError::one(d))
+        }
+    }
+}
+
+/// `text` read from `origin` as a spanned TOML tree, or its first syntax
+/// error.
+pub fn parse<'i>(text: &'i str, origin: &str) -> Result<DeTable<'i>, ScenarioError> {
+    let (root, errors) = DeTable::parse_recoverable(text);
+    match errors.first() {
+        None => Ok(root.into_inner()),
+        Some(e) => Err(ScenarioError::one(syntax_error(text, origin, e))),
+    }
+}
+
 /// The first syntax error of `text` read from `origin`, if it has one.
 pub fn first_error(text: &str, origin: &str) -> Option<Diagnostic> {
-    let (_, errors) = DeTable::parse_recoverable(text);
-    let e = errors.first()?;
+    parse(text, origin).err().and_then(|e| e.diagnostics.into_iter().next())
+}
+
+/// The diagnostic of syntax error `e` of `text`.
+fn syntax_error(text: &str, origin: &str, e: &toml::de::Error) -> Diagnostic {
     let at = e.span().map_or(text.len(), |s| s.start);
     let (offset, message) = match unclosed(text, at) {
         Some((open, bracket)) if line_col(text, open).0 < line_col(text, at).0 => {
@@ -53,7 +135,7 @@ pub fn first_error(text: &str, origin: &str) -> Option<Diagnostic> {
     let mut d = Diagnostic::error(origin, "", message);
     d.position = Some(position);
     d.source_line = Some(line);
-    Some(d)
+    d
 }
 
 /// The outermost array or inline table still open at byte `at` of `text`
@@ -121,6 +203,31 @@ fn unclosed(text: &str, at: usize) -> Option<(usize, u8)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_that_is_not_utf8_is_named_with_its_offset_and_line() {
+        let latin1 = b"name = \"x\"\n# caf\xE9\n".to_vec();
+        let d = decode(latin1, "s.toml").unwrap_err().diagnostics.remove(0);
+        assert_eq!(d.position, Some((2, 6)));
+        assert!(d.message.contains("byte 0xE9 at byte offset 16 (line 2)"), "{}", d.message);
+        let utf16: Vec<u8> =
+            [0xFF, 0xFE].into_iter().chain("dim = 2".encode_utf16().flat_map(u16::to_le_bytes)).collect();
+        let d = decode(utf16, "s.toml").unwrap_err().diagnostics.remove(0);
+        assert!(d.to_string().starts_with("error: s.toml:1:1: found a file in UTF-16 little-endian"), "{d}");
+        assert_eq!(decode(b"\xEF\xBB\xBFdim = 2".to_vec(), "s.toml").unwrap(), "dim = 2");
+    }
+
+    #[test]
+    fn line_cols_agree_with_line_col_in_any_order() {
+        let text = "a = 1\nbé = [1,\n  2]\n\nlast";
+        let offsets: Vec<usize> = (0..=text.len()).collect();
+        let one_by_one: Vec<_> = offsets.iter().map(|&o| line_col(text, o)).collect();
+        assert_eq!(line_cols(text, &offsets), one_by_one);
+        let backwards: Vec<usize> = offsets.iter().rev().copied().collect();
+        let expected: Vec<_> = one_by_one.iter().rev().copied().collect();
+        assert_eq!(line_cols(text, &backwards), expected);
+        assert_eq!(line_col(text, text.find("2]").unwrap()), (3, 3));
+    }
 
     #[test]
     fn line_and_column_are_one_based() {

@@ -35,7 +35,7 @@
 //!    §4.2, docs/model.md §2–3: every agent has a path to an AA), a warning that
 //!    `strict` turns into an error.
 
-use std::collections::HashMap;
+use std::collections::{BinaryHeap, HashMap, HashSet};
 use std::ops::Range;
 
 use skein_core::{Model, Vector};
@@ -60,8 +60,13 @@ pub struct ValidateOptions {
 
 /// The outcome of [`validate`].
 pub struct Validation {
-    /// Every problem found, in file order.
+    /// The first [`REPORT_MAX`] problems in file order (those without a
+    /// position last).
     pub diagnostics: Vec<Diagnostic>,
+    /// Errors found beyond the listed ones.
+    pub omitted_errors: usize,
+    /// Warnings found beyond the listed ones.
+    pub omitted_warnings: usize,
     /// The scenario (seed applied), when there is no error.
     pub scenario: Option<Scenario>,
     /// The model the last pass built, when there is no error: what a run
@@ -86,22 +91,32 @@ impl Validation {
             (Some(scenario), Some(built)) if self.diagnostics.iter().all(|d| d.severity != Severity::Error) => {
                 Ok(Validated { scenario, diagnostics: self.diagnostics, built })
             }
-            _ => Err(crate::ScenarioError { diagnostics: self.diagnostics }),
+            _ => Err(crate::ScenarioError { diagnostics: self.diagnostics, omitted: self.omitted_errors }),
         }
     }
 }
 
 impl Validation {
-    /// Number of errors.
+    /// Number of errors, listed or not.
     pub fn errors(&self) -> usize {
-        self.diagnostics.iter().filter(|d| d.severity == Severity::Error).count()
+        self.diagnostics.iter().filter(|d| d.severity == Severity::Error).count() + self.omitted_errors
     }
 
-    /// Number of warnings.
+    /// Number of warnings, listed or not.
     pub fn warnings(&self) -> usize {
-        self.diagnostics.len() - self.errors()
+        self.diagnostics.iter().filter(|d| d.severity == Severity::Warning).count() + self.omitted_warnings
+    }
+
+    /// Number of problems found but not listed.
+    pub fn omitted(&self) -> usize {
+        self.omitted_errors + self.omitted_warnings
     }
 }
+
+/// At most this many problems are listed, the first in file order; the
+/// others are only counted. Each problem costs O(1) beyond its own check,
+/// so validation stays linear in the file however many problems it has.
+pub const REPORT_MAX: usize = 50;
 
 /// Largest estimated output (`trajectory.csv` + `metrics.csv`) allowed
 /// without [`ValidateOptions::allow_large`] (`--allow-large`): 4 GB.
@@ -120,37 +135,143 @@ const LIST_MAX: usize = 10;
 
 /// Validates the scenario `text` read from `origin`.
 pub fn validate(text: &str, origin: &str, opts: &ValidateOptions) -> Validation {
-    let mut ctx = Ctx {
-        origin,
-        text,
-        spans: HashMap::new(),
-        out: Vec::new(),
-        dropped: Vec::new(),
-        skip_typed: false,
-        built: None,
+    let root = match crate::syntax::parse(text, origin) {
+        Ok(root) => root,
+        Err(e) => {
+            return Validation {
+                diagnostics: e.diagnostics,
+                omitted_errors: 0,
+                omitted_warnings: 0,
+                scenario: None,
+                built: None,
+            };
+        }
     };
+    let mut ctx =
+        Ctx { origin, text, root: &root, out: Report::default(), dropped: Vec::new(), skip_typed: false, built: None };
     let scenario = ctx.run(opts);
     let built = ctx.built.take();
-    let Ctx { mut out, .. } = ctx;
+    let Ctx { out, .. } = ctx;
+    let (mut errors, mut warnings) = (out.errors, out.warnings);
+    let mut diagnostics = out.into_sorted(text);
     if opts.strict {
-        for d in &mut out {
+        for d in &mut diagnostics {
             d.severity = Severity::Error;
         }
+        (errors, warnings) = (errors + warnings, 0);
     }
-    // File order; the problems without a position last.
-    out.sort_by_key(|d| d.position.unwrap_or((usize::MAX, usize::MAX)));
-    let ok = !out.iter().any(|d| d.severity == Severity::Error);
+    let listed = diagnostics.iter().filter(|d| d.severity == Severity::Error).count();
+    let ok = errors == 0;
     let scenario = scenario.filter(|_| ok);
     let built = built.filter(|_| ok && scenario.is_some());
-    Validation { diagnostics: out, scenario, built }
+    Validation {
+        omitted_errors: errors - listed,
+        omitted_warnings: warnings - (diagnostics.len() - listed),
+        diagnostics,
+        scenario,
+        built,
+    }
+}
+
+/// The problems found so far: the [`REPORT_MAX`] first in file order, and
+/// how many of each severity there are in all.
+#[derive(Default)]
+struct Report {
+    /// A max-heap on (byte offset, order found): its top is the one to
+    /// drop when a problem earlier in the file comes.
+    kept: BinaryHeap<Pending>,
+    found: usize,
+    errors: usize,
+    warnings: usize,
+    /// The `comm.*` keys with a problem, listed or not.
+    comm_keys: HashSet<String>,
+}
+
+/// A problem and where it is: the byte offset of its value
+/// (`usize::MAX` for none), its line and column found at the end.
+struct Pending {
+    at: usize,
+    seq: usize,
+    d: Diagnostic,
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, other: &Self) -> bool {
+        (self.at, self.seq) == (other.at, other.seq)
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Pending {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.at, self.seq).cmp(&(other.at, other.seq))
+    }
+}
+
+impl Report {
+    /// Counts `d` found at byte `at`, and keeps it if it is among the
+    /// [`REPORT_MAX`] first.
+    fn push(&mut self, at: Option<usize>, d: Diagnostic) {
+        if d.key.starts_with("comm.") && !self.comm_keys.contains(&d.key) {
+            self.comm_keys.insert(d.key.clone());
+        }
+        let seq = self.found;
+        self.count(d.severity);
+        let p = Pending { at: at.unwrap_or(usize::MAX), seq, d };
+        if self.kept.len() < REPORT_MAX {
+            self.kept.push(p);
+        } else if self.kept.peek().is_some_and(|top| p < *top) {
+            self.kept.pop();
+            self.kept.push(p);
+        }
+    }
+
+    fn has_errors(&self) -> bool {
+        self.errors > 0
+    }
+
+    /// Whether a problem at byte `at` would be among the listed ones.
+    fn would_list(&self, at: usize) -> bool {
+        self.kept.len() < REPORT_MAX || self.kept.peek().is_some_and(|top| at < top.at)
+    }
+
+    /// Counts a problem that is not listed.
+    fn count(&mut self, severity: Severity) {
+        match severity {
+            Severity::Error => self.errors += 1,
+            Severity::Warning => self.warnings += 1,
+        }
+        self.found += 1;
+    }
+
+    /// The kept problems in file order, their lines and columns read in one
+    /// pass over `text`.
+    fn into_sorted(self, text: &str) -> Vec<Diagnostic> {
+        let kept = self.kept.into_sorted_vec();
+        let offsets: Vec<usize> = kept.iter().map(|p| p.at).filter(|&a| a != usize::MAX).collect();
+        let mut positions = crate::syntax::line_cols(text, &offsets).into_iter();
+        kept.into_iter()
+            .map(|Pending { at, mut d, .. }| {
+                if at != usize::MAX {
+                    let position = positions.next();
+                    d.position = d.position.or(position);
+                }
+                d
+            })
+            .collect()
+    }
 }
 
 struct Ctx<'a> {
     origin: &'a str,
     text: &'a str,
-    /// Key path → byte span of its value (or table header).
-    spans: HashMap<String, Range<usize>>,
-    out: Vec<Diagnostic>,
+    /// The file as a spanned TOML tree: where each key path is.
+    root: &'a DeTable<'a>,
+    out: Report,
     /// Keys whose values serde cannot take; left out of the typed pass.
     dropped: Vec<String>,
     /// A bad value that cannot be left out: no typed pass.
@@ -191,35 +312,36 @@ impl Ctx<'_> {
         toml::Value::Table(table).try_into()
     }
 
-    fn line_col(&self, offset: usize) -> (usize, usize) {
-        crate::syntax::line_col(self.text, offset)
-    }
-
-    /// The position of `key`, or of the nearest enclosing key the file has.
-    fn position_of(&self, key: &str) -> Option<(usize, usize)> {
+    /// The byte offset of `key`'s value, or of the nearest enclosing key
+    /// the file has.
+    fn position_of(&self, key: &str) -> Option<usize> {
         let mut k = key;
         loop {
-            if let Some(span) = self.spans.get(k) {
-                return Some(self.line_col(span.start));
+            if let Some(span) = span_of(self.root, k) {
+                return Some(span.start);
             }
             let cut = k.rfind(['.', '['])?;
             k = &k[..cut];
         }
     }
 
-    fn push(&mut self, severity: Severity, key: &str, position: Option<(usize, usize)>, message: String) {
-        let mut d = Diagnostic::error(self.origin, key, message);
-        d.severity = severity;
-        d.position = position;
-        self.out.push(d);
+    fn push(&mut self, severity: Severity, key: &str, at: Option<usize>, message: String) {
+        self.push_suggesting(severity, key, at, message, None);
     }
 
     /// [`Ctx::push`] with a "did you mean" suggestion.
-    fn push_suggesting(&mut self, key: &str, position: Option<(usize, usize)>, message: String, hint: Option<String>) {
-        self.push(Severity::Error, key, position, message);
-        if let Some(d) = self.out.last_mut() {
-            d.suggestion = hint;
-        }
+    fn push_suggesting(
+        &mut self,
+        severity: Severity,
+        key: &str,
+        at: Option<usize>,
+        message: String,
+        hint: Option<String>,
+    ) {
+        let mut d = Diagnostic::error(self.origin, key, message);
+        d.severity = severity;
+        d.suggestion = hint;
+        self.out.push(at, d);
     }
 
     fn error(&mut self, key: &str, message: String) {
@@ -233,19 +355,16 @@ impl Ctx<'_> {
     }
 
     fn has_errors(&self) -> bool {
-        self.out.iter().any(|d| d.severity == Severity::Error)
+        self.out.has_errors()
     }
 
     fn run(&mut self, opts: &ValidateOptions) -> Option<Scenario> {
-        if let Some(d) = crate::syntax::first_error(self.text, self.origin) {
-            self.out.push(d);
-            return None;
-        }
-        let Ok(root) = DeTable::parse(self.text) else { return None };
-        let root = root.into_inner();
-        let dim = self.check_dim(&root);
-        self.check_table(&root, SCENARIO, "", dim);
-        if self.skip_typed {
+        let root = self.root;
+        let dim = self.check_dim(root);
+        self.check_table(root, SCENARIO, "", dim);
+        // With the report full, the passes below could only add problems
+        // that are not listed, at the cost of a second parse.
+        if self.skip_typed || self.out.errors >= REPORT_MAX {
             return None;
         }
         let mut s: Scenario = match self.typed_without_dropped() {
@@ -253,8 +372,8 @@ impl Ctx<'_> {
             Err(e) => {
                 // The schema pass has said why, unless it missed something.
                 if !self.has_errors() {
-                    let pos = e.span().map(|s| self.line_col(s.start));
-                    self.push(Severity::Error, "", pos, e.message().to_string());
+                    let at = e.span().map(|s| s.start);
+                    self.push(Severity::Error, "", at, e.message().to_string());
                 }
                 return None;
             }
@@ -277,7 +396,6 @@ impl Ctx<'_> {
         match v.get_ref() {
             DeValue::Integer(i) if matches!(i.as_str(), "2" | "3") && i.radix() == 10 => i.as_str().parse().ok(),
             DeValue::Integer(i) => {
-                self.spans.insert("dim".into(), v.span());
                 self.error("dim", format!("found {i}, expected 2 or 3"));
                 None
             }
@@ -292,14 +410,18 @@ impl Ctx<'_> {
         for (k, v) in table.iter() {
             let name = k.get_ref().as_ref();
             let key = join(path, name);
-            self.spans.insert(key.clone(), v.span());
             match fields.iter().find(|f| f.name == name) {
                 Some(f) => self.check_value(v.get_ref(), &f.kind, &key, dim),
                 None => {
-                    let pos = Some(self.line_col(k.span().start));
                     self.drop_key(&key);
-                    let (message, hint) = unknown_key(name, fields, path);
-                    self.push_suggesting(&key, pos, message, hint);
+                    let at = k.span().start;
+                    // The suggestion is the costly part: only for a problem that is listed.
+                    if self.out.would_list(at) {
+                        let (message, hint) = unknown_key(name, fields, path);
+                        self.push_suggesting(Severity::Error, &key, Some(at), message, hint);
+                    } else {
+                        self.out.count(Severity::Error);
+                    }
                 }
             }
         }
@@ -334,7 +456,6 @@ impl Ctx<'_> {
         let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
         for (k, x) in a.iter().enumerate() {
             let ik = format!("{key}[{k}]");
-            self.spans.insert(ik.clone(), x.span());
             self.check_value(x.get_ref(), item, &ik, dim);
         }
     }
@@ -346,6 +467,13 @@ impl Ctx<'_> {
                     self.drop_key(key);
                     self.error(key, format!("found {i}, expected a whole number ≥ 0"));
                 }
+                DeValue::Integer(i) if i64::from_str_radix(i.as_str(), i.radix()).is_err() => {
+                    self.drop_key(key);
+                    self.error(
+                        key,
+                        format!("found {i}, beyond TOML's 64-bit integers, expected a whole number ≤ {}", i64::MAX),
+                    );
+                }
                 DeValue::Integer(_) => {}
                 _ => self.type_error(key, v, kind, dim),
             },
@@ -355,6 +483,18 @@ impl Ctx<'_> {
                 }
             }
             Kind::Num(bound) => {
+                if let DeValue::Integer(i) = v
+                    && number(v).is_none()
+                {
+                    self.drop_key(key);
+                    return self.error(
+                        key,
+                        format!(
+                            "found {i}, beyond TOML's 64-bit integers, expected a number{}: write it as a float (1e20)",
+                            bound.suffix()
+                        ),
+                    );
+                }
                 let Some(x) = number(v) else { return self.type_error(key, v, kind, dim) };
                 if x == f64::INFINITY && bound.allows_inf() {
                 } else if !x.is_finite() {
@@ -368,8 +508,9 @@ impl Ctx<'_> {
                 if !options.contains(&s.as_ref()) {
                     let hint = suggest(s, options).map(|s| format!("\"{s}\""));
                     self.drop_key(key);
-                    let pos = self.position_of(key);
-                    self.push_suggesting(key, pos, format!("found \"{s}\", expected one of {}", quoted(options)), hint);
+                    let at = self.position_of(key);
+                    let message = format!("found \"{s}\", expected one of {}", quoted(options));
+                    self.push_suggesting(Severity::Error, key, at, message, hint);
                 }
             }
             Kind::Text => {
@@ -392,7 +533,6 @@ impl Ctx<'_> {
                 }
                 for (k, item) in a.iter().enumerate() {
                     let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
                     self.check_value(item.get_ref(), &Kind::Num(Bound::Any), &ik, dim);
                 }
             }
@@ -404,7 +544,6 @@ impl Ctx<'_> {
                 }
                 for (k, item) in a.iter().enumerate().take(2) {
                     let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
                     self.check_value(item.get_ref(), &Kind::Vector, &ik, dim);
                 }
             }
@@ -413,7 +552,6 @@ impl Ctx<'_> {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
                     let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
                     let pair = match item.get_ref() {
                         DeValue::Array(pair) if pair.len() == 2 => pair,
                         other => {
@@ -447,7 +585,6 @@ impl Ctx<'_> {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
                     let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
                     match item.get_ref() {
                         DeValue::Array(pair) if pair.len() == 2 => {
                             self.check_value(item.get_ref(), &Kind::Ids, &ik, dim);
@@ -470,7 +607,6 @@ impl Ctx<'_> {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
                     let ik = format!("{key}[{k}]");
-                    self.spans.insert(ik.clone(), item.span());
                     match item.get_ref() {
                         DeValue::Table(t) => self.check_table(t, fields, &ik, dim),
                         other => {
@@ -511,9 +647,9 @@ impl Ctx<'_> {
         let built = match s.build::<D>() {
             Ok(b) => b,
             Err(e) => {
-                for mut d in e.diagnostics {
-                    d.position = self.position_of(&d.key);
-                    self.out.push(d);
+                for d in e.diagnostics {
+                    let at = self.position_of(&d.key);
+                    self.out.push(at, d);
                 }
                 return None;
             }
@@ -822,7 +958,7 @@ impl Ctx<'_> {
         for e in c.problems(s.seed) {
             match e {
                 // The schema pass has reported this key already.
-                skein_core::ModelError::Comm { key, .. } if self.out.iter().any(|d| d.key == key) => {}
+                skein_core::ModelError::Comm { key, .. } if self.out.comm_keys.contains(&key) => {}
                 skein_core::ModelError::Comm { key, value, expected } => {
                     self.error(&key, format!("found {value}, expected {expected}"))
                 }
@@ -836,7 +972,7 @@ impl Ctx<'_> {
             let oldest = 1.0 / link.rate + link.latency + link.jitter;
             if !link.is_continuous() && link.staleness <= oldest {
                 let key = format!("comm.{}.staleness", tier.name());
-                let key = if self.spans.contains_key(&key) { key } else { "comm.staleness".to_string() };
+                let key = if span_of(self.root, &key).is_some() { key } else { "comm.staleness".to_string() };
                 if warned.contains(&key) {
                     continue;
                 }
@@ -916,6 +1052,30 @@ fn pairs_within<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<(usize, usize, f
         .map(|[i, j]| (i as usize, j as usize, (x[i as usize] - x[j as usize]).norm()))
         .filter(|&(_, _, d)| d <= r)
         .collect()
+}
+
+/// The byte span of the value at key path `key` (`a.b`, `a[2].b`) of `root`.
+fn span_of(root: &DeTable<'_>, key: &str) -> Option<Range<usize>> {
+    let mut table = Some(root);
+    let mut span = None;
+    for part in key.split('.') {
+        let (name, mut indices) = match part.find('[') {
+            Some(open) => (&part[..open], &part[open..]),
+            None => (part, ""),
+        };
+        let mut v = table?.get(name)?;
+        while let Some(rest) = indices.strip_prefix('[') {
+            let (index, tail) = rest.split_once(']')?;
+            v = v.get_ref().as_array()?.get(index.parse::<usize>().ok()?)?;
+            indices = tail;
+        }
+        if !indices.is_empty() {
+            return None;
+        }
+        span = Some(v.span());
+        table = v.get_ref().as_table();
+    }
+    span
 }
 
 /// Removes the value at a key path (`a.b`, `a[2].b`) from `table`; a path
@@ -1007,6 +1167,45 @@ mod tests {
         }
         let dup = vec![Vector::<2>::new(1.0, 2.0), Vector::<2>::new(0.0, -0.0), Vector::<2>::new(0.0, 0.0)];
         assert_eq!(pairs_within(&dup, 0.0), vec![(1, 2, 0.0)]);
+    }
+
+    #[test]
+    fn a_file_with_an_error_on_every_line_lists_the_first_and_counts_all() {
+        // 200 000 edges to a missing agent, one per line: two errors each
+        // in the consistency pass; 200 000 unknown keys in the schema pass.
+        let n = 200_000;
+        let edges: String = (0..n).map(|_| "\n  [7, 0],").collect();
+        let text = fig4_with("edges = [[1, 2], [1, 3], [1, 4], [2, 4], [3, 4]]", &format!("edges = [{edges}\n]"));
+        let v = validate(&text, "f", &ValidateOptions::default());
+        assert_eq!(v.diagnostics.len(), REPORT_MAX);
+        assert_eq!((v.errors(), v.omitted_errors), (2 * n, 2 * n - REPORT_MAX));
+        let first = text.lines().position(|l| l == "  [7, 0],").unwrap() + 1;
+        for (k, d) in v.diagnostics.iter().enumerate() {
+            assert_eq!(d.key, format!("topology.edges[{}][{}]", k / 2, k % 2));
+            assert_eq!(d.position, Some((first + k / 2, if k % 2 == 0 { 4 } else { 7 })));
+        }
+        let e = v.into_result().err().unwrap();
+        assert!(e.to_string().ends_with(&format!("\nand {} more errors", 2 * n - REPORT_MAX)), "{e}");
+
+        let unknown: String = (0..n).map(|k| format!("bogus_{k} = 1\n")).collect();
+        let text = fig4_with("[potential]\n", &format!("{unknown}[potential]\n"));
+        let v = validate(&text, "f", &ValidateOptions::default());
+        assert_eq!((v.diagnostics.len(), v.errors()), (REPORT_MAX, n));
+        assert_eq!(v.diagnostics[0].key, "sim.bogus_0");
+        assert_eq!(v.diagnostics[0].suggestion, None);
+        assert_eq!(v.diagnostics[REPORT_MAX - 1].key, format!("sim.bogus_{}", REPORT_MAX - 1));
+    }
+
+    #[test]
+    fn a_key_path_finds_its_value_in_the_file() {
+        let text = "a = 1\n[t]\nv = [[1, 2], [3, 4]]\n[[s]]\nx = 5\n[[s]]\nx = 6\n";
+        let root = crate::syntax::parse(text, "f").unwrap();
+        let at = |key: &str| span_of(&root, key).map(|r| &text[r]);
+        assert_eq!(at("a"), Some("1"));
+        assert_eq!(at("t.v[1]"), Some("[3, 4]"));
+        assert_eq!(at("t.v[1][0]"), Some("3"));
+        assert_eq!(at("s[1].x"), Some("6"));
+        assert_eq!((at("a.b"), at("t.v[2]"), at("t.w"), at("s[0]x"), at("")), (None, None, None, None, None));
     }
 
     #[test]

@@ -53,6 +53,13 @@ const SWARM: &str = "[swarm]\ncount = 4\nposition_box = [[0.0, 0.0], [5.0, 5.0]]
 
 const PROXIMITY: &str = "mode = \"proximity\"\nr_s = 8.0\nr_nb = 6.0\nr_a = 2.0\ndwell = 0.1";
 
+const EDGES: &str = "\nedges = [[1, 2], [2, 3], [3, 4]]";
+
+/// The base scenario in proximity mode (no edge list) with `from` replaced by `to`.
+fn proximity(from: &str, to: &str) -> String {
+    edit("mode = \"fixed\"", &PROXIMITY.replacen(from, to, 1)).replacen(EDGES, "", 1)
+}
+
 fn base() -> String {
     format!("{HEAD}{ALLIANCES}{AGENTS}{OBSTACLES}")
 }
@@ -80,7 +87,7 @@ fn the_base_scenario_is_valid() {
 
 /// (what, scenario, key path the message must name, what it must say is expected).
 fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
-    let prox = |from: &str, to: &str| edit("mode = \"fixed\"", &PROXIMITY.replacen(from, to, 1));
+    let prox = proximity;
     let swarm = |from: &str, to: &str| format!("{HEAD}{ALLIANCES}{}", SWARM.replacen(from, to, 1));
     vec![
         ("syntax", edit("t_end = 5.0", "t_end = = 5.0"), "bad.toml:6:", "TOML syntax"),
@@ -340,6 +347,51 @@ fn cases() -> Vec<(&'static str, String, &'static str, &'static str)> {
             "expected at most its max_speed 0.5",
         ),
         (
+            "edges in proximity mode",
+            edit("mode = \"fixed\"", PROXIMITY),
+            "topology.edges",
+            "found an edge list in proximity mode, expected none",
+        ),
+        (
+            "a proximity key in fixed mode",
+            edit("mode = \"fixed\"", "mode = \"fixed\"\nr_s = 3.0"),
+            "topology.r_s",
+            "found 3 in fixed mode, expected no topology.r_s",
+        ),
+        (
+            "a spacing on a lattice",
+            edit("members = [1, 2, 3, 4]", "members = [1, 2, 3, 4]\nspacing = 2.0"),
+            "alliances[0].spacing",
+            "found a spacing with shape = \"lattice\", expected none",
+        ),
+        (
+            "a count beyond 64-bit integers",
+            swarm("count = 4", "count = 18446744073709551615"),
+            "swarm.count",
+            "found 18446744073709551615, beyond TOML's 64-bit integers, expected a whole number ≤ 9223372036854775807",
+        ),
+        (
+            "a number beyond 64-bit integers",
+            edit("t_end = 5.0", "t_end = 100000000000000000000"),
+            "sim.t_end",
+            "expected a number > 0: write it as a float",
+        ),
+        (
+            "a million agents that cannot keep their spacing",
+            format!(
+                "{HEAD}{}",
+                SWARM.replacen("count = 4", "count = 1000000\nalliance_size = 1000\nmin_spacing = 1.0", 1)
+            ),
+            "swarm.min_spacing",
+            "at which at most 39 agents fit in swarm.position_box",
+        ),
+        (
+            "more events than allowed",
+            format!("{}{}", base(), "[[events]]\nt = 1.0\nd_a = 1.0\n".repeat(10_001)),
+            "events[10000]",
+            "found 10001 [[events]], expected at most 10000",
+        ),
+        (
             "negative take-over delay",
             format!("{}[formation]\ntakeover_delay = -1.0\n", base()),
             "formation.takeover_delay",
@@ -407,6 +459,56 @@ fn several_errors_in_one_file_are_all_reported() {
 }
 
 #[test]
+fn only_the_first_problems_are_listed_and_the_rest_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 70 edges naming agent 9, one per line after the first: 70 errors.
+    let edges: String = (1..=70).map(|i| format!("\n  [{}, 9],", i % 4 + 1)).collect();
+    let body = edit(EDGES, &format!("\nedges = [{edges}\n]"));
+    write(tmp.path(), "bad.toml", &body);
+    let o = skein(&["validate", "bad.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    let msg = text(&o);
+    let errors: Vec<&str> = msg.lines().filter(|l| l.starts_with("error: ")).collect();
+    assert_eq!(errors.len(), 50, "{msg}");
+    // The first 50 in file order: edges[0] to edges[49], one line each.
+    let first = body.lines().position(|l| l == "  [2, 9],").unwrap() + 1;
+    for (k, line) in errors.iter().enumerate() {
+        let at = format!("error: bad.toml:{}:7: topology.edges[{k}][1]: found agent 9", first + k);
+        assert!(line.starts_with(&at), "{line:?} should start with {at:?}");
+    }
+    assert!(msg.contains("bad.toml: and 20 more problems (the first 50 in file order are listed)"), "{msg}");
+    assert!(msg.ends_with("bad.toml: 70 errors, 0 warnings\n"), "{msg}");
+}
+
+#[test]
+fn a_file_that_is_not_utf8_is_refused_with_its_byte_offset_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut latin1 = base().replacen("name = \"base\"", "name = \"caf", 1).into_bytes();
+    let at = latin1.iter().position(|&b| b == b'\n').unwrap();
+    latin1.splice(at..at, [0xE9, b'"']);
+    fs::write(tmp.path().join("latin1.toml"), &latin1).unwrap();
+    let utf16: Vec<u8> = [0xFF, 0xFE].into_iter().chain(base().encode_utf16().flat_map(u16::to_le_bytes)).collect();
+    fs::write(tmp.path().join("utf16.toml"), utf16).unwrap();
+    for (file, want) in [
+        (
+            "latin1.toml",
+            "error: latin1.toml:1:12: found the byte 0xE9 at byte offset 11 (line 1), which is not UTF-8, expected a UTF-8 text file",
+        ),
+        (
+            "utf16.toml",
+            "error: utf16.toml:1:1: found a file in UTF-16 little-endian (it starts with the bytes FF FE), expected UTF-8",
+        ),
+    ] {
+        for cmd in ["validate", "run"] {
+            let o = skein(&[cmd, file, "--out", "o"][..if cmd == "run" { 4 } else { 2 }], tmp.path());
+            assert_eq!(o.status.code(), Some(2), "{cmd} {file}: {}", text(&o));
+            assert!(text(&o).starts_with(want), "{cmd} {file}: {}", text(&o));
+            assert!(!tmp.path().join("o").exists());
+        }
+    }
+}
+
+#[test]
 fn a_cut_off_agent_is_a_warning_and_an_error_with_strict() {
     let tmp = tempfile::tempdir().unwrap();
     let body = edit("[[1, 2], [2, 3], [3, 4]]", "[[1, 2], [3, 4]]");
@@ -437,7 +539,7 @@ fn a_cut_off_agent_is_a_warning_and_an_error_with_strict() {
 fn proximity_connectivity_uses_the_graph_sampled_at_t0() {
     let tmp = tempfile::tempdir().unwrap();
     // Agents 1-3 are 1 apart, agent 4 is 5 from agent 3: cut off for r_nb = 4, not for r_nb = 6.
-    let far = edit("mode = \"fixed\"", PROXIMITY).replacen("position = [3.0, 1.0]", "position = [7.0, 1.0]", 1);
+    let far = proximity("", "").replacen("position = [3.0, 1.0]", "position = [7.0, 1.0]", 1);
     write(tmp.path(), "p6.toml", &far);
     let o = skein(&["validate", "p6.toml", "--strict"], tmp.path());
     assert!(o.status.success(), "{}", text(&o));
