@@ -86,7 +86,7 @@ pub enum IntegrateError {
 /// A one-step time integrator driven step by step.
 ///
 /// Object safe: the driver holds a `Box<dyn Integrator>`.
-pub trait Integrator {
+pub trait Integrator: Send {
     /// Short name as used in scenario files (`dopri5`, `rk4`, `semi-implicit-euler`).
     fn name(&self) -> &'static str;
 

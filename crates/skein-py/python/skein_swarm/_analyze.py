@@ -1,0 +1,5 @@
+"""Placeholder."""
+
+
+def analyze(*args, **kwargs):
+    raise NotImplementedError

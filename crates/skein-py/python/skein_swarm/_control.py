@@ -1,0 +1,5 @@
+"""Placeholder."""
+
+
+def control(*args, **kwargs):
+    raise NotImplementedError

@@ -1,0 +1,5 @@
+"""Placeholder."""
+
+
+def sweep(*args, **kwargs):
+    raise NotImplementedError
