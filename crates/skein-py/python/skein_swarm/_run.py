@@ -75,8 +75,10 @@ class Run:
 def _read_table(folder: Path, stem: str) -> Optional[pd.DataFrame]:
     csv, parquet = folder / f"{stem}.csv", folder / f"{stem}.parquet"
     if csv.exists():
-        # round_trip: the shortest decimal skein writes parses back to the same bits.
-        df = pd.read_csv(csv, float_precision="round_trip", dtype={"role": str})
+        # The shortest decimal skein writes must parse back to the same bits:
+        # pandas 3 parses so by default, older pandas with "round_trip".
+        exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+        df = pd.read_csv(csv, dtype={"role": str}, **exact)
     elif parquet.exists():
         try:
             import pyarrow.parquet as pq
