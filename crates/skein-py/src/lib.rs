@@ -21,6 +21,7 @@
 
 use pyo3::prelude::*;
 
+mod analyze;
 mod control;
 mod convert;
 mod interrupt;
@@ -57,5 +58,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario::presets, m)?)?;
     m.add_function(wrap_pyfunction!(simulation::run_summary, m)?)?;
     m.add_function(wrap_pyfunction!(control::control, m)?)?;
+    m.add_function(wrap_pyfunction!(analyze::analyze_json, m)?)?;
     Ok(())
 }
