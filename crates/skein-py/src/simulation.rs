@@ -548,6 +548,21 @@ impl Simulation {
         Ok(d)
     }
 
+    /// The virtual leader of the working model at time `t` (its mission is a
+    /// function of time): `{"x", "v", "u"}` as for `leader`.
+    fn leader_at<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyDict>> {
+        let g = self.lock(py);
+        let (x, v, u) = with_state!(&*g, s => {
+            let l = s.sim.model().leader.state(t);
+            (l.x.as_slice().to_vec(), l.v.as_slice().to_vec(), l.u.as_slice().to_vec())
+        });
+        let d = PyDict::new(py);
+        d.set_item("x", vector(py, x)?)?;
+        d.set_item("v", vector(py, v)?)?;
+        d.set_item("u", vector(py, u)?)?;
+        Ok(d)
+    }
+
     /// The energy now (docs/model.md §Energy): `{"J", "V_a", "V_l", "H"}`, `J = V_a + V_l + H`.
     fn energy<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let g = self.lock(py);
