@@ -47,7 +47,12 @@ fn run<const D: usize>(model: &skein_core::Model<D>, b: &Batch<'_>, out: &mut [f
             .ok_or_else(|| PyValueError::new_err(format!("agent[{m}]: found {i}, expected an agent index 0..{n}")))?;
         let l = LeaderState::<D> { x: row(&b.leader[0], m), v: row(&b.leader[1], m), u: row(&b.leader[2], m) };
         let frame = model.frame(&l);
-        let own = AgentState { x: row(&b.x, m), v: row(&b.v, m), slot: model.world_slot(i, frame), limits: model.limits_of(i) };
+        let own = AgentState {
+            x: row(&b.x, m),
+            v: row(&b.v, m),
+            slot: model.world_slot(i, frame),
+            limits: model.limits_of(i),
+        };
         let own_alliance = model.structure.alliance_of(i);
         sensed.clear();
         for j in 0..b.sx.shape()[1] {

@@ -17,7 +17,9 @@ pub fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
     if value.is_instance_of::<PyInt>() {
         return match value.extract::<i64>() {
             Ok(i) => Ok(toml::Value::Integer(i)),
-            Err(_) => Err(PyTypeError::new_err(format!("{key}: found the integer {value}, expected one in the 64-bit range"))),
+            Err(_) => {
+                Err(PyTypeError::new_err(format!("{key}: found the integer {value}, expected one in the 64-bit range")))
+            }
         };
     }
     if value.is_instance_of::<PyFloat>() {
@@ -29,7 +31,9 @@ pub fn to_toml(value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
     if let Ok(d) = value.cast::<PyDict>() {
         let mut table = toml::Table::new();
         for (k, v) in d.iter() {
-            let name: String = k.extract().map_err(|_| PyTypeError::new_err(format!("{key}: table keys must be strings, found {k}")))?;
+            let name: String = k
+                .extract()
+                .map_err(|_| PyTypeError::new_err(format!("{key}: table keys must be strings, found {k}")))?;
             let item = to_toml(&v, &format!("{key}.{name}"))?;
             table.insert(name, item);
         }

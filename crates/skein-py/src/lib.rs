@@ -9,15 +9,16 @@
 //!
 //! ## Threads and signals
 //!
-//! Each [`simulation::Simulation`] keeps its state behind a mutex and
+//! Each `Simulation` keeps its state behind a mutex and
 //! takes `&self`, so a property read from another Python thread waits for
 //! the step in progress instead of failing. Long calls release the GIL;
-//! they re-attach every [`interrupt::POLL`] of work to run Python's signal
+//! they re-attach every 50 ms of work to run Python's signal
 //! handlers, so Ctrl-C raises `KeyboardInterrupt` within a fraction of a
 //! second and leaves the simulation at the end of its last step.
 //!
-//! PyO3 0.30's macros generate no `unsafe` code in this crate, so the
-//! workspace's `unsafe_code = "forbid"` holds here too.
+//! The crate keeps the workspace's `unsafe_code = "forbid"`: the unsafe
+//! code PyO3 0.30 needs lives in PyO3 and in its macros' expansions, which
+//! the lint does not report; this crate's own code has none.
 
 use pyo3::prelude::*;
 

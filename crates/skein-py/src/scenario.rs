@@ -149,7 +149,11 @@ impl Scenario {
         let opts = ValidateOptions { strict: false, allow_large: true, seed: None };
         let v = py.detach(|| validate(&text, &label, &opts));
         // Lines and columns would point into the edited text, which no one sees.
-        let strip = |d: &skein_scenario::Diagnostic| skein_scenario::Diagnostic { position: None, source_line: None, ..d.clone() };
+        let strip = |d: &skein_scenario::Diagnostic| skein_scenario::Diagnostic {
+            position: None,
+            source_line: None,
+            ..d.clone()
+        };
         match v.into_result() {
             Ok(ok) => Ok(Self {
                 text,
@@ -190,10 +194,9 @@ impl Scenario {
     #[pyo3(signature = (**edits))]
     fn with_(&self, py: Python<'_>, edits: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let edits: Vec<(String, Bound<'_, PyAny>)> = match edits {
-            Some(d) => d
-                .iter()
-                .map(|(k, v)| Ok((k.extract::<String>()?.replace("__", "."), v)))
-                .collect::<PyResult<_>>()?,
+            Some(d) => {
+                d.iter().map(|(k, v)| Ok((k.extract::<String>()?.replace("__", "."), v))).collect::<PyResult<_>>()?
+            }
             None => Vec::new(),
         };
         self.edited(py, &edits)

@@ -295,7 +295,8 @@ impl<'a, const D: usize> Recorder<'a, D> {
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
         let e = sm.energy;
-        let mut row: Vec<f64> = vec![s.t, e.j, e.v_a, e.v_l, e.h, sm.max_velocity_error, sm.aa_position_error, sm.min_pair_distance];
+        let mut row: Vec<f64> =
+            vec![s.t, e.j, e.v_a, e.v_l, e.h, sm.max_velocity_error, sm.aa_position_error, sm.min_pair_distance];
         if self.obstacles {
             row.push(sm.min_obstacle_clearance);
         }
@@ -514,7 +515,8 @@ impl Simulation {
     #[getter]
     fn alliances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let g = self.lock(py);
-        let a: Vec<i64> = with_state!(&*g, s => (0..self.n).map(|i| s.sim.model().structure.alliance_of(i) as i64).collect());
+        let a: Vec<i64> =
+            with_state!(&*g, s => (0..self.n).map(|i| s.sim.model().structure.alliance_of(i) as i64).collect());
         vector(py, a)
     }
 
@@ -602,8 +604,7 @@ impl Simulation {
     /// indices, in the order the controller sums them): a list of N int64 arrays.
     fn neighbors<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyAny>>> {
         let g = self.lock(py);
-        let lists: Vec<Vec<i64>> =
-            with_state!(&*g, s => (0..self.n).map(|i| s.sim.model().topology.neighbors(i).map(|j| j as i64).collect()).collect());
+        let lists: Vec<Vec<i64>> = with_state!(&*g, s => (0..self.n).map(|i| s.sim.model().topology.neighbors(i).map(|j| j as i64).collect()).collect());
         lists.into_iter().map(|l| vector(py, l)).collect()
     }
 

@@ -85,7 +85,9 @@ pub enum IntegrateError {
 
 /// A one-step time integrator driven step by step.
 ///
-/// Object safe: the driver holds a `Box<dyn Integrator>`.
+/// Object safe: the driver holds a `Box<dyn Integrator>`. `Send`, so that
+/// a simulation can move to another thread or sit behind a lock (as the
+/// Python binding's does).
 pub trait Integrator: Send {
     /// Short name as used in scenario files (`dopri5`, `rk4`, `semi-implicit-euler`).
     fn name(&self) -> &'static str;
