@@ -86,3 +86,14 @@ def test_load_run_reads_parquet_folders(skein, tmp_path):
 def test_load_run_names_a_folder_that_is_not_a_run(tmp_path):
     with pytest.raises(FileNotFoundError, match="summary.json"):
         sk.load_run(tmp_path)
+
+
+@pytest.mark.parametrize("preset", ["failover", "paper-fig7", "hierarchy-3d", "corridor"])
+def test_other_presets_equal_cli(preset, skein, tmp_path):
+    """Failures and take-overs, obstacles, 3-D, shapes: the same tables and summary."""
+    out = tmp_path / "run"
+    skein("run", "--preset", preset, "--out", out, "--quiet")
+    run = sk.Simulation(sk.Scenario.preset(preset)).run()
+    assert_table_equals_csv(run.trajectory, out / "trajectory.csv")
+    assert_table_equals_csv(run.metrics, out / "metrics.csv")
+    assert_summary_equal(run.summary, json.loads((out / "summary.json").read_text()))
