@@ -1,7 +1,7 @@
 //! # `control`: the one-agent controller as a plain function
 //!
 //! [`skein_core::Model::agent_control`] — the code the simulation runs for
-//! each agent (docs/model.md §Control, eq. 13) — over a batch of `M`
+//! each agent (docs/model.md §7, eq. 13) — over a batch of `M`
 //! agents: each row gives an agent of the scenario (its role, alliance,
 //! offset and limits), its own state, the messages of its communication
 //! neighbours, the agents it senses and the leader's state. What a
@@ -87,7 +87,7 @@ fn check_rows(name: &str, shape: &[usize], m: usize, dim: usize) -> PyResult<()>
 }
 
 /// The accelerations `u_i` of skein's formation controller (docs/model.md
-/// §Control) for `M` agents at once, from what each knows.
+/// §7) for `M` agents at once, from what each knows.
 ///
 /// - `scenario`: the parameters (gains, potentials, alliances, offsets, limits).
 /// - `agent`: int64 `(M,)`, which agent of the scenario each row is (0-based).

@@ -364,7 +364,7 @@ impl Recorded {
 }
 
 /// A simulation of a scenario: the core's steppable run (docs/model.md
-/// §Integration) with the scenario's integrator, from its initial state
+/// §14) with the scenario's integrator, from its initial state
 /// drawn with `seed` (None: the scenario's). Every method may be called
 /// from any thread: the state is behind a lock, long calls release the GIL,
 /// and Ctrl-C stops them after the step in progress with
@@ -565,7 +565,7 @@ impl Simulation {
         Ok(d)
     }
 
-    /// The energy now (docs/model.md §Energy): `{"J", "V_a", "V_l", "H"}`, `J = V_a + V_l + H`.
+    /// The energy now (docs/model.md §8): `{"J", "V_a", "V_l", "H"}`, `J = V_a + V_l + H`.
     fn energy<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let g = self.lock(py);
         let e = with_state!(&*g, s => s.sim.model().energy(s.sim.t(), s.sim.y()));

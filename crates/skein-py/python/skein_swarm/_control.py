@@ -31,7 +31,7 @@ def control(
     t: float = 0.0,
 ) -> np.ndarray:
     """The accelerations ``u_i`` of skein's formation controller
-    (docs/model.md §Control, eq. 13) for ``M`` agents at once, from what each
+    (docs/model.md §7, eq. 13) for ``M`` agents at once, from what each
     knows — the code the simulation runs for each agent, so that skein's
     control law drops into another simulator.
 
