@@ -381,7 +381,7 @@ fn main() -> ExitCode {
                 Ok(v) => v,
                 Err(code) => return Ok(code),
             };
-            let a = analyze_built(&v.scenario, v.built)?;
+            let a = analyze_built(&v.scenario, v.built);
             if json {
                 out!("{}", serde_json::to_string_pretty(&to_json(&a))?);
             } else {

@@ -157,7 +157,7 @@ pub fn control<'py>(
         t,
     };
     let mut out = vec![0.0; m * dim];
-    let built = |e: skein_scenario::ScenarioError| scenario_error(py, &e.diagnostics);
+    let built = |e: skein_scenario::ScenarioError| scenario_error(py, &e);
     match dim {
         2 => run::<2>(&scenario.parsed.build::<2>().map_err(built)?.model, &batch, &mut out)?,
         _ => run::<3>(&scenario.parsed.build::<3>().map_err(built)?.model, &batch, &mut out)?,

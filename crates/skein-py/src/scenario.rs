@@ -81,11 +81,11 @@ impl Diagnostic {
     }
 }
 
-/// `ScenarioError` carrying `diagnostics`, with one line per error as its message.
-pub fn scenario_error(py: Python<'_>, diagnostics: &[skein_scenario::Diagnostic]) -> PyErr {
-    let message = skein_scenario::ScenarioError { diagnostics: diagnostics.to_vec() }.to_string();
-    let err = ScenarioError::new_err(message);
-    let list: Vec<Diagnostic> = diagnostics.iter().map(Diagnostic::from).collect();
+/// `ScenarioError` carrying the listed diagnostics of `e`, with one line per
+/// error (and `and N more errors` beyond the listed ones) as its message.
+pub fn scenario_error(py: Python<'_>, e: &skein_scenario::ScenarioError) -> PyErr {
+    let err = ScenarioError::new_err(e.to_string());
+    let list: Vec<Diagnostic> = e.diagnostics.iter().map(Diagnostic::from).collect();
     if let Err(e) = list.into_pyobject(py).and_then(|l| err.value(py).setattr("diagnostics", l)) {
         return e;
     }
@@ -104,7 +104,7 @@ pub fn validated(
     let v = py.detach(|| validate(text, origin, &opts));
     match v.into_result() {
         Ok(ok) => Ok((ok.scenario, ok.diagnostics, ok.built)),
-        Err(e) => Err(scenario_error(py, &e.diagnostics)),
+        Err(e) => Err(scenario_error(py, &e)),
     }
 }
 
@@ -135,14 +135,21 @@ impl Scenario {
             toml::from_str(&self.text).map_err(|e| PyValueError::new_err(format!("{}: {e}", self.origin)))?;
         let mut labels = Vec::new();
         for (key, value) in edits {
-            let path = parse_key_path(key)
-                .and_then(|p| check_key_path(&p).map(|()| p))
-                .map_err(|m| scenario_error(py, &[skein_scenario::Diagnostic::error(&self.origin, key, m)]))?;
+            let path = parse_key_path(key).and_then(|p| check_key_path(&p).map(|()| p)).map_err(|m| {
+                scenario_error(
+                    py,
+                    &skein_scenario::ScenarioError::one(skein_scenario::Diagnostic::error(&self.origin, key, m)),
+                )
+            })?;
             let shown = display_key_path(&path);
             let value = to_toml(value, &shown)?;
             labels.push(format!("{shown} = {value}"));
-            set_path(&mut table, &path, value)
-                .map_err(|m| scenario_error(py, &[skein_scenario::Diagnostic::error(&self.origin, &shown, m)]))?;
+            set_path(&mut table, &path, value).map_err(|m| {
+                scenario_error(
+                    py,
+                    &skein_scenario::ScenarioError::one(skein_scenario::Diagnostic::error(&self.origin, &shown, m)),
+                )
+            })?;
         }
         let text = toml::to_string(&table).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let label = format!("{} with {}", self.origin, labels.join(", "));
@@ -161,7 +168,10 @@ impl Scenario {
                 parsed: ok.scenario,
                 warnings: ok.diagnostics.iter().map(strip).collect(),
             }),
-            Err(e) => Err(scenario_error(py, &e.diagnostics.iter().map(strip).collect::<Vec<_>>())),
+            Err(e) => Err(scenario_error(
+                py,
+                &skein_scenario::ScenarioError { diagnostics: e.diagnostics.iter().map(strip).collect(), ..e },
+            )),
         }
     }
 }
@@ -171,8 +181,10 @@ impl Scenario {
     /// Reads and validates the scenario file at `path`.
     #[staticmethod]
     fn from_toml(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
-        let text = std::fs::read_to_string(&path)?;
-        Self::load(py, text, path.display().to_string())
+        let origin = path.display().to_string();
+        let text =
+            skein_scenario::syntax::decode(std::fs::read(&path)?, &origin).map_err(|e| scenario_error(py, &e))?;
+        Self::load(py, text, origin)
     }
 
     /// Validates the scenario `text`; `origin` names it in diagnostics.

@@ -42,11 +42,13 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod analysis;
 pub mod error;
 pub mod keypath;
 pub mod presets;
 pub mod scenario;
 pub mod schema;
+pub mod summary;
 pub mod syntax;
 pub mod validate;
 
