@@ -1,0 +1,91 @@
+//! # Transports: how nodes exchange payloads
+//!
+//! A node sees its transport as an [`Endpoint`]: it publishes a payload on
+//! a key expression and receives the payloads others published. Two
+//! transports implement it: [`MemoryBus`] (threads of one process, for
+//! tests and the in-process twin) and [`crate::zenoh_bus`] (Eclipse Zenoh
+//! between processes and machines). Both carry the encoded bytes of
+//! [`crate::wire`], so the in-memory twin exercises the same encoder and
+//! decoder as the network.
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::Duration;
+
+/// A transport failure (the peer set is gone, the session closed).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("transport: {0}")]
+pub struct TransportError(pub String);
+
+/// One node's access to the transport.
+pub trait Endpoint: Send {
+    /// Publishes `payload` on `key` to every other node.
+    fn publish(&mut self, key: &str, payload: Vec<u8>) -> Result<(), TransportError>;
+
+    /// The next payload another node published, with its key; `None` when
+    /// none came within `timeout`.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError>;
+}
+
+/// Payloads between threads: every endpoint's publications go to every
+/// other endpoint, in order (a full mesh with ideal links).
+pub struct MemoryBus;
+
+impl MemoryBus {
+    /// `count` connected endpoints.
+    pub fn endpoints(count: usize) -> Vec<MemoryEndpoint> {
+        let (senders, receivers): (Vec<_>, Vec<_>) = (0..count).map(|_| channel()).unzip();
+        receivers
+            .into_iter()
+            .enumerate()
+            .map(|(me, inbox)| MemoryEndpoint {
+                peers: senders.iter().enumerate().filter(|(k, _)| *k != me).map(|(_, s)| s.clone()).collect(),
+                inbox,
+            })
+            .collect()
+    }
+}
+
+/// One endpoint of a [`MemoryBus`].
+pub struct MemoryEndpoint {
+    peers: Vec<Sender<(String, Vec<u8>)>>,
+    inbox: Receiver<(String, Vec<u8>)>,
+}
+
+impl Endpoint for MemoryEndpoint {
+    fn publish(&mut self, key: &str, payload: Vec<u8>) -> Result<(), TransportError> {
+        // A peer that has ended (its receiver dropped) no longer listens;
+        // the others still get the payload, as on a network.
+        for p in &self.peers {
+            let _ = p.send((key.to_string(), payload.clone()));
+        }
+        Ok(())
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
+        match self.inbox.recv_timeout(timeout) {
+            Ok(m) => Ok(Some(m)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(TransportError("every peer has ended".into())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_other_endpoint_hears_each_publication_once() {
+        let mut e = MemoryBus::endpoints(3);
+        e[0].publish("k", vec![1]).unwrap();
+        e[2].publish("k", vec![2]).unwrap();
+        let t = Duration::from_millis(10);
+        assert_eq!(e[1].recv(t).unwrap(), Some(("k".into(), vec![1])));
+        assert_eq!(e[1].recv(t).unwrap(), Some(("k".into(), vec![2])));
+        assert_eq!(e[1].recv(t).unwrap(), None);
+        assert_eq!(e[0].recv(t).unwrap(), Some(("k".into(), vec![2])));
+        assert_eq!(e[0].recv(t).unwrap(), None);
+        assert_eq!(e[2].recv(t).unwrap(), Some(("k".into(), vec![1])));
+        assert_eq!(e[2].recv(t).unwrap(), None);
+    }
+}

@@ -1,0 +1,212 @@
+//! # Launch: every node as its own OS process
+//!
+//! [`launch`] runs a scenario in lockstep with one `skein-node agent`
+//! process per agent on this machine, connected in a full mesh of Zenoh
+//! peers over loopback TCP, and the recorder in its own process (the
+//! launcher): node `k` listens on its own port and connects to every node
+//! started before it. It supervises the agents (a child that exits with an
+//! error is reported at once; every child it started is killed, by its
+//! pid, if the run fails) and writes the output folder as `skein run` does
+//! ([`crate::node::record`]).
+//!
+//! Before the first round the nodes meet ([`rendezvous`]): each publishes a
+//! hello with the number of other nodes it has heard, until it has heard
+//! every other node say it has heard everyone. Then every route of the
+//! mesh is up, and no state of the first round can be lost to a
+//! subscription not yet known (Zenoh delivers only to subscribers known at
+//! publication).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use skein_cli::outdir::{Placed, Target};
+use skein_cli::run::Summary;
+use skein_scenario::scenario::{BuiltModel, Scenario};
+use skein_scenario::validate::{ValidateOptions, validate};
+
+use crate::bus::Endpoint;
+use crate::node::{NodeOptions, agent_count, lockstep_dt, record};
+use crate::wire::{self, FORMAT_VERSION, HelloMsg, Message};
+use crate::zenoh_bus::{ZenohEndpoint, ZenohOptions};
+
+/// The name of agent `id`'s node (1-based id): `agent-<id>`.
+pub fn agent_name(id: usize) -> String {
+    format!("agent-{id}")
+}
+
+/// The recorder's node name.
+pub const RECORDER: &str = "recorder";
+
+/// The names of the nodes of a lockstep run of `n` agents with a recorder.
+pub fn lockstep_names(n: usize) -> Vec<String> {
+    std::iter::once(RECORDER.to_string()).chain((1..=n).map(agent_name)).collect()
+}
+
+/// Meets the other nodes `all` (this node is `me`) before the first round
+/// (module docs); fails after `timeout` naming the nodes not heard.
+pub fn rendezvous(endpoint: &mut dyn Endpoint, swarm: &str, me: &str, all: &[String], timeout: Duration) -> Result<()> {
+    let others: Vec<&String> = all.iter().filter(|n| n.as_str() != me).collect();
+    let everyone = others.len() as u32;
+    let mut heard: BTreeMap<String, u32> = BTreeMap::new();
+    let start = Instant::now();
+    let period = Duration::from_millis(50);
+    loop {
+        let count = others.iter().filter(|n| heard.contains_key(n.as_str())).count() as u32;
+        let hello = Message::Hello(HelloMsg { version: FORMAT_VERSION, name: me.to_string(), heard: count });
+        endpoint.publish(&wire::key_of(swarm, &hello), wire::encode(&hello)).map_err(|e| anyhow!("{e}"))?;
+        if count == everyone && others.iter().all(|n| heard.get(n.as_str()) == Some(&everyone)) {
+            return Ok(());
+        }
+        if start.elapsed() > timeout {
+            let silent: Vec<&str> =
+                others.iter().filter(|n| heard.get(n.as_str()) != Some(&everyone)).map(|n| n.as_str()).collect();
+            bail!("{me}: nodes not ready after {timeout:?}: {}", silent.join(", "));
+        }
+        let until = Instant::now() + period;
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            let Some((key, payload)) = endpoint.recv(left).map_err(|e| anyhow!("{e}"))? else { break };
+            // Dimension 2 or 3 does not matter for a hello.
+            if let Ok(Message::Hello(h)) = wire::decode(&key, &payload, 2)
+                && all.contains(&h.name)
+            {
+                let e = heard.entry(h.name).or_insert(0);
+                *e = (*e).max(h.heard);
+            }
+        }
+    }
+}
+
+/// What [`launch`] runs.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// The output folder (`None`: `out/<name>/<stamp>` as `skein run`).
+    pub out: Option<PathBuf>,
+    /// Replace an existing skein folder at `out`.
+    pub force: bool,
+    /// Longest wait for one round.
+    pub deadline: Duration,
+    /// Longest wait for every node to be up.
+    pub startup: Duration,
+    /// The `skein-node` executable the agents run.
+    pub exe: PathBuf,
+    /// No progress bar.
+    pub quiet: bool,
+    /// Node `k` (0: the recorder, `id`: agent `id`) listens on
+    /// `base_port + k`; `None`: free ports the OS picks.
+    pub base_port: Option<u16>,
+}
+
+/// Reads and validates a scenario file; the error lists every diagnostic.
+pub fn load_scenario(path: &Path) -> Result<(Scenario, BuiltModel)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let origin = path.display().to_string();
+    let v = validate(&text, &origin, &ValidateOptions::default()).into_result().map_err(|e| {
+        let lines: Vec<String> = e.diagnostics.iter().map(|d| d.to_string()).collect();
+        anyhow!("{}", lines.join("\n"))
+    })?;
+    Ok((v.scenario, v.built))
+}
+
+/// A free TCP port on loopback (the OS's pick; released before use).
+fn free_port() -> Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+    Ok(l.local_addr()?.port())
+}
+
+/// The swarm name of a scenario: its name with every character outside
+/// `[A-Za-z0-9_-]` replaced by `_`, cut to the name limit.
+pub fn swarm_name(scenario: &Scenario) -> String {
+    let s: String = scenario
+        .name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .take(wire::MAX_NAME_BYTES)
+        .collect();
+    if s.is_empty() { "swarm".into() } else { s }
+}
+
+/// The agent processes, killed (each by its pid) unless they have ended.
+struct Children(Vec<(usize, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+/// Runs `scenario_path` in lockstep, one process per agent (module docs).
+pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Placed)> {
+    let (scenario, built) = load_scenario(scenario_path)?;
+    lockstep_dt(&scenario, &built)?;
+    let n = agent_count(&built);
+    let swarm = swarm_name(&scenario);
+    let names = lockstep_names(n);
+    let ports: Vec<u16> = match opts.base_port {
+        Some(p) if p as usize + n > u16::MAX as usize => {
+            bail!("--base-port {p}: {n} agents need ports up to {}", p as usize + n)
+        }
+        Some(p) => (0..=n as u16).map(|k| p + k).collect(),
+        None => (0..=n).map(|_| free_port()).collect::<Result<_>>()?,
+    };
+    let endpoint = |p: u16| format!("tcp/127.0.0.1:{p}");
+
+    let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], ..ZenohOptions::default() };
+    let mut recorder = ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?;
+    let mut children = Children(Vec::new());
+    for id in 1..=n {
+        let mut cmd = Command::new(&opts.exe);
+        cmd.arg("agent")
+            .arg("--scenario")
+            .arg(scenario_path)
+            .arg("--id")
+            .arg(id.to_string())
+            .arg("--swarm")
+            .arg(&swarm)
+            .arg("--listen")
+            .arg(endpoint(ports[id]))
+            .arg("--deadline-ms")
+            .arg(opts.deadline.as_millis().to_string())
+            .arg("--startup-ms")
+            .arg(opts.startup.as_millis().to_string())
+            .stdin(Stdio::null());
+        for &p in &ports[..id] {
+            cmd.arg("--connect").arg(endpoint(p));
+        }
+        let child = cmd.spawn().with_context(|| format!("starting {} for agent {id}", opts.exe.display()))?;
+        children.0.push((id, child));
+    }
+    rendezvous(&mut recorder, &swarm, RECORDER, &names, opts.startup)?;
+    let target = Target::new(opts.out.clone(), opts.force, PathBuf::from("out").join(&scenario.name));
+    let node = NodeOptions { swarm: swarm.clone(), deadline: opts.deadline };
+    let result = record(&scenario, built, Box::new(recorder), &node, &target, opts.quiet);
+    // Every agent ends with the run; one that does not within the deadline is killed.
+    let until = Instant::now() + opts.deadline;
+    let mut failed = Vec::new();
+    for (id, c) in &mut children.0 {
+        let status = loop {
+            match c.try_wait()? {
+                Some(s) => break Some(s),
+                None if Instant::now() > until => break None,
+                None => std::thread::sleep(Duration::from_millis(20)),
+            }
+        };
+        match status {
+            Some(s) if s.success() => {}
+            Some(s) => failed.push(format!("agent {id} exited with {s}")),
+            None => failed.push(format!("agent {id} did not end and was killed")),
+        }
+    }
+    let placed = result?;
+    if !failed.is_empty() {
+        bail!("{} (the output folder {} is complete)", failed.join("; "), placed.1.path().display());
+    }
+    Ok(placed)
+}

@@ -1,0 +1,23 @@
+//! # skein-node: one process per vehicle
+//!
+//! The distributed controller of docs/model.md run as one process per
+//! agent, exchanging state over Eclipse Zenoh, and the simulator's exact
+//! twin:
+//!
+//! - [`wire`]: key expressions and the versioned CBOR messages
+//!   (docs/network.md lists every field);
+//! - [`bus`]: the transport seen by a node ([`bus::Endpoint`]), in memory
+//!   between threads; [`zenoh_bus`]: the same over Zenoh;
+//! - [`lockstep`]: the rounds of a lockstep run and the `rk4` integrator
+//!   that computes one agent and takes the others from the network;
+//! - [`node`]: an agent's node and the recorder, which writes the output
+//!   folder with `skein run`'s own writer;
+//! - [`launch`]: every node as its own OS process on this machine.
+#![warn(missing_docs)]
+
+pub mod bus;
+pub mod launch;
+pub mod lockstep;
+pub mod node;
+pub mod wire;
+pub mod zenoh_bus;

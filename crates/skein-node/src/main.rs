@@ -1,0 +1,218 @@
+//! The `skein-node` command: `agent` (one agent's node), `leader` (the
+//! virtual leader's publisher) and `launch` (a whole lockstep run, one
+//! process per agent). Everything it does is in the `skein_node` library.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, anyhow};
+use clap::{Args, Parser, Subcommand};
+use skein_node::launch::{LaunchOptions, agent_name, launch, load_scenario, lockstep_names, rendezvous, swarm_name};
+use skein_node::node::{NodeOptions, agent_count, run_agent};
+use skein_node::wire::{self, FORMAT_VERSION, LeaderMsg, Message};
+use skein_node::zenoh_bus::{DEFAULT_LEASE_MS, ZenohEndpoint, ZenohOptions};
+use skein_scenario::scenario::BuiltModel;
+
+#[derive(Parser)]
+#[command(name = "skein-node", version, about = "One process per vehicle: skein's controller over Eclipse Zenoh")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+/// How a node joins the network.
+#[derive(Args, Clone)]
+struct Net {
+    /// The swarm's name in key expressions (default: the scenario's name).
+    #[arg(long)]
+    swarm: Option<String>,
+    /// Zenoh mode: peer, or client of a router.
+    #[arg(long, default_value = "peer")]
+    mode: String,
+    /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
+    #[arg(long)]
+    listen: Vec<String>,
+    /// An endpoint to connect to (repeatable), e.g. tcp/10.0.0.2:7447.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Link lease in ms (a partitioned node is seen gone within it).
+    #[arg(long, default_value_t = DEFAULT_LEASE_MS)]
+    lease_ms: u64,
+    /// Gossip scouting: peers find each other through those they reach.
+    #[arg(long)]
+    gossip: bool,
+}
+
+impl Net {
+    fn zenoh(&self) -> ZenohOptions {
+        ZenohOptions {
+            mode: self.mode.clone(),
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            lease_ms: self.lease_ms,
+            gossip: self.gossip,
+            ..ZenohOptions::default()
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run one agent's node of a lockstep run.
+    Agent {
+        /// The scenario file (every node reads the same).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// The agent's 1-based id.
+        #[arg(long)]
+        id: usize,
+        #[command(flatten)]
+        net: Net,
+        /// Longest wait for one round (ms); a node silent that long counts as lost.
+        #[arg(long, default_value_t = 10_000)]
+        deadline_ms: u64,
+        /// Longest wait for every node to be up (ms).
+        #[arg(long, default_value_t = 60_000)]
+        startup_ms: u64,
+    },
+    /// Publish the virtual leader's state in real time on skein/<swarm>/leader/state.
+    Leader {
+        /// The scenario file.
+        #[arg(long)]
+        scenario: PathBuf,
+        #[command(flatten)]
+        net: Net,
+        /// Messages per second.
+        #[arg(long, default_value_t = 20.0)]
+        rate: f64,
+        /// Simulated seconds per wall-clock second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
+    /// Run a scenario in lockstep, one process per agent, into an output folder.
+    Launch {
+        /// The scenario file (integrator rk4, fixed topology).
+        scenario: PathBuf,
+        /// Lockstep (the only clock so far; accepted for the command's documented form).
+        #[arg(long)]
+        lockstep: bool,
+        /// Output folder (default out/<name>/<stamp>, as skein run).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing skein output folder at --out.
+        #[arg(long)]
+        force: bool,
+        /// Longest wait for one round (ms).
+        #[arg(long, default_value_t = 10_000)]
+        deadline_ms: u64,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Node k listens on tcp/127.0.0.1:(BASE_PORT + k): 0 the recorder, k agent k
+        /// (default: free ports); an observer can then join the mesh.
+        #[arg(long)]
+        base_port: Option<u16>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("skein-node: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::Agent { scenario: path, id, net, deadline_ms, startup_ms } => {
+            let (scenario, built) = load_scenario(&path)?;
+            let n = agent_count(&built);
+            if id == 0 || id > n {
+                return Err(anyhow!("--id {id}: the scenario has agents 1..={n}"));
+            }
+            let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
+            wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
+            let me = agent_name(id);
+            let mut endpoint = ZenohEndpoint::open(&net.zenoh(), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?;
+            rendezvous(&mut endpoint, &swarm, &me, &lockstep_names(n), Duration::from_millis(startup_ms))?;
+            let opts = NodeOptions { swarm, deadline: Duration::from_millis(deadline_ms) };
+            let report = run_agent(&scenario, built, id - 1, Box::new(endpoint), &opts)?;
+            eprintln!("skein-node: {me}: ended at t = {} ({} steps)", report.t, report.stats.steps_accepted);
+            Ok(())
+        }
+        Cmd::Leader { scenario: path, net, rate, speed } => {
+            if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
+                return Err(anyhow!("--rate {rate}: expected a number of Hz in (0, 1000]"));
+            }
+            if !(speed.is_finite() && speed > 0.0) {
+                return Err(anyhow!("--speed {speed}: expected a finite number > 0"));
+            }
+            let (scenario, built) = load_scenario(&path)?;
+            let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
+            wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
+            let mut endpoint =
+                ZenohEndpoint::open(&net.zenoh(), &swarm, "leader").map_err(|e| anyhow!("leader: {e}"))?;
+            match built {
+                BuiltModel::D2(b) => publish_leader(&mut endpoint, &swarm, &b.model, b.settings.t_end, rate, speed),
+                BuiltModel::D3(b) => publish_leader(&mut endpoint, &swarm, &b.model, b.settings.t_end, rate, speed),
+            }
+        }
+        Cmd::Launch { scenario, lockstep: _, out, force, deadline_ms, quiet, base_port } => {
+            let exe = std::env::current_exe().map_err(|e| anyhow!("finding the skein-node executable: {e}"))?;
+            let opts = LaunchOptions {
+                out,
+                force,
+                deadline: Duration::from_millis(deadline_ms),
+                startup: Duration::from_secs(60),
+                exe,
+                quiet,
+                base_port,
+            };
+            let (summary, placed) = launch(&scenario, &opts)?;
+            println!("{}", skein_cli::run::describe(&summary, placed.path()));
+            Ok(())
+        }
+    }
+}
+
+/// Publishes the leader's state `(x_l, v_l, u_l)` at `rate` Hz of wall
+/// time, the simulated time running `speed` times faster, until `t_end`.
+fn publish_leader<const D: usize>(
+    endpoint: &mut ZenohEndpoint,
+    swarm: &str,
+    model: &skein_core::Model<D>,
+    t_end: f64,
+    rate: f64,
+    speed: f64,
+) -> Result<()> {
+    use skein_node::bus::Endpoint;
+    let start = Instant::now();
+    let key = wire::leader_key(swarm);
+    for seq in 0u64.. {
+        let t = (seq as f64 / rate * speed).min(t_end);
+        let l = model.leader.state(t);
+        let msg = Message::Leader(LeaderMsg {
+            version: FORMAT_VERSION,
+            seq,
+            step: seq,
+            t,
+            x: l.x.as_slice().to_vec(),
+            v: l.v.as_slice().to_vec(),
+            u: l.u.as_slice().to_vec(),
+        });
+        endpoint.publish(&key, wire::encode(&msg)).map_err(|e| anyhow!("leader: {e}"))?;
+        if t >= t_end {
+            return Ok(());
+        }
+        if let Some(wait) =
+            (start + Duration::from_secs_f64((seq + 1) as f64 / rate)).checked_duration_since(Instant::now())
+        {
+            std::thread::sleep(wait);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,448 @@
+//! # Wire format: key expressions and messages
+//!
+//! Every message is one CBOR map (RFC 8949) with named fields, the first
+//! of which is `version` ([`FORMAT_VERSION`]). CBOR is compact (a 2-D state
+//! message is under 120 bytes), self-describing (a reader needs no schema
+//! file), carries `f64` without loss, and has well-kept decoders in every
+//! language (`ciborium` here, `cbor2` in Python). docs/network.md lists
+//! every key and field.
+//!
+//! | key expression                    | message          |
+//! |-----------------------------------|------------------|
+//! | `skein/<swarm>/agent/<id>/state`  | [`StateMsg`]     |
+//! | `skein/<swarm>/leader/state`      | [`LeaderMsg`]    |
+//! | `skein/<swarm>/clock`             | [`ClockMsg`]     |
+//! | `skein/<swarm>/node/<name>/hello` | [`HelloMsg`]     |
+//!
+//! A reader decodes a payload with [`decode`]: payloads over
+//! [`MAX_MESSAGE_BYTES`], malformed CBOR, a missing field, a version other
+//! than [`FORMAT_VERSION`], vectors of the wrong length and keys outside the
+//! layout are errors ([`WireError`]), never a panic, and the work is
+//! bounded by the size cap.
+//!
+//! ## References
+//! - C. Bormann, P. Hoffman, "Concise Binary Object Representation (CBOR)",
+//!   RFC 8949 (2020), doi:10.17487/RFC8949.
+
+use serde::{Deserialize, Serialize};
+
+/// The format version every message carries; a reader rejects any other.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// The largest payload a reader decodes (bytes): a state message of a 3-D
+/// agent is under 200 bytes.
+pub const MAX_MESSAGE_BYTES: usize = 4096;
+
+/// The longest swarm name or node name in a key (bytes).
+pub const MAX_NAME_BYTES: usize = 64;
+
+/// Why a payload was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    /// The payload is larger than [`MAX_MESSAGE_BYTES`].
+    #[error("{key}: payload of {bytes} bytes is over the limit of {MAX_MESSAGE_BYTES}")]
+    TooLarge {
+        /// Key expression it came on.
+        key: String,
+        /// Its size.
+        bytes: usize,
+    },
+    /// Not CBOR, or not the message the key calls for.
+    #[error("{key}: malformed message: {reason}")]
+    Malformed {
+        /// Key expression it came on.
+        key: String,
+        /// The decoder's words.
+        reason: String,
+    },
+    /// A format version this reader does not know.
+    #[error("{key}: format version {found}, this reader knows only {FORMAT_VERSION}")]
+    Version {
+        /// Key expression it came on.
+        key: String,
+        /// The version found.
+        found: u64,
+    },
+    /// A field with a value outside its range.
+    #[error("{key}: field {field}: {reason}")]
+    Field {
+        /// Key expression it came on.
+        key: String,
+        /// The field.
+        field: &'static str,
+        /// What is expected.
+        reason: String,
+    },
+    /// A key expression outside the layout of this module.
+    #[error(
+        "{key}: not a key of skein's layout (skein/<swarm>/agent/<id>/state, …/leader/state, …/clock, …/node/<name>/hello)"
+    )]
+    UnknownKey {
+        /// The key.
+        key: String,
+    },
+}
+
+/// What a lockstep state message is a sample of ([`StateMsg::stage`]).
+pub mod stage {
+    /// The initial state, before the first step.
+    pub const INITIAL: u8 = 0;
+    /// The argument of the second RK4 stage, `y_n + h/2 k1`.
+    pub const K2: u8 = 1;
+    /// The argument of the third RK4 stage, `y_n + h/2 k2`.
+    pub const K3: u8 = 2;
+    /// The argument of the fourth RK4 stage, `y_n + h k3`.
+    pub const K4: u8 = 3;
+    /// The state at the end of the step, `y_{n+1}`.
+    pub const END: u8 = 4;
+    /// An output sample inside the step (dense output at `t`).
+    pub const SAMPLE: u8 = 5;
+    /// A real-time state beacon (no lockstep round).
+    pub const BEACON: u8 = 6;
+    /// The node is leaving (SIGTERM): its last message.
+    pub const LEAVING: u8 = 7;
+    /// The largest stage number.
+    pub const MAX: u8 = LEAVING;
+}
+
+/// An agent's state: `skein/<swarm>/agent/<id>/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateMsg {
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// The agent's 1-based id (as in scenario files and `trajectory.csv`).
+    pub id: u32,
+    /// The sender's message counter, from 0, one per message.
+    pub seq: u64,
+    /// Lockstep: the step this state belongs to (0 before the first);
+    /// real time: the control tick.
+    pub step: u64,
+    /// What the state is ([`stage`]).
+    pub stage: u8,
+    /// The sender's time of the state (s, simulation clock).
+    pub t: f64,
+    /// Position (`dim` numbers).
+    pub x: Vec<f64>,
+    /// Velocity (`dim` numbers).
+    pub v: Vec<f64>,
+    /// `aa`, `follower` or `failed`.
+    pub role: String,
+    /// The agent's 1-based alliance.
+    pub alliance: u32,
+    /// Its slot in the alliance's formation frame (`dim` numbers), if the
+    /// alliance flies a shape.
+    pub slot: Option<Vec<f64>>,
+}
+
+/// The virtual leader's state: `skein/<swarm>/leader/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeaderMsg {
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// The sender's message counter.
+    pub seq: u64,
+    /// Lockstep step (or real-time tick).
+    pub step: u64,
+    /// Time of the state (s).
+    pub t: f64,
+    /// `x_l`.
+    pub x: Vec<f64>,
+    /// `v_l`.
+    pub v: Vec<f64>,
+    /// `u_l`, the mission's feed-forward.
+    pub u: Vec<f64>,
+}
+
+/// The coordinator's clock: `skein/<swarm>/clock`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClockMsg {
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// `start`: every node is connected, begin; `stop`: end now.
+    pub command: String,
+    /// Number of nodes taking part (agents and recorder).
+    pub nodes: u32,
+}
+
+/// A node announcing itself: `skein/<swarm>/node/<name>/hello`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HelloMsg {
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// The node's name (`agent-3`, `leader`, `recorder`).
+    pub name: String,
+    /// How many other nodes it has heard a hello from.
+    pub heard: u32,
+}
+
+/// A decoded message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Message {
+    /// An agent's state.
+    State(StateMsg),
+    /// The virtual leader's state.
+    Leader(LeaderMsg),
+    /// The clock.
+    Clock(ClockMsg),
+    /// A hello.
+    Hello(HelloMsg),
+}
+
+/// The key expression prefix of a swarm: `skein/<swarm>`.
+pub fn prefix(swarm: &str) -> String {
+    format!("skein/{swarm}")
+}
+
+/// `skein/<swarm>/agent/<id>/state` (`id` 1-based).
+pub fn state_key(swarm: &str, id: u32) -> String {
+    format!("skein/{swarm}/agent/{id}/state")
+}
+
+/// `skein/<swarm>/leader/state`.
+pub fn leader_key(swarm: &str) -> String {
+    format!("skein/{swarm}/leader/state")
+}
+
+/// `skein/<swarm>/clock`.
+pub fn clock_key(swarm: &str) -> String {
+    format!("skein/{swarm}/clock")
+}
+
+/// `skein/<swarm>/node/<name>/hello`.
+pub fn hello_key(swarm: &str, name: &str) -> String {
+    format!("skein/{swarm}/node/{name}/hello")
+}
+
+/// Checks a swarm or node name: 1 to [`MAX_NAME_BYTES`] bytes of ASCII
+/// letters, digits, `-` and `_` (no key-expression syntax).
+pub fn check_name(what: &str, name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_BYTES
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{what} {name:?}: expected 1 to {MAX_NAME_BYTES} ASCII letters, digits, '-' or '_'"))
+    }
+}
+
+/// The CBOR encoding of `msg`.
+pub fn encode(msg: &Message) -> Vec<u8> {
+    let mut out = Vec::with_capacity(160);
+    let written = match msg {
+        Message::State(m) => ciborium::into_writer(m, &mut out),
+        Message::Leader(m) => ciborium::into_writer(m, &mut out),
+        Message::Clock(m) => ciborium::into_writer(m, &mut out),
+        Message::Hello(m) => ciborium::into_writer(m, &mut out),
+    };
+    // Writing plain structs into a Vec cannot fail.
+    written.expect("CBOR encoding into memory");
+    out
+}
+
+/// The key expression `msg` is published on.
+pub fn key_of(swarm: &str, msg: &Message) -> String {
+    match msg {
+        Message::State(m) => state_key(swarm, m.id),
+        Message::Leader(_) => leader_key(swarm),
+        Message::Clock(_) => clock_key(swarm),
+        Message::Hello(m) => hello_key(swarm, &m.name),
+    }
+}
+
+/// Only the version, read first so that a message of another version is
+/// named as such and not as malformed.
+#[derive(Deserialize)]
+struct Versioned {
+    version: u64,
+}
+
+/// What a key expression of the layout names.
+#[derive(Debug, Clone, PartialEq)]
+enum KeyKind {
+    State(u32),
+    Leader,
+    Clock,
+    Hello(String),
+}
+
+fn key_kind(key: &str) -> Option<KeyKind> {
+    let parts: Vec<&str> = key.split('/').collect();
+    let name_ok = |s: &str| check_name("", s).is_ok();
+    match parts.as_slice() {
+        ["skein", swarm, "agent", id, "state"] if name_ok(swarm) => {
+            id.parse::<u32>().ok().filter(|&i| i >= 1 && id.bytes().all(|b| b.is_ascii_digit())).map(KeyKind::State)
+        }
+        ["skein", swarm, "leader", "state"] if name_ok(swarm) => Some(KeyKind::Leader),
+        ["skein", swarm, "clock"] if name_ok(swarm) => Some(KeyKind::Clock),
+        ["skein", swarm, "node", name, "hello"] if name_ok(swarm) && name_ok(name) => {
+            Some(KeyKind::Hello(name.to_string()))
+        }
+        _ => None,
+    }
+}
+
+fn from_cbor<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> Result<T, WireError> {
+    ciborium::from_reader(bytes).map_err(|e| WireError::Malformed { key: key.to_string(), reason: e.to_string() })
+}
+
+/// Decodes a payload received on `key` for a swarm of dimension `dim`
+/// (module docs: every rejection is a [`WireError`]).
+pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(WireError::TooLarge { key: key.to_string(), bytes: bytes.len() });
+    }
+    let kind = key_kind(key).ok_or_else(|| WireError::UnknownKey { key: key.to_string() })?;
+    let Versioned { version } = from_cbor(key, bytes)?;
+    if version != FORMAT_VERSION as u64 {
+        return Err(WireError::Version { key: key.to_string(), found: version });
+    }
+    let field = |field: &'static str, reason: String| WireError::Field { key: key.to_string(), field, reason };
+    let vector = |field: &'static str, v: &[f64]| match v.len() == dim {
+        true => Ok(()),
+        false => Err(field_err(key, field, format!("{} numbers, the swarm is {dim}-D", v.len()))),
+    };
+    Ok(match kind {
+        KeyKind::State(id) => {
+            let m: StateMsg = from_cbor(key, bytes)?;
+            if m.id != id {
+                return Err(field("id", format!("{} on the key of agent {id}", m.id)));
+            }
+            if m.stage > stage::MAX {
+                return Err(field("stage", format!("{}, expected 0..={}", m.stage, stage::MAX)));
+            }
+            if !matches!(m.role.as_str(), "aa" | "follower" | "failed") {
+                return Err(field("role", format!("{:?}, expected aa, follower or failed", m.role)));
+            }
+            if m.alliance == 0 {
+                return Err(field("alliance", "0, alliances are 1-based".into()));
+            }
+            vector("x", &m.x)?;
+            vector("v", &m.v)?;
+            if let Some(s) = &m.slot {
+                vector("slot", s)?;
+            }
+            Message::State(m)
+        }
+        KeyKind::Leader => {
+            let m: LeaderMsg = from_cbor(key, bytes)?;
+            vector("x", &m.x)?;
+            vector("v", &m.v)?;
+            vector("u", &m.u)?;
+            Message::Leader(m)
+        }
+        KeyKind::Clock => {
+            let m: ClockMsg = from_cbor(key, bytes)?;
+            if !matches!(m.command.as_str(), "start" | "stop") {
+                return Err(field("command", format!("{:?}, expected start or stop", m.command)));
+            }
+            Message::Clock(m)
+        }
+        KeyKind::Hello(name) => {
+            let m: HelloMsg = from_cbor(key, bytes)?;
+            if m.name != name {
+                return Err(field("name", format!("{:?} on the key of node {name:?}", m.name)));
+            }
+            Message::Hello(m)
+        }
+    })
+}
+
+fn field_err(key: &str, field: &'static str, reason: String) -> WireError {
+    WireError::Field { key: key.to_string(), field, reason }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(id: u32, x: Vec<f64>) -> StateMsg {
+        StateMsg {
+            version: FORMAT_VERSION,
+            id,
+            seq: 7,
+            step: 3,
+            stage: stage::K3,
+            t: 0.125,
+            v: vec![-0.0, f64::MIN_POSITIVE],
+            x,
+            role: "aa".into(),
+            alliance: 1,
+            slot: None,
+        }
+    }
+
+    #[test]
+    fn state_round_trips_bit_for_bit() {
+        // Values whose bits a lossy float encoding would change.
+        let x = vec![0.1 + 0.2, -1.0e-300_f64 / 3.0];
+        let m = Message::State(state(2, x.clone()));
+        let bytes = encode(&m);
+        assert!(bytes.len() < 160, "{} bytes", bytes.len());
+        let Message::State(back) = decode(&state_key("s", 2), &bytes, 2).unwrap() else { panic!("not a state") };
+        assert_eq!(
+            back.x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            x.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(back.v[0].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(Message::State(back), m);
+    }
+
+    #[test]
+    fn unknown_version_is_rejected_by_name() {
+        let mut s = state(1, vec![1.0, 2.0]);
+        s.version = 2;
+        let bytes = encode(&Message::State(s));
+        let e = decode(&state_key("s", 1), &bytes, 2).unwrap_err();
+        assert_eq!(e, WireError::Version { key: "skein/s/agent/1/state".into(), found: 2 });
+    }
+
+    #[test]
+    fn malformed_and_oversized_payloads_are_errors() {
+        let key = state_key("s", 1);
+        assert!(matches!(decode(&key, b"\xff\x00garbage", 2), Err(WireError::Malformed { .. })));
+        assert!(matches!(decode(&key, &[], 2), Err(WireError::Malformed { .. })));
+        let big = vec![0u8; MAX_MESSAGE_BYTES + 1];
+        assert!(
+            matches!(decode(&key, &big, 2), Err(WireError::TooLarge { bytes, .. }) if bytes == MAX_MESSAGE_BYTES + 1)
+        );
+        // A valid leader message on an agent's key is not a state.
+        let leader = encode(&Message::Leader(LeaderMsg {
+            version: 1,
+            seq: 0,
+            step: 0,
+            t: 0.0,
+            x: vec![0.0; 2],
+            v: vec![0.0; 2],
+            u: vec![0.0; 2],
+        }));
+        assert!(matches!(decode(&key, &leader, 2), Err(WireError::Malformed { .. })));
+        // Every truncation of a valid message is rejected, none panics.
+        let bytes = encode(&Message::State(state(1, vec![1.0, 2.0])));
+        for cut in 0..bytes.len() {
+            assert!(decode(&key, &bytes[..cut], 2).is_err(), "cut at {cut}");
+        }
+    }
+
+    #[test]
+    fn fields_are_checked_against_the_key_and_the_dimension() {
+        let bytes = encode(&Message::State(state(3, vec![1.0, 2.0])));
+        assert!(matches!(decode(&state_key("s", 1), &bytes, 2), Err(WireError::Field { field: "id", .. })));
+        assert!(matches!(decode(&state_key("s", 3), &bytes, 3), Err(WireError::Field { field: "x", .. })));
+        assert!(matches!(decode("skein/s/agent/0/state", &bytes, 2), Err(WireError::UnknownKey { .. })));
+        assert!(matches!(decode("skein/s/agent/+3/state", &bytes, 2), Err(WireError::UnknownKey { .. })));
+        assert!(matches!(decode("other/s/clock", &bytes, 2), Err(WireError::UnknownKey { .. })));
+        let mut s = state(3, vec![1.0, 2.0]);
+        s.role = "king".into();
+        let e = decode(&state_key("s", 3), &encode(&Message::State(s)), 2).unwrap_err();
+        assert!(matches!(e, WireError::Field { field: "role", .. }));
+    }
+
+    #[test]
+    fn names_are_checked() {
+        assert!(check_name("swarm", "paper-fig4_2").is_ok());
+        for bad in ["", "a/b", "a*", "é", &"x".repeat(MAX_NAME_BYTES + 1)] {
+            assert!(check_name("swarm", bad).is_err(), "{bad:?}");
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! # Zenoh transport
+//!
+//! An [`Endpoint`] on an Eclipse Zenoh session: a **peer** (or a client of
+//! a router) with multicast scouting off and explicit endpoints
+//! ([`ZenohOptions`]); it subscribes to `skein/<swarm>/**` and publishes
+//! each key with a publisher declared once, reliable, blocking on
+//! congestion (a lockstep round must not lose a state) and express (not
+//! batched: a round waits for every message). Payloads larger than
+//! [`crate::wire::MAX_MESSAGE_BYTES`] are dropped at reception before they
+//! are copied, so a misbehaving peer cannot make a node do unbounded work.
+//!
+//! Topologies that work with Zenoh 1.9+ (docs/deployment.md): a full mesh
+//! of peers (each peer connects to every other, or gossip scouting lets
+//! them find each other through the first), and one router per group with
+//! its members as **clients** (a router routes between clients, not
+//! between peers).
+//!
+//! Each node also declares a liveliness token `skein/<swarm>/alive/<name>`,
+//! which the others see vanish when it dies (within the lease).
+
+use std::collections::HashMap;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::Duration;
+
+use zenoh::Wait;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Locality, Sample};
+
+use crate::bus::{Endpoint, TransportError};
+use crate::wire::MAX_MESSAGE_BYTES;
+
+/// Default link lease (ms): a silent partition is noticed within about
+/// three quarters of it (Zenoh's default is 10 000 ms).
+pub const DEFAULT_LEASE_MS: u64 = 2000;
+
+/// How a node joins the Zenoh network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZenohOptions {
+    /// `peer` (default) or `client` (of a router).
+    pub mode: String,
+    /// Endpoints to listen on (`tcp/127.0.0.1:7447`).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Link lease (ms).
+    pub lease_ms: u64,
+    /// Gossip scouting (peers learn of each other through those they reach).
+    pub gossip: bool,
+    /// How long opening waits for the `connect` endpoints (ms).
+    pub connect_timeout_ms: u64,
+}
+
+impl Default for ZenohOptions {
+    fn default() -> Self {
+        Self {
+            mode: "peer".into(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            lease_ms: DEFAULT_LEASE_MS,
+            gossip: false,
+            connect_timeout_ms: 30_000,
+        }
+    }
+}
+
+impl ZenohOptions {
+    /// The Zenoh configuration of these options.
+    pub fn config(&self) -> Result<zenoh::Config, TransportError> {
+        if !matches!(self.mode.as_str(), "peer" | "client") {
+            return Err(TransportError(format!("mode {:?}: expected peer or client", self.mode)));
+        }
+        let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+        let mut c = zenoh::Config::default();
+        let settings = [
+            ("mode", format!("{:?}", self.mode)),
+            ("scouting/multicast/enabled", "false".into()),
+            ("scouting/gossip/enabled", self.gossip.to_string()),
+            ("listen/endpoints", json(&self.listen)),
+            ("connect/endpoints", json(&self.connect)),
+            ("connect/timeout_ms", self.connect_timeout_ms.to_string()),
+            ("transport/link/tx/lease", self.lease_ms.to_string()),
+        ];
+        for (key, value) in settings {
+            c.insert_json5(key, &value).map_err(|e| TransportError(format!("zenoh config {key} = {value}: {e}")))?;
+        }
+        Ok(c)
+    }
+}
+
+/// A node's Zenoh session, subscribed to its swarm.
+pub struct ZenohEndpoint {
+    session: zenoh::Session,
+    _subscriber: Subscriber<()>,
+    _token: LivelinessToken,
+    inbox: Receiver<(String, Vec<u8>)>,
+    publishers: HashMap<String, Publisher<'static>>,
+}
+
+impl ZenohEndpoint {
+    /// Opens a session with `opts`, subscribes to `skein/<swarm>/**` and
+    /// declares the liveliness token of node `name`.
+    pub fn open(opts: &ZenohOptions, swarm: &str, name: &str) -> Result<Self, TransportError> {
+        let err = |what: &str, e: zenoh::Error| TransportError(format!("{what}: {e}"));
+        let session = zenoh::open(opts.config()?).wait().map_err(|e| err("opening the zenoh session", e))?;
+        let (tx, inbox) = channel();
+        let subscriber = session
+            .declare_subscriber(format!("skein/{swarm}/**"))
+            .allowed_origin(Locality::Remote)
+            .callback(move |s: Sample| {
+                if s.payload().len() <= MAX_MESSAGE_BYTES {
+                    let _ = tx.send((s.key_expr().as_str().to_string(), s.payload().to_bytes().into_owned()));
+                } else {
+                    eprintln!("skein-node: dropped a payload of {} bytes on {}", s.payload().len(), s.key_expr());
+                }
+            })
+            .wait()
+            .map_err(|e| err("declaring the subscriber", e))?;
+        let token = session
+            .liveliness()
+            .declare_token(format!("skein/{swarm}/alive/{name}"))
+            .wait()
+            .map_err(|e| err("declaring the liveliness token", e))?;
+        Ok(Self { session, _subscriber: subscriber, _token: token, inbox, publishers: HashMap::new() })
+    }
+
+    /// The session (for liveliness queries and subscriptions of its own).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+}
+
+impl Endpoint for ZenohEndpoint {
+    fn publish(&mut self, key: &str, payload: Vec<u8>) -> Result<(), TransportError> {
+        if !self.publishers.contains_key(key) {
+            let p = self
+                .session
+                .declare_publisher(key.to_string())
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .allowed_destination(Locality::Remote)
+                .wait()
+                .map_err(|e| TransportError(format!("declaring the publisher of {key}: {e}")))?;
+            self.publishers.insert(key.to_string(), p);
+        }
+        let p = &self.publishers[key];
+        p.put(payload).wait().map_err(|e| TransportError(format!("publishing on {key}: {e}")))
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
+        match self.inbox.recv_timeout(timeout) {
+            Ok(m) => Ok(Some(m)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(TransportError("the zenoh subscriber has closed".into())),
+        }
+    }
+}
