@@ -70,6 +70,33 @@ impl Endpoint for MemoryEndpoint {
     }
 }
 
+/// An endpoint that first hands back payloads already taken from it
+/// (those that came during start-up and belong to the run).
+pub struct Replay {
+    stash: std::collections::VecDeque<(String, Vec<u8>)>,
+    inner: Box<dyn Endpoint>,
+}
+
+impl Replay {
+    /// `inner`, whose next payloads are `stash`, in order.
+    pub fn new(inner: Box<dyn Endpoint>, stash: Vec<(String, Vec<u8>)>) -> Self {
+        Self { stash: stash.into(), inner }
+    }
+}
+
+impl Endpoint for Replay {
+    fn publish(&mut self, key: &str, payload: Vec<u8>) -> Result<(), TransportError> {
+        self.inner.publish(key, payload)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
+        match self.stash.pop_front() {
+            Some(m) => Ok(Some(m)),
+            None => self.inner.recv(timeout),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -87,5 +114,17 @@ mod tests {
         assert_eq!(e[0].recv(t).unwrap(), None);
         assert_eq!(e[2].recv(t).unwrap(), Some(("k".into(), vec![1])));
         assert_eq!(e[2].recv(t).unwrap(), None);
+    }
+
+    #[test]
+    fn replay_hands_back_the_stash_first() {
+        let mut e = MemoryBus::endpoints(2);
+        let b = e.pop().unwrap();
+        e[0].publish("k", vec![2]).unwrap();
+        let mut r = Replay::new(Box::new(b), vec![("s".into(), vec![1])]);
+        let t = Duration::from_millis(10);
+        assert_eq!(r.recv(t).unwrap(), Some(("s".into(), vec![1])));
+        assert_eq!(r.recv(t).unwrap(), Some(("k".into(), vec![2])));
+        assert_eq!(r.recv(t).unwrap(), None);
     }
 }

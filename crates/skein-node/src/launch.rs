@@ -27,7 +27,7 @@ use skein_cli::run::Summary;
 use skein_scenario::scenario::{BuiltModel, Scenario};
 use skein_scenario::validate::{ValidateOptions, validate};
 
-use crate::bus::Endpoint;
+use crate::bus::{Endpoint, Replay};
 use crate::node::{NodeOptions, agent_count, lockstep_dt, record};
 use crate::wire::{self, FORMAT_VERSION, HelloMsg, Message};
 use crate::zenoh_bus::{ZenohEndpoint, ZenohOptions};
@@ -46,11 +46,21 @@ pub fn lockstep_names(n: usize) -> Vec<String> {
 }
 
 /// Meets the other nodes `all` (this node is `me`) before the first round
-/// (module docs); fails after `timeout` naming the nodes not heard.
-pub fn rendezvous(endpoint: &mut dyn Endpoint, swarm: &str, me: &str, all: &[String], timeout: Duration) -> Result<()> {
+/// (module docs); fails after `timeout` naming the nodes not heard. Returns
+/// the endpoint with the run's messages that came meanwhile (a node that
+/// has met everyone starts publishing while others still wait for hellos)
+/// still to be received.
+pub fn rendezvous(
+    mut endpoint: Box<dyn Endpoint>,
+    swarm: &str,
+    me: &str,
+    all: &[String],
+    timeout: Duration,
+) -> Result<Box<dyn Endpoint>> {
     let others: Vec<&String> = all.iter().filter(|n| n.as_str() != me).collect();
     let everyone = others.len() as u32;
     let mut heard: BTreeMap<String, u32> = BTreeMap::new();
+    let mut stash = Vec::new();
     let start = Instant::now();
     let period = Duration::from_millis(50);
     loop {
@@ -58,7 +68,7 @@ pub fn rendezvous(endpoint: &mut dyn Endpoint, swarm: &str, me: &str, all: &[Str
         let hello = Message::Hello(HelloMsg { version: FORMAT_VERSION, name: me.to_string(), heard: count });
         endpoint.publish(&wire::key_of(swarm, &hello), wire::encode(&hello)).map_err(|e| anyhow!("{e}"))?;
         if count == everyone && others.iter().all(|n| heard.get(n.as_str()) == Some(&everyone)) {
-            return Ok(());
+            return Ok(Box::new(Replay::new(endpoint, stash)));
         }
         if start.elapsed() > timeout {
             let silent: Vec<&str> =
@@ -69,11 +79,13 @@ pub fn rendezvous(endpoint: &mut dyn Endpoint, swarm: &str, me: &str, all: &[Str
         while let Some(left) = until.checked_duration_since(Instant::now()) {
             let Some((key, payload)) = endpoint.recv(left).map_err(|e| anyhow!("{e}"))? else { break };
             // Dimension 2 or 3 does not matter for a hello.
-            if let Ok(Message::Hello(h)) = wire::decode(&key, &payload, 2)
-                && all.contains(&h.name)
-            {
-                let e = heard.entry(h.name).or_insert(0);
-                *e = (*e).max(h.heard);
+            match wire::decode(&key, &payload, 2) {
+                Ok(Message::Hello(h)) if all.contains(&h.name) => {
+                    let e = heard.entry(h.name).or_insert(0);
+                    *e = (*e).max(h.heard);
+                }
+                Ok(Message::Hello(_)) => {}
+                _ => stash.push((key, payload)),
             }
         }
     }
@@ -159,7 +171,7 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     let endpoint = |p: u16| format!("tcp/127.0.0.1:{p}");
 
     let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], ..ZenohOptions::default() };
-    let mut recorder = ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?;
+    let recorder = ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?;
     let mut children = Children(Vec::new());
     for id in 1..=n {
         let mut cmd = Command::new(&opts.exe);
@@ -183,10 +195,10 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         let child = cmd.spawn().with_context(|| format!("starting {} for agent {id}", opts.exe.display()))?;
         children.0.push((id, child));
     }
-    rendezvous(&mut recorder, &swarm, RECORDER, &names, opts.startup)?;
+    let recorder = rendezvous(Box::new(recorder), &swarm, RECORDER, &names, opts.startup)?;
     let target = Target::new(opts.out.clone(), opts.force, PathBuf::from("out").join(&scenario.name));
     let node = NodeOptions { swarm: swarm.clone(), deadline: opts.deadline };
-    let result = record(&scenario, built, Box::new(recorder), &node, &target, opts.quiet);
+    let result = record(&scenario, built, recorder, &node, &target, opts.quiet);
     // Every agent ends with the run; one that does not within the deadline is killed.
     let until = Instant::now() + opts.deadline;
     let mut failed = Vec::new();

@@ -137,10 +137,11 @@ fn run(cli: Cli) -> Result<()> {
             let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
             wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
             let me = agent_name(id);
-            let mut endpoint = ZenohEndpoint::open(&net.zenoh(), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?;
-            rendezvous(&mut endpoint, &swarm, &me, &lockstep_names(n), Duration::from_millis(startup_ms))?;
+            let endpoint = ZenohEndpoint::open(&net.zenoh(), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?;
+            let endpoint =
+                rendezvous(Box::new(endpoint), &swarm, &me, &lockstep_names(n), Duration::from_millis(startup_ms))?;
             let opts = NodeOptions { swarm, deadline: Duration::from_millis(deadline_ms) };
-            let report = run_agent(&scenario, built, id - 1, Box::new(endpoint), &opts)?;
+            let report = run_agent(&scenario, built, id - 1, endpoint, &opts)?;
             eprintln!("skein-node: {me}: ended at t = {} ({} steps)", report.t, report.stats.steps_accepted);
             Ok(())
         }

@@ -1,10 +1,11 @@
 //! `skein-node launch --lockstep`: one OS process per agent over Zenoh on
 //! loopback, and the folder it records equals `skein run`'s: the same
 //! `trajectory.csv` and `metrics.csv` bytes, and a summary that `skein`
-//! reads back.
+//! reads back. The runs go one at a time (each starts a process per agent).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Mutex;
 
 use skein_cli::outdir::Target;
 use skein_node::launch::load_scenario;
@@ -13,9 +14,25 @@ fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios").join(format!("{name}.toml"))
 }
 
-fn launched_equals_skein_run(name: &str) {
-    let path = scenario(name);
+/// One launched run at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Launches scenario `name` (cut to `t_end` if given) and compares its
+/// folder with `skein run`'s.
+fn launched_equals_skein_run(name: &str, t_end: Option<f64>) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
+    let path = match t_end {
+        None => scenario(name),
+        Some(t) => {
+            let text = std::fs::read_to_string(scenario(name)).unwrap();
+            let cut =
+                text.lines().map(|l| if l.starts_with("t_end =") { format!("t_end = {t:?}") } else { l.to_string() });
+            let p = dir.path().join(format!("{name}.toml"));
+            std::fs::write(&p, cut.collect::<Vec<_>>().join("\n")).unwrap();
+            p
+        }
+    };
     let (sim, net) = (dir.path().join("sim"), dir.path().join("net"));
     let (s, built) = load_scenario(&path).unwrap();
     skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
@@ -40,17 +57,20 @@ fn launched_equals_skein_run(name: &str) {
 
 #[test]
 fn paper_fig4_over_processes_ideal() {
-    launched_equals_skein_run("paper-fig4-rk4");
+    launched_equals_skein_run("paper-fig4-rk4", None);
 }
 
 #[test]
 fn paper_fig4_over_processes_radio() {
-    launched_equals_skein_run("paper-fig4-rk4-radio");
+    launched_equals_skein_run("paper-fig4-rk4-radio", None);
 }
 
+/// The first 8 s of the 40 (13 processes and about 5 rounds a step take
+/// minutes on a loaded 2-core machine; tests/twin.rs runs all 40 s in one
+/// process).
 #[test]
 fn hierarchy_12_over_processes_radio() {
-    launched_equals_skein_run("hierarchy-12-rk4-radio");
+    launched_equals_skein_run("hierarchy-12-rk4-radio", Some(8.0));
 }
 
 /// A scenario lockstep cannot run is refused before any process starts.
