@@ -1,6 +1,7 @@
 //! # Lockstep: the simulator's twin over a network
 //!
-//! In lockstep every node runs the same core [`Simulation`] of the same
+//! In lockstep every node runs the same core
+//! [`Simulation`](skein_core::simulate::Simulation) of the same
 //! scenario, but its integrator ([`LockstepRk4`]) computes only the node's
 //! own agent and takes every other agent's numbers from the network. One
 //! RK4 step of agent `i` (`rk4`, skein-core's `Rk4`, the same operations in
@@ -98,6 +99,9 @@ impl Tag {
 /// of one step differ only by their time).
 type RoundKey = (u64, u8, u64);
 
+/// Each agent's `(x, v)` of one round, as far as it has come.
+type Rows = Vec<Option<(Vec<f64>, Vec<f64>)>>;
+
 /// One node's side of the lockstep rounds: publishes its agent's rows and
 /// collects every other agent's.
 pub struct Lockstep {
@@ -110,7 +114,7 @@ pub struct Lockstep {
     /// Longest wait for one round.
     pub deadline: Duration,
     /// States received ahead of the round that needs them.
-    pending: HashMap<RoundKey, Vec<Option<(Vec<f64>, Vec<f64>)>>>,
+    pending: HashMap<RoundKey, Rows>,
     seq: u64,
     tag: Arc<Mutex<Tag>>,
     failure: Arc<Mutex<Option<String>>>,
