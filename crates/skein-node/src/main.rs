@@ -94,7 +94,8 @@ enum Cmd {
     Launch {
         /// The scenario file (integrator rk4, fixed topology).
         scenario: PathBuf,
-        /// Lockstep (the only clock so far; accepted for the command's documented form).
+        /// Lockstep: every stage of every step is one round of messages (the
+        /// only clock built so far, so it must be given).
         #[arg(long)]
         lockstep: bool,
         /// Output folder (default out/<name>/<stamp>, as skein run).
@@ -162,7 +163,10 @@ fn run(cli: Cli) -> Result<()> {
                 BuiltModel::D3(b) => publish_leader(&mut endpoint, &swarm, &b.model, b.settings.t_end, rate, speed),
             }
         }
-        Cmd::Launch { scenario, lockstep: _, out, force, deadline_ms, quiet, base_port } => {
+        Cmd::Launch { scenario, lockstep, out, force, deadline_ms, quiet, base_port } => {
+            if !lockstep {
+                return Err(anyhow!("launch: only the lockstep clock is built so far: pass --lockstep"));
+            }
             let exe = std::env::current_exe().map_err(|e| anyhow!("finding the skein-node executable: {e}"))?;
             let opts = LaunchOptions {
                 out,

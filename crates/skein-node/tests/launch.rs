@@ -77,8 +77,13 @@ fn hierarchy_12_over_processes_radio() {
 #[test]
 fn an_adaptive_integrator_is_refused() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skein-scenario/presets/paper-fig4.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_skein-node")).arg("launch").arg(&path).output().unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_skein-node")).args(["launch", "--lockstep"]).arg(&path).output().unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("sim.integrator") && stderr.contains("rk4"), "{stderr}");
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_skein-node")).arg("launch").arg(scenario("paper-fig4-rk4")).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pass --lockstep"));
 }
