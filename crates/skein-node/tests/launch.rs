@@ -1,0 +1,89 @@
+//! `skein-node launch --lockstep`: one OS process per agent over Zenoh on
+//! loopback, and the folder it records equals `skein run`'s: the same
+//! `trajectory.csv` and `metrics.csv` bytes, and a summary that `skein`
+//! reads back. The runs go one at a time (each starts a process per agent).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+
+use skein_cli::outdir::Target;
+use skein_node::launch::load_scenario;
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios").join(format!("{name}.toml"))
+}
+
+/// One launched run at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Launches scenario `name` (cut to `t_end` if given) and compares its
+/// folder with `skein run`'s.
+fn launched_equals_skein_run(name: &str, t_end: Option<f64>) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let path = match t_end {
+        None => scenario(name),
+        Some(t) => {
+            let text = std::fs::read_to_string(scenario(name)).unwrap();
+            let cut =
+                text.lines().map(|l| if l.starts_with("t_end =") { format!("t_end = {t:?}") } else { l.to_string() });
+            let p = dir.path().join(format!("{name}.toml"));
+            std::fs::write(&p, cut.collect::<Vec<_>>().join("\n")).unwrap();
+            p
+        }
+    };
+    let (sim, net) = (dir.path().join("sim"), dir.path().join("net"));
+    let (s, built) = load_scenario(&path).unwrap();
+    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
+
+    let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
+        .args(["launch", "--lockstep", "--quiet", "--out"])
+        .arg(&net)
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{name}: launch failed: {stderr}");
+    for f in ["trajectory.csv", "metrics.csv"] {
+        let (a, b) = (std::fs::read(sim.join(f)).unwrap(), std::fs::read(net.join(f)).unwrap());
+        assert!(a.len() > 10_000, "{f}: {} bytes", a.len());
+        assert!(a == b, "{name}: {f} differs between skein run and launch");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(net.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "ok");
+    assert_eq!(summary["integrator"], "rk4");
+}
+
+#[test]
+fn paper_fig4_over_processes_ideal() {
+    launched_equals_skein_run("paper-fig4-rk4", None);
+}
+
+#[test]
+fn paper_fig4_over_processes_radio() {
+    launched_equals_skein_run("paper-fig4-rk4-radio", None);
+}
+
+/// The first 8 s of the 40 (13 processes and about 5 rounds a step take
+/// minutes on a loaded 2-core machine; tests/twin.rs runs all 40 s in one
+/// process).
+#[test]
+fn hierarchy_12_over_processes_radio() {
+    launched_equals_skein_run("hierarchy-12-rk4-radio", Some(8.0));
+}
+
+/// A scenario lockstep cannot run is refused before any process starts.
+#[test]
+fn an_adaptive_integrator_is_refused() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skein-scenario/presets/paper-fig4.toml");
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_skein-node")).args(["launch", "--lockstep"]).arg(&path).output().unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("sim.integrator") && stderr.contains("rk4"), "{stderr}");
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_skein-node")).arg("launch").arg(scenario("paper-fig4-rk4")).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pass --lockstep"));
+}
