@@ -359,10 +359,17 @@ impl<const D: usize> Model<D> {
         l: &LeaderState<D>,
         frame: (f64, f64),
     ) -> Option<LeaderMessage<D>> {
-        let s = &self.structure;
-        match comm {
-            None => s.is_aa(i).then(|| LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
-            Some(_) => s.is_aa(i).then(|| self.received_leader_message(comm, i, t, l, frame)).flatten(),
+        if !self.structure.is_aa(i) {
+            return None;
+        }
+        let input = comm.map_or(Received::Live, |c| c.leader_input(i, t));
+        match input {
+            Received::Live => Some(LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
+            Received::Held { x, v, .. } => {
+                let held = LeaderState { x, v, u: l.u };
+                Some(LeaderMessage { anchor: self.anchor_of(i, &held, self.frame(&held)), v })
+            }
+            Received::Nothing => None,
         }
     }
 
@@ -406,28 +413,6 @@ impl<const D: usize> Model<D> {
         match c.neighbor_input(i, j, same, t) {
             Received::Live => Some(m),
             Received::Held { x, v, .. } => Some(NeighborMessage { x, v, ..m }),
-            Received::Nothing => None,
-        }
-    }
-
-    /// The leader's message AA `i` uses at `t` (the true leader in state `l`
-    /// without a communication model), `None` if it has none usable.
-    #[inline(always)]
-    pub fn received_leader_message(
-        &self,
-        comm: Option<&Comm<D>>,
-        i: usize,
-        t: f64,
-        l: &LeaderState<D>,
-        frame: (f64, f64),
-    ) -> Option<LeaderMessage<D>> {
-        let input = comm.map_or(Received::Live, |c| c.leader_input(i, t));
-        match input {
-            Received::Live => Some(LeaderMessage { anchor: self.anchor_of(i, l, frame), v: l.v }),
-            Received::Held { x, v, .. } => {
-                let held = LeaderState { x, v, u: l.u };
-                Some(LeaderMessage { anchor: self.anchor_of(i, &held, self.frame(&held)), v })
-            }
             Received::Nothing => None,
         }
     }
