@@ -12,12 +12,14 @@
 //!   that computes one agent and takes the others from the network;
 //! - [`node`]: an agent's node and the recorder, which writes the output
 //!   folder with `skein run`'s own writer;
-//! - [`launch`]: every node as its own OS process on this machine.
+//! - [`launch`]: every node as its own OS process on this machine;
+//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]).
 #![warn(missing_docs)]
 
 pub mod bus;
 pub mod launch;
 pub mod lockstep;
 pub mod node;
+pub mod vehicle;
 pub mod wire;
 pub mod zenoh_bus;
