@@ -3,7 +3,7 @@
 //! The `skein` command on top of `skein-core` and `skein-scenario` (scenario
 //! files, presets, validation): runs and their output files, parameter
 //! sweeps (`sweep`), plots (`plot`), the animated viewer (`view`), its video
-//! export (`video`), output folders (`outdir`) and the progress bar
+//! export (`video`), gain tuning (`tune`), output folders (`outdir`) and the progress bar
 //! (`progress`). The binary (`src/main.rs`) only parses arguments.
 #![warn(missing_docs)]
 
@@ -21,5 +21,7 @@ pub mod rundata;
 pub mod sweep;
 pub mod sweepplot;
 pub mod table;
+pub mod tune;
+pub mod tuneplot;
 pub mod video;
 pub mod view;

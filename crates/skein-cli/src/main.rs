@@ -151,6 +151,50 @@ enum Command {
         #[command(flatten)]
         threads: Threads,
     },
+    /// Tune scenario keys with CMA-ES against the [tune] objective over seeds; best.toml, tune.csv, tune.json.
+    #[command(after_help = EXIT_STATUS_HELP)]
+    Tune {
+        /// Scenario file (TOML, format v1).
+        scenario: Option<PathBuf>,
+        /// Tune a built-in preset instead of a file (default: paper-fig4).
+        #[arg(long, conflicts_with = "scenario")]
+        preset: Option<String>,
+        /// A key to tune and its range, KEY=LOW..HIGH (gains.a=1..40); repeat for more keys.
+        #[arg(long = "param", required = true, allow_hyphen_values = true)]
+        params: Vec<String>,
+        /// Search this tuned key on a log scale (LOW > 0); repeat for more keys.
+        #[arg(long)]
+        log: Vec<String>,
+        /// Training seeds: A..B (B left out), A..=B or a list; default: the scenario's seed.
+        #[arg(long)]
+        seeds: Option<String>,
+        /// Fresh seeds for the generalisation check (default: the 100 after the largest training seed).
+        #[arg(long)]
+        test_seeds: Option<String>,
+        /// Evaluations (points, each over every seed), rounded up to whole generations.
+        #[arg(long, default_value_t = 200)]
+        budget: usize,
+        /// Points per generation (default: 4 + ⌊3 ln n⌋ for n keys).
+        #[arg(long)]
+        population: Option<usize>,
+        /// Seed of CMA-ES's draws.
+        #[arg(long, default_value_t = 0)]
+        tune_seed: u64,
+        /// Output folder (default: a fresh `out/<name>-tune/<stamp>`, with `latest` linking to it).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing `--out` folder, only if skein wrote it.
+        #[arg(long, requires = "out")]
+        force: bool,
+        /// Continue the tune in this folder from its tune.csv (written again there unless --out).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Print tune.json instead of the report.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        threads: Threads,
+    },
     /// Plot a run's output folder into OUTDIR/plots/ (PNG and SVG); a sweep folder gives plots/sweep.*.
     Plot {
         /// Output folder of `skein run` or `skein sweep` (`out/<name>` reads `out/<name>/latest`).
@@ -352,6 +396,39 @@ fn main() -> ExitCode {
             start_pool(threads.threads.or(cli.threads));
             let opts = skein_cli::sweep::SweepOptions { param, values, seeds, out, force, json };
             skein_cli::sweep::sweep(&text, &origin, &opts)
+        })(),
+        Command::Tune {
+            scenario,
+            preset,
+            params,
+            log,
+            seeds,
+            test_seeds,
+            budget,
+            population,
+            tune_seed,
+            out,
+            force,
+            resume,
+            json,
+            threads,
+        } => (|| {
+            let (text, origin) = load(scenario, preset)?;
+            start_pool(threads.threads.or(cli.threads));
+            let opts = skein_cli::tune::TuneOptions {
+                params,
+                log,
+                seeds,
+                test_seeds,
+                budget,
+                population,
+                tune_seed,
+                out,
+                force,
+                resume,
+                json,
+            };
+            skein_cli::tune::tune(&text, &origin, &opts)
         })(),
         Command::Bench { max_n, agent_steps, all_pairs_max, json, threads } => (|| {
             let sizes = skein_cli::bench::sizes(max_n)?;

@@ -73,6 +73,9 @@ pub const SKEIN_FILES: &[&str] = &[
     "sweep.csv",
     "sweep.json",
     "view.html",
+    "tune.csv",
+    "tune.json",
+    "best.toml",
 ];
 
 /// The name of the symbolic link to the newest run in the default layout.
@@ -82,7 +85,7 @@ pub const LATEST: &str = "latest";
 /// itself when it holds a result, else `dir/latest` when the default layout
 /// put one there.
 pub fn resolve_latest(dir: &Path) -> PathBuf {
-    let holds_result = ["scenario.toml", "sweep.json"].iter().any(|f| dir.join(f).exists());
+    let holds_result = ["scenario.toml", "sweep.json", "tune.json"].iter().any(|f| dir.join(f).exists());
     let latest = dir.join(LATEST);
     if !holds_result && latest.exists() { latest } else { dir.to_path_buf() }
 }
@@ -286,6 +289,9 @@ fn foreign_entries(dir: &Path) -> Vec<String> {
         let Ok(kind) = e.file_type() else { return vec![name] };
         let ours = if name == "plots" {
             kind.is_dir() && only_pictures(&e.path())
+        } else if name == "best" {
+            // The best run of a tune: a run folder of its own.
+            kind.is_dir() && Marker::read(&e.path()).is_some() && foreign_entries(&e.path()).is_empty()
         } else {
             kind.is_file() && (name == MARKER || SKEIN_FILES.contains(&name.as_str()))
         };

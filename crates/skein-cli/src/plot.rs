@@ -251,6 +251,9 @@ pub fn plot(dir: &Path) -> Result<Vec<PathBuf>> {
     if dir.join("sweep.json").is_file() {
         return crate::sweepplot::plot_sweep(dir);
     }
+    if dir.join("tune.json").is_file() {
+        return crate::tuneplot::plot_tune(dir);
+    }
     register_fonts();
     let ctx = Ctx::new(RunData::read(dir, PLOT_FRAMES)?);
     let out = dir.join("plots");

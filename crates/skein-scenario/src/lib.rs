@@ -50,6 +50,7 @@ pub mod scenario;
 pub mod schema;
 pub mod summary;
 pub mod syntax;
+pub mod tune;
 pub mod validate;
 
 pub use error::{Diagnostic, ScenarioError, Severity};

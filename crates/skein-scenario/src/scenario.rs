@@ -102,6 +102,9 @@ pub struct Scenario {
     /// Radio links (default: none, every agent knows its neighbours' true states).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub comm: Option<CommSection>,
+    /// The objective of `skein tune` (default: its defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tune: Option<crate::tune::TuneSection>,
 }
 
 /// `[formation]`: how shapes and take-overs behave.

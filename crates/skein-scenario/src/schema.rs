@@ -465,6 +465,7 @@ pub const SCENARIO: &[Field] = &[
         "none (true states)",
         "Radio links; without it every agent knows its neighbours' true states.",
     ),
+    opt("tune", Kind::Table(crate::tune::TUNE), "the defaults below", "The objective of skein tune."),
 ];
 
 /// The closest of `options` to `word` by edit distance (Damerau–Levenshtein),
@@ -663,6 +664,7 @@ mod tests {
         agree::<EventSection>("events", EVENT);
         agree::<CommSection>("comm", COMM);
         agree::<LinkSection>("comm.leader", COMM_LINK);
+        agree::<crate::tune::TuneSection>("tune", crate::tune::TUNE);
     }
 
     /// Sets a sample value at `path` (`alliances[].shape`) below `table`
@@ -720,6 +722,7 @@ mod tests {
             "comm.leader",
             "comm.intra",
             "comm.inter",
+            "tune",
         ];
         let tables: Vec<String> = keys()
             .into_iter()

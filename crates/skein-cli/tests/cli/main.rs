@@ -16,6 +16,7 @@ mod presets;
 mod readme;
 mod stepping;
 mod sweep;
+mod tune;
 mod validate;
 mod video;
 
