@@ -225,11 +225,11 @@ pub struct Assessment {
     pub infeasible_seeds: usize,
     /// Seeds.
     pub seeds: usize,
-    /// Mean velocity settling time (NaN: some seed did not settle).
+    /// Mean velocity settling time over the seeds that settled (NaN: none did).
     pub velocity_settling_mean: f64,
     /// Worst velocity settling time (NaN: some seed did not settle).
     pub velocity_settling_worst: f64,
-    /// Mean AA settling time (NaN: some seed did not settle).
+    /// Mean AA settling time over the seeds that settled (NaN: none did).
     pub aa_settling_mean: f64,
     /// Worst AA settling time (NaN: some seed did not settle).
     pub aa_settling_worst: f64,
@@ -241,13 +241,18 @@ pub struct Assessment {
     pub max_u: f64,
     /// The seed with the largest violation, else the largest cost.
     pub worst_seed: u64,
+    /// Seeds whose velocity error did not settle by `t_end`.
+    pub velocity_unsettled: usize,
+    /// Seeds whose AA position error did not settle by `t_end`.
+    pub aa_unsettled: usize,
     /// The first reason a seed's run could not start or failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
 }
 
+/// The mean of the values that are not NaN (NaN: none).
 fn mean(x: impl Iterator<Item = f64>) -> f64 {
-    let (s, n) = x.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    let (s, n) = x.filter(|v| !v.is_nan()).fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
@@ -401,6 +406,8 @@ impl Problem {
             min_pair_distance: terms.iter().map(|t| t.min_pair_distance).fold(f64::INFINITY, f64::min),
             max_u: worst(terms.iter().map(|t| t.max_u)),
             worst_seed: seeds.get(worst_k).copied().unwrap_or(0),
+            velocity_unsettled: terms.iter().filter(|t| t.velocity_settling_time.is_nan()).count(),
+            aa_unsettled: terms.iter().filter(|t| t.aa_settling_time.is_nan()).count(),
             reason,
         })
     }
@@ -435,6 +442,8 @@ pub const CSV_TERMS: &[&str] = &[
     "min_pair_distance_worst",
     "max_u_worst",
     "worst_seed",
+    "velocity_unsettled",
+    "aa_unsettled",
 ];
 
 /// The header of `tune.csv`.
@@ -467,6 +476,8 @@ impl Evaluation {
             a.min_pair_distance.to_string(),
             a.max_u.to_string(),
             a.worst_seed.to_string(),
+            a.velocity_unsettled.to_string(),
+            a.aa_unsettled.to_string(),
         ]);
         f.extend(self.y.iter().map(f64::to_string));
         f.push(csv_field(a.reason.as_deref().unwrap_or("")));
@@ -536,9 +547,11 @@ pub fn read_csv(path: &Path, params: &[Param], seeds: usize) -> Result<Vec<Evalu
             min_pair_distance: num(t + 10)?,
             max_u: num(t + 11)?,
             worst_seed: whole(t + 12)?,
-            reason: Some(f[t + 13 + n].clone()).filter(|r| !r.is_empty()),
+            velocity_unsettled: whole(t + 13)? as usize,
+            aa_unsettled: whole(t + 14)? as usize,
+            reason: Some(f[t + CSV_TERMS.len() + n].clone()).filter(|r| !r.is_empty()),
         };
-        let y: Vec<f64> = (t + 13..t + 13 + n).map(num).collect::<Result<_>>()?;
+        let y: Vec<f64> = (t + CSV_TERMS.len()..t + CSV_TERMS.len() + n).map(num).collect::<Result<_>>()?;
         out.push(Evaluation { generation: whole(0)? as usize, index: whole(1)? as usize, y, a });
     }
     Ok(out)
@@ -841,13 +854,14 @@ fn report(json: &str) -> String {
                 continue;
             }
             s += &format!(
-                "    {set} ({} seeds): objective {}, feasible {}, {} infeasible seeds, velocity settling mean {} worst {}, min pair distance {}\n",
+                "    {set} ({} seeds): objective {}, feasible {}, {} infeasible seeds, velocity settling mean {} worst {} ({} unsettled), min pair distance {}\n",
                 a["seeds"],
                 fmt(&a["objective"]),
                 a["feasible"],
                 a["infeasible_seeds"],
                 fmt(&a["velocity_settling_mean"]),
                 fmt(&a["velocity_settling_worst"]),
+                a["velocity_unsettled"],
                 fmt(&a["min_pair_distance"]),
             );
         }
@@ -993,6 +1007,8 @@ mod tests {
             min_pair_distance: 0.0,
             max_u: 0.0,
             worst_seed: 0,
+            velocity_unsettled: 0,
+            aa_unsettled: 0,
             reason: None,
         }
     }

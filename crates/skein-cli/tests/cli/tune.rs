@@ -11,11 +11,11 @@ use serde_json::Value;
 
 use crate::command::{skein, text};
 
-/// paper-fig4 shortened to 12 s (a fast run) with a `[tune]` section.
+/// paper-fig4 shortened to 12 s (a fast run), settling to 0.1, with a `[tune]` section.
 fn scenario(dir: &Path) -> String {
     let s = skein_cli::presets::find("paper-fig4").unwrap().toml.to_string();
     let s = s.replacen("t_end = 50.0", "t_end = 12.0", 1).replacen("output_dt = 0.01", "output_dt = 0.05", 1);
-    let s = s + "\n[tune]\naa_weight = 0.0\ndistance_margin = 0.1\n";
+    let s = s + "\n[analysis]\nsettle_tolerance = 0.1\n\n[tune]\naa_weight = 0.0\ndistance_margin = 0.1\n";
     fs::write(dir.join("fig4.toml"), s).unwrap();
     "fig4.toml".into()
 }
