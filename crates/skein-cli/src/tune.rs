@@ -747,7 +747,6 @@ fn check_resumable(
 /// feasible point was found, 2 for bad input (nothing written), 3 for an
 /// output folder taken meanwhile or a refused write.
 pub fn tune(text: &str, origin: &str, opts: &TuneOptions) -> Result<ExitCode> {
-    let start_time = Instant::now();
     if opts.budget == 0 || opts.budget > MAX_BUDGET {
         bail!("--budget: found {}, expected a number of evaluations from 1 to {MAX_BUDGET}", opts.budget);
     }
@@ -803,14 +802,13 @@ pub fn tune(text: &str, origin: &str, opts: &TuneOptions) -> Result<ExitCode> {
             return Err(e);
         }
     };
-    let _ = start_time;
     let placed = staging.publish()?;
     let out = placed.path();
     let mut stdout = std::io::stdout().lock();
     let _ = if opts.json {
         write!(stdout, "{json}")
     } else {
-        write!(stdout, "{}  output: {}\n", report(&json), out.display())
+        writeln!(stdout, "{}  output: {}", report(&json), out.display())
     };
     if let Placed::Kept { wanted, kept, why } = &placed {
         eprintln!(
