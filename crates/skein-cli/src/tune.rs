@@ -38,9 +38,10 @@
 //! `tune.csv` (every evaluation), `tune.json` (the best point, the baseline
 //! and both on the fresh `--test-seeds`), `best.toml` (the scenario with the
 //! best values), `best/` (a `skein run` of it), `scenario.toml` and
-//! `plots/objective.{png,svg}`. SIGINT or SIGTERM stop after the runs in
-//! progress; the table so far is published and `tune.json` says
-//! `"status": "interrupted"`.
+//! `plots/objective.{png,svg}`. SIGINT or SIGTERM stop the runs in progress
+//! (a point with a stopped run is left out of the table) and start no more;
+//! the table so far is published and `tune.json` says `"status":
+//! "interrupted"`.
 
 use std::collections::HashMap;
 use std::fs::{self, File};
