@@ -26,6 +26,16 @@ pub trait Endpoint: Send {
     fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError>;
 }
 
+impl Endpoint for Box<dyn Endpoint> {
+    fn publish(&mut self, key: &str, payload: Vec<u8>) -> Result<(), TransportError> {
+        (**self).publish(key, payload)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
+        (**self).recv(timeout)
+    }
+}
+
 /// Payloads between threads: every endpoint's publications go to every
 /// other endpoint, in order (a full mesh with ideal links).
 pub struct MemoryBus;

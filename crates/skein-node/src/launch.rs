@@ -27,8 +27,9 @@ use skein_cli::run::Summary;
 use skein_scenario::scenario::{BuiltModel, Scenario};
 use skein_scenario::validate::{ValidateOptions, validate};
 
+use crate::auth;
 use crate::bus::{Endpoint, Replay};
-use crate::node::{NodeOptions, agent_count, lockstep_dt, record};
+use crate::node::{NodeOptions, agent_count, dim, lockstep_dt, record};
 use crate::wire::{self, FORMAT_VERSION, HelloMsg, Message};
 use crate::zenoh_bus::{ZenohEndpoint, ZenohOptions};
 
@@ -109,6 +110,10 @@ pub struct LaunchOptions {
     /// Node `k` (0: the recorder, `id`: agent `id`) listens on
     /// `base_port + k`; `None`: free ports the OS picks.
     pub base_port: Option<u16>,
+    /// Authenticate every message with this key folder
+    /// ([`crate::keys::generate`]); the drop counters of every node go into
+    /// `summary.json`.
+    pub keys: Option<PathBuf>,
 }
 
 /// Reads and validates a scenario file; the error lists every diagnostic.
@@ -171,7 +176,24 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     let endpoint = |p: u16| format!("tcp/127.0.0.1:{p}");
 
     let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], ..ZenohOptions::default() };
-    let recorder = ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?;
+    let recorder: Box<dyn Endpoint> =
+        Box::new(ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?);
+    let (recorder, counts) = match &opts.keys {
+        Some(dir) => {
+            let (e, c) = auth::seal_from_dir(recorder, dir, &swarm, RECORDER, dim(&built), auth::Policy::lockstep())?;
+            (e, Some(c))
+        }
+        None => (recorder, None),
+    };
+    if let Some(dir) = &opts.keys {
+        // Every agent's key is checked here, so that a bad one stops the run
+        // before any process starts.
+        let roster = crate::keys::Roster::load(&crate::keys::roster_path(dir))?;
+        for id in 1..=n {
+            crate::keys::load_identity(dir, &roster, &agent_name(id))?;
+        }
+    }
+    let drops_file = |id: usize| std::env::temp_dir().join(format!("skein-drops-{}-{id}.json", std::process::id()));
     let mut children = Children(Vec::new());
     for id in 1..=n {
         let mut cmd = Command::new(&opts.exe);
@@ -192,10 +214,13 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         for &p in &ports[..id] {
             cmd.arg("--connect").arg(endpoint(p));
         }
+        if let Some(dir) = &opts.keys {
+            cmd.arg("--keys").arg(dir).arg("--drops-out").arg(drops_file(id));
+        }
         let child = cmd.spawn().with_context(|| format!("starting {} for agent {id}", opts.exe.display()))?;
         children.0.push((id, child));
     }
-    let recorder = rendezvous(Box::new(recorder), &swarm, RECORDER, &names, opts.startup)?;
+    let recorder = rendezvous(recorder, &swarm, RECORDER, &names, opts.startup)?;
     let target = Target::new(opts.out.clone(), opts.force, PathBuf::from("out").join(&scenario.name));
     let node = NodeOptions { swarm: swarm.clone(), deadline: opts.deadline };
     let result = record(&scenario, built, recorder, &node, &target, opts.quiet);
@@ -216,7 +241,22 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             None => failed.push(format!("agent {id} did not end and was killed")),
         }
     }
-    let placed = result?;
+    let mut placed = result?;
+    if let Some(c) = counts {
+        let mut sum = c.snapshot();
+        for id in 1..=n {
+            let p = drops_file(id);
+            let read = std::fs::read(&p).ok().and_then(|b| serde_json::from_slice::<BTreeMap<String, u64>>(&b).ok());
+            let _ = std::fs::remove_file(&p);
+            match read {
+                Some(m) => auth::add_counts(&mut sum, &m),
+                None => failed.push(format!("agent {id} wrote no drop counters")),
+            }
+        }
+        placed.0.dropped = Some(sum);
+        let json = serde_json::to_string_pretty(&placed.0)?;
+        std::fs::write(placed.1.path().join("summary.json"), json + "\n").context("writing summary.json")?;
+    }
     if !failed.is_empty() {
         bail!("{} (the output folder {} is complete)", failed.join("; "), placed.1.path().display());
     }

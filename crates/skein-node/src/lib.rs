@@ -13,10 +13,14 @@
 //! - [`node`]: an agent's node and the recorder, which writes the output
 //!   folder with `skein run`'s own writer;
 //! - [`launch`]: every node as its own OS process on this machine;
-//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]).
+//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]);
+//! - [`keys`]: the swarm roster and key files; [`auth`]: authenticated
+//!   messages ([`auth::Sealed`], an [`bus::Endpoint`] that signs and checks).
 #![warn(missing_docs)]
 
+pub mod auth;
 pub mod bus;
+pub mod keys;
 pub mod launch;
 pub mod lockstep;
 pub mod node;

@@ -8,10 +8,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, anyhow};
 use clap::{Args, Parser, Subcommand};
+use skein_node::bus::Endpoint;
 use skein_node::launch::{LaunchOptions, agent_name, launch, load_scenario, lockstep_names, rendezvous, swarm_name};
-use skein_node::node::{NodeOptions, agent_count, run_agent};
+use skein_node::node::{NodeOptions, agent_count, dim, run_agent};
 use skein_node::wire::{self, FORMAT_VERSION, LeaderMsg, Message};
 use skein_node::zenoh_bus::{DEFAULT_LEASE_MS, ZenohEndpoint, ZenohOptions};
+use skein_node::{auth, keys};
 use skein_scenario::scenario::BuiltModel;
 
 #[derive(Parser)]
@@ -75,6 +77,18 @@ enum Cmd {
         /// Longest wait for every node to be up (ms).
         #[arg(long, default_value_t = 60_000)]
         startup_ms: u64,
+        /// Authenticate every message: the key folder of `skein-node keys gen`
+        /// (its roster.toml and this node's private key).
+        #[arg(long)]
+        keys: Option<PathBuf>,
+        /// Write the counters of dropped messages (JSON) to this file at the end.
+        #[arg(long)]
+        drops_out: Option<PathBuf>,
+    },
+    /// Key files of a swarm.
+    Keys {
+        #[command(subcommand)]
+        command: KeysCmd,
     },
     /// Publish the virtual leader's state in real time on skein/<swarm>/leader/state.
     Leader {
@@ -114,6 +128,28 @@ enum Cmd {
         /// (default: free ports); an observer can then join the mesh.
         #[arg(long)]
         base_port: Option<u16>,
+        /// Authenticate every message with the key folder of `skein-node keys gen`.
+        #[arg(long)]
+        keys: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum KeysCmd {
+    /// Write a new roster and private keys (mode 0600, never printed) into a folder.
+    Gen {
+        /// The folder (created if missing; existing key files are never replaced).
+        #[arg(long)]
+        out: PathBuf,
+        /// The swarm's name (as in `--swarm`; default of a launched run: the scenario's name).
+        #[arg(long)]
+        swarm: String,
+        /// Number of agents (members agent-1..=N, besides leader and recorder).
+        #[arg(long)]
+        agents: usize,
+        /// ed25519 (a key per member, the default) or hmac (one swarm key).
+        #[arg(long, default_value = "ed25519")]
+        mode: String,
     },
 }
 
@@ -129,7 +165,12 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Cmd::Agent { scenario: path, id, net, deadline_ms, startup_ms } => {
+        Cmd::Keys { command: KeysCmd::Gen { out, swarm, agents, mode } } => {
+            let written = keys::generate(&out, &swarm, agents, keys::Mode::parse(&mode)?)?;
+            eprintln!("skein-node: wrote {} files into {} (private keys mode 0600)", written.len(), out.display());
+            Ok(())
+        }
+        Cmd::Agent { scenario: path, id, net, deadline_ms, startup_ms, keys, drops_out } => {
             let (scenario, built) = load_scenario(&path)?;
             let n = agent_count(&built);
             if id == 0 || id > n {
@@ -138,12 +179,24 @@ fn run(cli: Cli) -> Result<()> {
             let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
             wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
             let me = agent_name(id);
-            let endpoint = ZenohEndpoint::open(&net.zenoh(), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?;
-            let endpoint =
-                rendezvous(Box::new(endpoint), &swarm, &me, &lockstep_names(n), Duration::from_millis(startup_ms))?;
+            let sealed = |e: Box<dyn Endpoint>| match &keys {
+                Some(dir) => auth::seal_from_dir(e, dir, &swarm, &me, dim(&built), auth::Policy::lockstep())
+                    .map(|(e, c)| (e, Some(c))),
+                None => Ok((e, None)),
+            };
+            let (endpoint, counts) =
+                sealed(Box::new(ZenohEndpoint::open(&net.zenoh(), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?))?;
+            let endpoint = rendezvous(endpoint, &swarm, &me, &lockstep_names(n), Duration::from_millis(startup_ms))?;
             let opts = NodeOptions { swarm, deadline: Duration::from_millis(deadline_ms) };
             let report = run_agent(&scenario, built, id - 1, endpoint, &opts)?;
             eprintln!("skein-node: {me}: ended at t = {} ({} steps)", report.t, report.stats.steps_accepted);
+            if let Some(c) = counts {
+                let json = serde_json::to_string(&c.snapshot())?;
+                eprintln!("skein-node: {me}: accepted {}, dropped {}: {json}", c.accepted(), c.total());
+                if let Some(p) = drops_out {
+                    std::fs::write(&p, json).map_err(|e| anyhow!("writing {}: {e}", p.display()))?;
+                }
+            }
             Ok(())
         }
         Cmd::Leader { scenario: path, net, rate, speed } => {
@@ -163,7 +216,7 @@ fn run(cli: Cli) -> Result<()> {
                 BuiltModel::D3(b) => publish_leader(&mut endpoint, &swarm, &b.model, b.settings.t_end, rate, speed),
             }
         }
-        Cmd::Launch { scenario, lockstep, out, force, deadline_ms, quiet, base_port } => {
+        Cmd::Launch { scenario, lockstep, out, force, deadline_ms, quiet, base_port, keys } => {
             if !lockstep {
                 return Err(anyhow!("launch: only the lockstep clock is built so far: pass --lockstep"));
             }
@@ -176,6 +229,7 @@ fn run(cli: Cli) -> Result<()> {
                 exe,
                 quiet,
                 base_port,
+                keys,
             };
             let (summary, placed) = launch(&scenario, &opts)?;
             println!("{}", skein_cli::run::describe(&summary, placed.path()));
@@ -194,7 +248,6 @@ fn publish_leader<const D: usize>(
     rate: f64,
     speed: f64,
 ) -> Result<()> {
-    use skein_node::bus::Endpoint;
     let start = Instant::now();
     let key = wire::leader_key(swarm);
     for seq in 0u64.. {

@@ -18,7 +18,8 @@
 //! [`MAX_MESSAGE_BYTES`], malformed CBOR, a missing field, a version other
 //! than [`FORMAT_VERSION`], vectors of the wrong length and keys outside the
 //! layout are errors ([`WireError`]), never a panic, and the work is
-//! bounded by the size cap.
+//! bounded by the size cap. Every number must be finite, and every
+//! coordinate, velocity and input at most [`MAX_MAGNITUDE`] in magnitude.
 //!
 //! ## References
 //! - C. Bormann, P. Hoffman, "Concise Binary Object Representation (CBOR)",
@@ -32,6 +33,12 @@ pub const FORMAT_VERSION: u32 = 1;
 /// The largest payload a reader decodes (bytes): a state message of a 3-D
 /// agent is under 200 bytes.
 pub const MAX_MESSAGE_BYTES: usize = 4096;
+
+/// The largest magnitude of a coordinate, velocity or input a reader
+/// accepts: 10⁷ (m, m/s, m/s²), beyond any swarm's extent on Earth
+/// (the Earth's diameter is 1.3·10⁷ m) and far beyond any vehicle's
+/// speed, so a valid message never reaches it and a huge one is an error.
+pub const MAX_MAGNITUDE: f64 = 1.0e7;
 
 /// The longest swarm name or node name in a key (bytes).
 pub const MAX_NAME_BYTES: usize = 64;
@@ -72,6 +79,26 @@ pub enum WireError {
         field: &'static str,
         /// What is expected.
         reason: String,
+    },
+    /// A number that is NaN or infinite.
+    #[error("{key}: field {field}: {value} is not a finite number")]
+    NonFinite {
+        /// Key expression it came on.
+        key: String,
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// A number beyond [`MAX_MAGNITUDE`].
+    #[error("{key}: field {field}: {value:e} is beyond ±{MAX_MAGNITUDE:e}")]
+    OutOfRange {
+        /// Key expression it came on.
+        key: String,
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
     },
     /// A key expression outside the layout of this module.
     #[error(
@@ -298,9 +325,11 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
         return Err(WireError::Version { key: key.to_string(), found: version });
     }
     let field = |field: &'static str, reason: String| WireError::Field { key: key.to_string(), field, reason };
-    let vector = |field: &'static str, v: &[f64]| match v.len() == dim {
-        true => Ok(()),
-        false => Err(field_err(key, field, format!("{} numbers, the swarm is {dim}-D", v.len()))),
+    let vector = |field: &'static str, v: &[f64]| {
+        if v.len() != dim {
+            return Err(field_err(key, field, format!("{} numbers, the swarm is {dim}-D", v.len())));
+        }
+        v.iter().try_for_each(|&value| number(key, field, value, MAX_MAGNITUDE))
     };
     Ok(match kind {
         KeyKind::State(id) => {
@@ -308,6 +337,7 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
             if m.id != id {
                 return Err(field("id", format!("{} on the key of agent {id}", m.id)));
             }
+            number(key, "t", m.t, f64::MAX)?;
             if m.stage > stage::MAX {
                 return Err(field("stage", format!("{}, expected 0..={}", m.stage, stage::MAX)));
             }
@@ -326,6 +356,7 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
         }
         KeyKind::Leader => {
             let m: LeaderMsg = from_cbor(key, bytes)?;
+            number(key, "t", m.t, f64::MAX)?;
             vector("x", &m.x)?;
             vector("v", &m.v)?;
             vector("u", &m.u)?;
@@ -346,6 +377,17 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
             Message::Hello(m)
         }
     })
+}
+
+/// Checks that `value` is finite and at most `bound` in magnitude.
+fn number(key: &str, field: &'static str, value: f64, bound: f64) -> Result<(), WireError> {
+    if !value.is_finite() {
+        return Err(WireError::NonFinite { key: key.to_string(), field, value });
+    }
+    if value.abs() > bound {
+        return Err(WireError::OutOfRange { key: key.to_string(), field, value });
+    }
+    Ok(())
 }
 
 fn field_err(key: &str, field: &'static str, reason: String) -> WireError {
@@ -436,6 +478,23 @@ mod tests {
         s.role = "king".into();
         let e = decode(&state_key("s", 3), &encode(&Message::State(s)), 2).unwrap_err();
         assert!(matches!(e, WireError::Field { field: "role", .. }));
+    }
+
+    #[test]
+    fn non_finite_and_huge_numbers_are_rejected() {
+        let key = state_key("s", 1);
+        for (x, nonfinite) in [(f64::NAN, true), (f64::INFINITY, true), (f64::NEG_INFINITY, true), (-2e7, false)] {
+            let e = decode(&key, &encode(&Message::State(state(1, vec![0.0, x]))), 2).unwrap_err();
+            match nonfinite {
+                true => assert!(matches!(e, WireError::NonFinite { field: "x", .. }), "{x}: {e}"),
+                false => assert!(matches!(e, WireError::OutOfRange { field: "x", .. }), "{x}: {e}"),
+            }
+        }
+        let mut s = state(1, vec![MAX_MAGNITUDE, -MAX_MAGNITUDE]);
+        assert!(decode(&key, &encode(&Message::State(s.clone())), 2).is_ok());
+        s.t = f64::NAN;
+        let e = decode(&key, &encode(&Message::State(s)), 2).unwrap_err();
+        assert!(matches!(e, WireError::NonFinite { field: "t", .. }), "{e}");
     }
 
     #[test]

@@ -7,7 +7,9 @@
 //! congestion (a lockstep round must not lose a state) and express (not
 //! batched: a round waits for every message). Payloads larger than
 //! [`crate::wire::MAX_MESSAGE_BYTES`] are dropped at reception before they
-//! are copied, so a misbehaving peer cannot make a node do unbounded work.
+//! are copied, and at most [`INBOX_CAPACITY`] payloads wait, so a
+//! misbehaving peer cannot make a node do unbounded work or hold unbounded
+//! memory.
 //!
 //! Topologies that work with Zenoh 1.9+ (docs/deployment.md): a full mesh
 //! of peers (each peer connects to every other, or gossip scouting lets
@@ -19,7 +21,7 @@
 //! which the others see vanish when it dies (within the lease).
 
 use std::collections::HashMap;
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
 use std::time::Duration;
 
 use zenoh::Wait;
@@ -28,12 +30,18 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Locality, Sample};
 
+use crate::auth::RateLimitedLog;
 use crate::bus::{Endpoint, TransportError};
 use crate::wire::MAX_MESSAGE_BYTES;
 
 /// Default link lease (ms): a silent partition is noticed within about
 /// three quarters of it (Zenoh's default is 10 000 ms).
 pub const DEFAULT_LEASE_MS: u64 = 2000;
+
+/// The most payloads waiting to be received; more are dropped (and logged,
+/// at most a line a second), so a flood cannot grow a node's memory. A
+/// lockstep round needs one message per agent and stage.
+pub const INBOX_CAPACITY: usize = 16_384;
 
 /// How a node joins the Zenoh network.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,16 +112,23 @@ impl ZenohEndpoint {
     pub fn open(opts: &ZenohOptions, swarm: &str, name: &str) -> Result<Self, TransportError> {
         let err = |what: &str, e: zenoh::Error| TransportError(format!("{what}: {e}"));
         let session = zenoh::open(opts.config()?).wait().map_err(|e| err("opening the zenoh session", e))?;
-        let (tx, inbox) = channel();
+        let (tx, inbox) = sync_channel(INBOX_CAPACITY);
+        let log = std::sync::Mutex::new(RateLimitedLog::new(Duration::from_secs(1)));
         let subscriber = session
             .declare_subscriber(format!("skein/{swarm}/**"))
             .allowed_origin(Locality::Remote)
             .callback(move |s: Sample| {
-                if s.payload().len() <= MAX_MESSAGE_BYTES {
-                    let _ = tx.send((s.key_expr().as_str().to_string(), s.payload().to_bytes().into_owned()));
+                let why = if s.payload().len() > MAX_MESSAGE_BYTES {
+                    "over the size limit"
                 } else {
-                    eprintln!("skein-node: dropped a payload of {} bytes on {}", s.payload().len(), s.key_expr());
-                }
+                    match tx.try_send((s.key_expr().as_str().to_string(), s.payload().to_bytes().into_owned())) {
+                        Ok(()) | Err(TrySendError::Disconnected(_)) => return,
+                        Err(TrySendError::Full(_)) => "the inbox is full",
+                    }
+                };
+                log.lock().unwrap_or_else(|e| e.into_inner()).note(|| {
+                    format!("skein-node: dropped a payload of {} bytes on {}: {why}", s.payload().len(), s.key_expr())
+                });
             })
             .wait()
             .map_err(|e| err("declaring the subscriber", e))?;

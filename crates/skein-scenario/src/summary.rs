@@ -178,6 +178,11 @@ pub struct Summary {
     /// Messages and information ages, with a `[comm]` section only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub comm: Option<CommSummary>,
+    /// Distributed runs with authenticated messages: the received messages
+    /// every node dropped, summed over the nodes, by reason
+    /// (docs/security.md); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dropped: Option<std::collections::BTreeMap<String, u64>>,
 }
 
 /// Message counts of one tier in `summary.json`.
@@ -421,6 +426,7 @@ pub fn summarize<const D: usize>(
         rhs_evaluations: report.stats.rhs_evaluations,
         wall_time_s,
         comm: sim.comm().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
+        dropped: None,
     })
 }
 
