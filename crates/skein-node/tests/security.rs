@@ -115,6 +115,7 @@ fn run_with(roster: Arc<Roster>, ids: &[Identity], mut intruder: Intruder) -> Ou
         let (ledger, stop) = (ledger.clone(), stop.clone());
         std::thread::spawn(move || {
             let mut heard = Vec::new();
+            let mut all_heard = HashSet::new();
             let mut sent = 0usize;
             let start = Instant::now();
             for tick in 0u64.. {
@@ -122,10 +123,14 @@ fn run_with(roster: Arc<Roster>, ids: &[Identity], mut intruder: Intruder) -> Ou
                     break;
                 }
                 while let Ok(Some(m)) = rogue.recv(Duration::ZERO) {
+                    all_heard.insert(m.1.clone());
                     heard.push(m);
                 }
                 for (key, payload) in intruder(&heard, tick) {
-                    ledger.lock().unwrap().sent.insert(payload.clone());
+                    // A replay is counted by the tap as a repeat, not as the intruder's own.
+                    if !all_heard.contains(&payload) {
+                        ledger.lock().unwrap().sent.insert(payload.clone());
+                    }
                     rogue.publish(&key, payload).unwrap();
                     sent += 1;
                 }
