@@ -155,8 +155,10 @@ fn case(seed: u64, kind: usize, x: Vec<f64>, v: Vec<f64>, st: u8, step: u64) -> 
         let e = Envelope::decode(&input);
         let o = p.receiver.open(&on, &input);
         if input.len() > wire::MAX_MESSAGE_BYTES {
-            prop_assert!(matches!(w, Err(WireError::TooLarge { .. })));
-            prop_assert!(matches!(e, Err((Reason::TooLarge, _))));
+            let too_large = matches!(w, Err(WireError::TooLarge { .. }));
+            prop_assert!(too_large, "wire::decode of an oversized input");
+            let too_large = matches!(e, Err((Reason::TooLarge, _)));
+            prop_assert!(too_large, "Envelope::decode of an oversized input");
         }
         if let Ok(b) = &o {
             prop_assert_eq!(b, &body, "a mutated envelope was accepted with another body");
