@@ -68,6 +68,37 @@ pub enum TakeoverRule {
     HighestDegree,
 }
 
+/// One surviving member as a [`TakeoverRule`] weighs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// The member's index.
+    pub index: usize,
+    /// Its squared distance to the alliance's anchor `x_l + c_a` (m²).
+    pub dist2: f64,
+    /// Its number of communication neighbours in the alliance.
+    pub degree: usize,
+}
+
+impl TakeoverRule {
+    /// How the rule ranks two candidates: `Less` when it prefers `a`.
+    /// A total order (distances by [`f64::total_cmp`], ties to the lowest
+    /// index), so every agent that ranks the same candidates agrees.
+    pub fn compare(self, a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
+        match self {
+            TakeoverRule::NearestAnchor => a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)),
+            TakeoverRule::HighestDegree => {
+                b.degree.cmp(&a.degree).then(a.dist2.total_cmp(&b.dist2)).then(a.index.cmp(&b.index))
+            }
+        }
+    }
+
+    /// The candidate the rule elects ([`TakeoverRule::compare`]'s least);
+    /// `None` when there is none.
+    pub fn choose(self, candidates: impl IntoIterator<Item = Candidate>) -> Option<Candidate> {
+        candidates.into_iter().min_by(|a, b| self.compare(a, b))
+    }
+}
+
 /// The hierarchy of `n` agents: alliances and, per agent, its alliance,
 /// role, slot and whether it has failed.
 #[derive(Debug, Clone)]
@@ -248,12 +279,7 @@ impl<const D: usize> Structure<D> {
     ) -> Option<usize> {
         let dist2 = |i: usize| (crate::math::vector_at::<D>(x, i) - anchor).norm_squared();
         let alive = self.alliances[a].members.iter().copied().filter(|&i| !self.failed[i]);
-        match rule {
-            TakeoverRule::NearestAnchor => alive.min_by(|&i, &j| dist2(i).total_cmp(&dist2(j)).then(i.cmp(&j))),
-            TakeoverRule::HighestDegree => {
-                alive.min_by(|&i, &j| degree(j).cmp(&degree(i)).then(dist2(i).total_cmp(&dist2(j))).then(i.cmp(&j)))
-            }
-        }
+        rule.choose(alive.map(|i| Candidate { index: i, dist2: dist2(i), degree: degree(i) })).map(|c| c.index)
     }
 
     /// Whether alliance `a` flies a shape.
@@ -356,5 +382,19 @@ mod tests {
         }
         assert_eq!(s.elect(0, TakeoverRule::NearestAnchor, &x, &anchor, |_| 0), None);
         assert_eq!(s.alive(), 0);
+    }
+
+    #[test]
+    fn takeover_rules_rank_candidates_in_a_total_order() {
+        let c = |index, dist2, degree| Candidate { index, dist2, degree };
+        let (near, far, hub) = (c(4, 0.25, 1), c(1, 4.0, 1), c(7, 9.0, 3));
+        let rule = TakeoverRule::NearestAnchor;
+        assert_eq!(rule.choose([far, hub, near]), Some(near));
+        assert_eq!(TakeoverRule::HighestDegree.choose([far, near, hub]), Some(hub));
+        // Equal distances go to the lowest index, whatever the order given.
+        assert_eq!(rule.choose([c(5, 1.0, 0), c(2, 1.0, 0)]).map(|c| c.index), Some(2));
+        assert_eq!(rule.choose([c(2, 1.0, 0), c(5, 1.0, 0)]).map(|c| c.index), Some(2));
+        assert_eq!(rule.compare(&near, &near), std::cmp::Ordering::Equal);
+        assert_eq!(rule.choose([]), None);
     }
 }

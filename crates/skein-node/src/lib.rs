@@ -13,10 +13,13 @@
 //! - [`node`]: an agent's node and the recorder, which writes the output
 //!   folder with `skein run`'s own writer;
 //! - [`launch`]: every node as its own OS process on this machine;
-//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]).
+//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]);
+//! - [`election`]: a new AA for an alliance that lost its own, agreed
+//!   over the network.
 #![warn(missing_docs)]
 
 pub mod bus;
+pub mod election;
 pub mod launch;
 pub mod lockstep;
 pub mod node;

@@ -13,6 +13,7 @@
 //! | `skein/<swarm>/leader/state`      | [`LeaderMsg`]    |
 //! | `skein/<swarm>/clock`             | [`ClockMsg`]     |
 //! | `skein/<swarm>/node/<name>/hello` | [`HelloMsg`]     |
+//! | `skein/<swarm>/alliance/<a>/aa`   | [`AaMsg`]        |
 //!
 //! A reader decodes a payload with [`decode`]: payloads over
 //! [`MAX_MESSAGE_BYTES`], malformed CBOR, a missing field, a version other
@@ -75,7 +76,7 @@ pub enum WireError {
     },
     /// A key expression outside the layout of this module.
     #[error(
-        "{key}: not a key of skein's layout (skein/<swarm>/agent/<id>/state, …/leader/state, …/clock, …/node/<name>/hello)"
+        "{key}: not a key of skein's layout (skein/<swarm>/agent/<id>/state, …/leader/state, …/clock, …/node/<name>/hello, …/alliance/<a>/aa)"
     )]
     UnknownKey {
         /// The key.
@@ -175,6 +176,41 @@ pub struct HelloMsg {
     pub heard: u32,
 }
 
+/// An AA's claim on its alliance, or its resignation:
+/// `skein/<swarm>/alliance/<a>/aa` (the election of [`crate::election`]).
+///
+/// `dist2` and `degree` are the claimant's standing by the takeover rule
+/// when it claimed, frozen for the claim's life: every reader ranks two
+/// claims of one alliance by them alone, ties to the lower id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AaMsg {
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// The alliance (1-based, the key's `<a>`).
+    pub alliance: u32,
+    /// The claimant, the AA it announces (1-based agent id).
+    pub aa: u32,
+    /// The sender's counter of alliance messages, from 0.
+    pub seq: u64,
+    /// The sender's time of this message (s, its clock).
+    pub t: f64,
+    /// `claim`: the sender leads the alliance; `resign`: it no longer does.
+    pub status: String,
+    /// When the claim was made (s; 0 for the scenario's AA).
+    pub elected_t: f64,
+    /// The claimant's squared distance to the alliance's anchor
+    /// `x_l + c_a` at `elected_t` (m², finite, ≥ 0).
+    pub dist2: f64,
+    /// Its number of communication neighbours in the alliance at `elected_t`.
+    pub degree: u32,
+    /// The AA whose loss the claim follows (1-based id; 0: none, the
+    /// scenario's AA).
+    pub replaces: u32,
+}
+
+/// The values of [`AaMsg::status`].
+pub const AA_STATUSES: [&str; 2] = ["claim", "resign"];
+
 /// A decoded message.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Message {
@@ -186,6 +222,8 @@ pub enum Message {
     Clock(ClockMsg),
     /// A hello.
     Hello(HelloMsg),
+    /// An alliance's AA claim or resignation.
+    Aa(AaMsg),
 }
 
 /// The key expression prefix of a swarm: `skein/<swarm>`.
@@ -213,6 +251,11 @@ pub fn hello_key(swarm: &str, name: &str) -> String {
     format!("skein/{swarm}/node/{name}/hello")
 }
 
+/// `skein/<swarm>/alliance/<a>/aa` (`a` 1-based).
+pub fn aa_key(swarm: &str, alliance: u32) -> String {
+    format!("skein/{swarm}/alliance/{alliance}/aa")
+}
+
 /// Checks a swarm or node name: 1 to [`MAX_NAME_BYTES`] bytes of ASCII
 /// letters, digits, `-` and `_` (no key-expression syntax).
 pub fn check_name(what: &str, name: &str) -> Result<(), String> {
@@ -234,6 +277,7 @@ pub fn encode(msg: &Message) -> Vec<u8> {
         Message::Leader(m) => ciborium::into_writer(m, &mut out),
         Message::Clock(m) => ciborium::into_writer(m, &mut out),
         Message::Hello(m) => ciborium::into_writer(m, &mut out),
+        Message::Aa(m) => ciborium::into_writer(m, &mut out),
     };
     // Writing plain structs into a Vec cannot fail.
     written.expect("CBOR encoding into memory");
@@ -247,6 +291,7 @@ pub fn key_of(swarm: &str, msg: &Message) -> String {
         Message::Leader(_) => leader_key(swarm),
         Message::Clock(_) => clock_key(swarm),
         Message::Hello(m) => hello_key(swarm, &m.name),
+        Message::Aa(m) => aa_key(swarm, m.alliance),
     }
 }
 
@@ -264,15 +309,16 @@ enum KeyKind {
     Leader,
     Clock,
     Hello(String),
+    Aa(u32),
 }
 
 fn key_kind(key: &str) -> Option<KeyKind> {
     let parts: Vec<&str> = key.split('/').collect();
     let name_ok = |s: &str| check_name("", s).is_ok();
+    let number = |s: &str| s.parse::<u32>().ok().filter(|&i| i >= 1 && s.bytes().all(|b| b.is_ascii_digit()));
     match parts.as_slice() {
-        ["skein", swarm, "agent", id, "state"] if name_ok(swarm) => {
-            id.parse::<u32>().ok().filter(|&i| i >= 1 && id.bytes().all(|b| b.is_ascii_digit())).map(KeyKind::State)
-        }
+        ["skein", swarm, "agent", id, "state"] if name_ok(swarm) => number(id).map(KeyKind::State),
+        ["skein", swarm, "alliance", a, "aa"] if name_ok(swarm) => number(a).map(KeyKind::Aa),
         ["skein", swarm, "leader", "state"] if name_ok(swarm) => Some(KeyKind::Leader),
         ["skein", swarm, "clock"] if name_ok(swarm) => Some(KeyKind::Clock),
         ["skein", swarm, "node", name, "hello"] if name_ok(swarm) && name_ok(name) => {
@@ -344,6 +390,27 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
                 return Err(field("name", format!("{:?} on the key of node {name:?}", m.name)));
             }
             Message::Hello(m)
+        }
+        KeyKind::Aa(a) => {
+            let m: AaMsg = from_cbor(key, bytes)?;
+            if m.alliance != a {
+                return Err(field("alliance", format!("{} on the key of alliance {a}", m.alliance)));
+            }
+            if m.aa == 0 {
+                return Err(field("aa", "0, agent ids are 1-based".into()));
+            }
+            if !AA_STATUSES.contains(&m.status.as_str()) {
+                return Err(field("status", format!("{:?}, expected claim or resign", m.status)));
+            }
+            if !(m.dist2.is_finite() && m.dist2 >= 0.0) {
+                return Err(field("dist2", format!("{}, expected a finite number ≥ 0", m.dist2)));
+            }
+            for (name, v) in [("t", m.t), ("elected_t", m.elected_t)] {
+                if !v.is_finite() {
+                    return Err(field(name, format!("{v}, expected a finite time")));
+                }
+            }
+            Message::Aa(m)
         }
     })
 }
@@ -436,6 +503,45 @@ mod tests {
         s.role = "king".into();
         let e = decode(&state_key("s", 3), &encode(&Message::State(s)), 2).unwrap_err();
         assert!(matches!(e, WireError::Field { field: "role", .. }));
+    }
+
+    #[test]
+    fn aa_claims_round_trip_and_are_checked() {
+        let m = AaMsg {
+            version: FORMAT_VERSION,
+            alliance: 2,
+            aa: 7,
+            seq: 4,
+            t: 15.25,
+            status: "claim".into(),
+            elected_t: 15.0,
+            dist2: 0.1 + 0.2,
+            degree: 3,
+            replaces: 5,
+        };
+        let key = aa_key("s", 2);
+        assert_eq!(key, "skein/s/alliance/2/aa");
+        assert_eq!(key_of("s", &Message::Aa(m.clone())), key);
+        let bytes = encode(&Message::Aa(m.clone()));
+        assert!(bytes.len() < 160, "{} bytes", bytes.len());
+        assert_eq!(decode(&key, &bytes, 2).unwrap(), Message::Aa(m.clone()));
+        let bad = |f: fn(&mut AaMsg)| {
+            let mut b = m.clone();
+            f(&mut b);
+            decode(&key, &encode(&Message::Aa(b)), 2).unwrap_err()
+        };
+        assert!(matches!(bad(|b| b.alliance = 3), WireError::Field { field: "alliance", .. }));
+        assert!(matches!(bad(|b| b.aa = 0), WireError::Field { field: "aa", .. }));
+        assert!(matches!(bad(|b| b.status = "abdicate".into()), WireError::Field { field: "status", .. }));
+        assert!(matches!(bad(|b| b.dist2 = f64::NAN), WireError::Field { field: "dist2", .. }));
+        assert!(matches!(bad(|b| b.dist2 = -1.0), WireError::Field { field: "dist2", .. }));
+        assert!(matches!(bad(|b| b.elected_t = f64::INFINITY), WireError::Field { field: "elected_t", .. }));
+        assert!(matches!(bad(|b| b.version = 2), WireError::Version { found: 2, .. }));
+        assert!(matches!(decode("skein/s/alliance/0/aa", &bytes, 2), Err(WireError::UnknownKey { .. })));
+        assert!(matches!(decode("skein/s/alliance/x/aa", &bytes, 2), Err(WireError::UnknownKey { .. })));
+        // A state on the alliance key is not a claim.
+        let state = encode(&Message::State(state(2, vec![1.0, 2.0])));
+        assert!(matches!(decode(&key, &state, 2), Err(WireError::Malformed { .. })));
     }
 
     #[test]
