@@ -15,11 +15,14 @@
 //! - [`launch`]: every node as its own OS process on this machine;
 //! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]);
 //! - [`keys`]: the swarm roster and key files; [`auth`]: authenticated
-//!   messages ([`auth::Sealed`], an [`bus::Endpoint`] that signs and checks).
+//!   messages ([`auth::Sealed`], an [`bus::Endpoint`] that signs and checks);
+//! - [`election`]: a new AA for an alliance that lost its own, agreed
+//!   over the network.
 #![warn(missing_docs)]
 
 pub mod auth;
 pub mod bus;
+pub mod election;
 pub mod keys;
 pub mod launch;
 pub mod lockstep;
