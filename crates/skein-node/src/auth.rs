@@ -510,7 +510,7 @@ impl<E: Endpoint> Sealed<E> {
             }
             Freshness::Wall(max) => {
                 let age = unix_now() - env.time;
-                if !(age.abs() <= max.as_secs_f64()) {
+                if age.is_nan() || age.abs() > max.as_secs_f64() {
                     return Err((Reason::Stale, format!("sent {age:.3} s ago, limit {max:?}")));
                 }
             }
