@@ -151,7 +151,7 @@ enum Command {
         #[command(flatten)]
         threads: Threads,
     },
-    /// Tune scenario keys with CMA-ES against the [tune] objective over seeds; best.toml, tune.csv, tune.json.
+    /// Tune scenario keys with CMA-ES against the objective of the tune section over seeds; best.toml, tune.csv, tune.json.
     #[command(after_help = EXIT_STATUS_HELP)]
     Tune {
         /// Scenario file (TOML, format v1).
