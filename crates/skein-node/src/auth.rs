@@ -682,10 +682,22 @@ mod tests {
         assert_eq!(b.open("skein/other/leader/state", &sealed).unwrap_err().0, Reason::Role);
         // Alliance keys: only the registered AA.
         let key = "skein/s/alliance/1/aa";
-        let sealed = a.seal(key, vec![0xa0]);
+        let claim = wire::encode(&Message::Aa(wire::AaMsg {
+            version: FORMAT_VERSION,
+            alliance: 1,
+            aa: 1,
+            seq: 0,
+            t: 0.0,
+            status: "claim".into(),
+            elected_t: 0.0,
+            dist2: 0.0,
+            degree: 1,
+            replaces: 0,
+        }));
+        let sealed = a.seal(key, claim.clone());
         assert_eq!(b.open(key, &sealed).unwrap_err().0, Reason::Role);
         b.alliance_roles().lock().unwrap().insert(1, "leader".into());
-        assert_eq!(b.open(key, &sealed).unwrap(), vec![0xa0]);
+        assert_eq!(b.open(key, &sealed).unwrap(), claim);
     }
 
     #[test]
