@@ -367,65 +367,11 @@ pub fn run_summary(scenario: &Scenario) -> Result<Summary> {
 
 /// [`run_summary`] from the model that validation built.
 pub fn run_summary_built(scenario: &Scenario, built: BuiltModel) -> Result<Summary> {
-    match built {
-        BuiltModel::D2(b) => run_summary_dim::<2>(scenario, b),
-        BuiltModel::D3(b) => run_summary_dim::<3>(scenario, b),
-    }
-}
-
-fn run_summary_dim<const D: usize>(scenario: &Scenario, built: Built<D>) -> Result<Summary> {
-    let Built { model, y0, integrator, settings } = built;
-    let mut fold = Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), interrupted: false };
-    let lambda = initial_lambda_min(&model, &y0);
-    let start = Instant::now();
-    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut fold)?;
-    let wall_time_s = start.elapsed().as_secs_f64();
-    let Fold { run, tracker, interrupted } = fold;
-    summarize(
-        scenario,
-        &sim,
-        sim.integrator().name(),
-        settings,
-        &report,
-        &run,
-        &tracker,
-        interrupted.then_some(SIGNALS),
-        lambda,
-        wall_time_s,
-    )
-    .context("the run wrote no sample")
+    skein_scenario::summary::run_summary(scenario, built, &stop_requested, SIGNALS)?.context("the run wrote no sample")
 }
 
 /// What stops a run from outside ([`stop_on_signals`]), as its summary says.
 const SIGNALS: &str = "SIGINT or SIGTERM";
-
-/// The observer of [`run_summary`]: the run metrics of [`Writer`], nothing written.
-struct Fold {
-    run: RunMetrics,
-    tracker: Tracker,
-    interrupted: bool,
-}
-
-impl Fold {
-    fn check_stop(&mut self) -> ControlFlow<()> {
-        self.interrupted = stop_requested();
-        if self.interrupted { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
-    }
-}
-
-impl<const D: usize> Observer<D> for Fold {
-    fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
-        let sm = s.model.sample_metrics(s.t, s.y);
-        self.run.add(&sm);
-        self.tracker.sample(s, &sm);
-        self.check_stop()
-    }
-
-    fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
-        self.tracker.step(s);
-        self.check_stop()
-    }
-}
 
 /// The short human summary printed after a run: the verdict and what it
 /// measured (the velocity error against [`CONVERGED_VELOCITY_ERROR`], its

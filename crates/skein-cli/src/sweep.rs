@@ -232,10 +232,7 @@ pub fn value_text(v: &toml::Value) -> String {
     }
 }
 
-/// A CSV field, quoted when it holds a comma, a quote or a line break.
-pub fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
-}
+pub use skein_tune::csv_field;
 
 /// Splits at the commas outside brackets, braces and quotes.
 fn split_top_level(list: &str) -> Vec<&str> {

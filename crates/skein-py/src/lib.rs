@@ -5,7 +5,8 @@
 //! validation, key paths, presets) and `skein-core` (the steppable
 //! simulation, the one-agent controller). The Python half
 //! (`python/skein_swarm/`) turns what this module returns into pandas,
-//! polars and Arrow tables and adds the sweeps and the RL environments.
+//! polars and Arrow tables and adds the sweeps, the gain tuning
+//! (`skein-tune`) and the RL environments.
 //!
 //! ## Threads and signals
 //!
@@ -29,6 +30,7 @@ mod interrupt;
 mod scenario;
 mod simulation;
 mod summary;
+mod tune;
 
 pyo3::create_exception!(
     skein_swarm,
@@ -60,5 +62,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulation::run_summary, m)?)?;
     m.add_function(wrap_pyfunction!(control::control, m)?)?;
     m.add_function(wrap_pyfunction!(analyze::analyze_json, m)?)?;
+    m.add_function(wrap_pyfunction!(tune::tune_json, m)?)?;
     Ok(())
 }

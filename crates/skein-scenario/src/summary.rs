@@ -19,9 +19,13 @@ use skein_core::comm::{Comm, Counts, Tier};
 use skein_core::events::Record;
 use skein_core::integrate::IntegrateError;
 use skein_core::metrics::{CommTrack, RunMetrics, Tracker};
-use skein_core::simulate::{Outcome, RunReport, RunSettings, SimError, Simulation};
+use skein_core::simulate::{
+    Observer, Outcome, RunReport, RunSettings, Sample, SimError, Simulation, StepInfo, simulate,
+};
+use std::ops::ControlFlow;
 
 use crate::Scenario;
+use crate::scenario::{Built, BuiltModel};
 
 /// A collision as written to `summary.json` (ids 1-based).
 #[derive(Debug, Clone, Serialize)]
@@ -439,6 +443,80 @@ pub fn initial_lambda_min<const D: usize>(model: &Model<D>, y0: &[f64]) -> Optio
     let mut probe = model.clone();
     probe.resample_topology(y0);
     Some(probe.lambda_min_la(DENSE_MAX).value).filter(|v| v.is_finite())
+}
+
+/// Runs the model that `scenario` built and returns its [`Summary`],
+/// writing nothing: the same model, integrator and metrics as `skein run`,
+/// so the same summary to the bit but for `wall_time_s`. `stop` is asked
+/// after every step and sample; once it answers true the run ends there and
+/// its summary names `interrupted_by`. `Ok(None)`: the run took no sample.
+pub fn run_summary(
+    scenario: &Scenario,
+    built: BuiltModel,
+    stop: &dyn Fn() -> bool,
+    interrupted_by: &str,
+) -> Result<Option<Summary>, SimError> {
+    match built {
+        BuiltModel::D2(b) => run_summary_dim::<2>(scenario, b, stop, interrupted_by),
+        BuiltModel::D3(b) => run_summary_dim::<3>(scenario, b, stop, interrupted_by),
+    }
+}
+
+fn run_summary_dim<const D: usize>(
+    scenario: &Scenario,
+    built: Built<D>,
+    stop: &dyn Fn() -> bool,
+    interrupted_by: &str,
+) -> Result<Option<Summary>, SimError> {
+    let Built { model, y0, integrator, settings } = built;
+    let mut fold =
+        Fold { run: RunMetrics::default(), tracker: new_tracker(scenario, &model), stop, interrupted: false };
+    let lambda = initial_lambda_min(&model, &y0);
+    let start = std::time::Instant::now();
+    let (report, sim) = simulate(&model, integrator, &y0, settings, &mut fold)?;
+    let wall_time_s = start.elapsed().as_secs_f64();
+    let Fold { run, tracker, interrupted, .. } = fold;
+    Ok(summarize(
+        scenario,
+        &sim,
+        sim.integrator().name(),
+        settings,
+        &report,
+        &run,
+        &tracker,
+        interrupted.then_some(interrupted_by),
+        lambda,
+        wall_time_s,
+    ))
+}
+
+/// The observer of [`run_summary`]: the run metrics, nothing written.
+struct Fold<'a> {
+    run: RunMetrics,
+    tracker: Tracker,
+    stop: &'a dyn Fn() -> bool,
+    interrupted: bool,
+}
+
+impl Fold<'_> {
+    fn check_stop(&mut self) -> ControlFlow<()> {
+        self.interrupted = (self.stop)();
+        if self.interrupted { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+    }
+}
+
+impl<const D: usize> Observer<D> for Fold<'_> {
+    fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
+        let sm = s.model.sample_metrics(s.t, s.y);
+        self.run.add(&sm);
+        self.tracker.sample(s, &sm);
+        self.check_stop()
+    }
+
+    fn step(&mut self, s: &StepInfo<'_, D>) -> ControlFlow<()> {
+        self.tracker.step(s);
+        self.check_stop()
+    }
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::command::{skein, text};
+use crate::command::{interrupt, skein, text};
 use crate::faults::fig4;
 
 /// paper-fig4 for 10⁶ s: runs until it is stopped.
@@ -43,20 +43,6 @@ fn wait_staging(child: &Child, dir: &Path, base: &str) -> PathBuf {
         std::thread::sleep(Duration::from_millis(20));
     }
     staging
-}
-
-/// Sends SIGINT and waits for the run to end.
-fn interrupt(mut child: Child) -> Output {
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(30) {
-            child.kill().unwrap();
-            panic!("SIGINT did not stop the run");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().unwrap()
 }
 
 fn summary(dir: &Path) -> serde_json::Value {

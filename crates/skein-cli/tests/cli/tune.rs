@@ -1,15 +1,18 @@
 //! `skein tune`: the same command gives the same table for any number of
 //! threads; a tune resumed from a cut table is the uninterrupted one; the
 //! best point is the smallest objective of the table and best.toml runs
-//! with it; bad ranges, keys and budgets stop it before any run and write
+//! with it; SIGINT keeps the table, and resuming it gives the uninterrupted
+//! tune; bad ranges, keys and budgets stop it before any run and write
 //! nothing.
 
 use std::fs;
 use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::command::{skein, text};
+use crate::command::{interrupt, skein, text};
 
 /// paper-fig4 shortened to 12 s (a fast run), settling to 0.1, with a `[tune]` section.
 fn scenario(dir: &Path) -> String {
@@ -107,4 +110,48 @@ fn bad_input_is_a_clear_error_and_writes_nothing() {
         assert!(text(&o).contains(says), "{args:?}: {}", text(&o));
         assert!(!d.join("o").exists(), "{args:?} wrote output");
     }
+}
+
+#[test]
+fn sigint_keeps_the_table_and_resume_gives_the_uninterrupted_tune() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let whole = tune(d, &["--budget", "12", "--out", "whole", "--threads", "1"]);
+    assert!(whole.status.success(), "{}", text(&whole));
+    // A budget that would run for minutes, stopped by SIGINT once a generation is in the table.
+    let file = scenario(d);
+    let mut args = vec!["--threads", "1", "tune", file.as_str()];
+    args.extend(KEYS);
+    args.extend(["--seeds", "0..2", "--test-seeds", "5..7", "--population", "4", "--budget", "4000", "--out", "o"]);
+    let child = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(&args)
+        .current_dir(d)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let partial = d.join(format!(".o.skein-staging-{}", child.id())).join("tune.csv");
+    let start = Instant::now();
+    while fs::read_to_string(&partial).map_or(true, |t| t.lines().count() < 1 + 4) {
+        assert!(start.elapsed() < Duration::from_secs(60), "the first generation never finished");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let o = interrupt(child);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("INTERRUPTED"), "{}", text(&o));
+    let j = json(&d.join("o/tune.json"));
+    assert_eq!(j["status"], "interrupted");
+    let kept = fs::read_to_string(d.join("o/tune.csv")).unwrap();
+    let rows = kept.lines().count() - 1;
+    assert!(rows >= 4 && rows < 4000, "{rows} rows kept");
+    assert_eq!(j["evaluations"], rows);
+    assert!(!partial.parent().unwrap().exists(), "the temporary folder was left behind");
+    // Resumed with the budget of the uninterrupted tune: the same table, row for row.
+    let resumed = tune(d, &["--budget", "12", "--resume", "o", "--threads", "1"]);
+    assert!(resumed.status.success(), "{}", text(&resumed));
+    assert_eq!(
+        fs::read_to_string(d.join("o/tune.csv")).unwrap(),
+        fs::read_to_string(d.join("whole/tune.csv")).unwrap()
+    );
+    assert_eq!(json(&d.join("o/tune.json"))["best"]["values"], json(&d.join("whole/tune.json"))["best"]["values"]);
 }

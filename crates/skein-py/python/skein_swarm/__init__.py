@@ -14,6 +14,7 @@ with σ-norm potentials (docs/model.md of the skein repository).
 - :func:`control`: the one-agent formation controller, vectorised.
 - :func:`analyze`: what ``skein analyze --json`` prints.
 - :func:`sweep`: ``skein sweep`` on any ``concurrent.futures.Executor``.
+- :func:`tune`: ``skein tune``'s CMA-ES gain tuning over seeds, as a DataFrame.
 - :mod:`skein_swarm.envs`: PettingZoo and Gymnasium environments (extra ``[rl]``).
 """
 
@@ -30,6 +31,7 @@ from ._run import Run, load_run
 from ._control import control
 from ._analyze import analyze
 from ._sweep import sweep
+from ._tune import Tuned, tune
 
 
 def presets():
@@ -49,5 +51,7 @@ __all__ = [
     "load_run",
     "presets",
     "sweep",
+    "tune",
+    "Tuned",
     "__version__",
 ]

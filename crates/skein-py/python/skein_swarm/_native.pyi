@@ -105,6 +105,16 @@ class Simulation:
 def presets() -> List[Tuple[str, str]]: ...
 def run_summary(text: str, origin: str, seed: Optional[int] = None) -> str: ...
 def analyze_json(text: str, origin: str, seed: Optional[int] = None) -> str: ...
+def tune_json(
+    text: str,
+    origin: str,
+    params: List[str],
+    log: List[str],
+    seeds: List[int],
+    budget: int,
+    population: Optional[int] = None,
+    tune_seed: int = 0,
+) -> str: ...
 def control(
     scenario: Scenario,
     agent: npt.NDArray[np.int64],
