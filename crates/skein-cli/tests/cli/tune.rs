@@ -143,7 +143,7 @@ fn sigint_keeps_the_table_and_resume_gives_the_uninterrupted_tune() {
     assert_eq!(j["status"], "interrupted");
     let kept = fs::read_to_string(d.join("o/tune.csv")).unwrap();
     let rows = kept.lines().count() - 1;
-    assert!(rows >= 4 && rows < 4000, "{rows} rows kept");
+    assert!((4..4000).contains(&rows), "{rows} rows kept");
     assert_eq!(j["evaluations"], rows);
     assert!(!partial.parent().unwrap().exists(), "the temporary folder was left behind");
     // Resumed with the budget of the uninterrupted tune: the same table, row for row.
