@@ -253,7 +253,7 @@ pub fn roster_path(dir: &Path) -> PathBuf {
 }
 
 /// Reads a text file of at most `cap` bytes.
-fn read_capped(path: &Path, cap: u64) -> Result<String> {
+pub(crate) fn read_capped(path: &Path, cap: u64) -> Result<String> {
     let meta = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
     if !meta.is_file() {
         bail!("{}: not a plain file", path.display());
@@ -264,9 +264,9 @@ fn read_capped(path: &Path, cap: u64) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
 }
 
-/// Reads a secret of `mode` (module docs), refusing one that its group or
-/// others may read.
-pub fn load_secret(path: &Path, mode: Mode) -> Result<Secret> {
+/// Checks that the private key at `path` is a plain file that only its
+/// owner may read (mode `& 0o077 = 0`).
+pub(crate) fn check_private_mode(path: &Path) -> Result<()> {
     let meta =
         std::fs::symlink_metadata(path).with_context(|| format!("reading the private key {}", path.display()))?;
     if !meta.is_file() {
@@ -281,6 +281,13 @@ pub fn load_secret(path: &Path, mode: Mode) -> Result<Secret> {
             path.display()
         );
     }
+    Ok(())
+}
+
+/// Reads a secret of `mode` (module docs), refusing one that its group or
+/// others may read.
+pub fn load_secret(path: &Path, mode: Mode) -> Result<Secret> {
+    check_private_mode(path)?;
     let text = read_capped(path, 256)?;
     let bytes: [u8; 32] = hex::decode(text.trim())
         .ok()
@@ -309,7 +316,7 @@ pub fn load_identity(dir: &Path, roster: &Roster, name: &str) -> Result<Identity
 }
 
 /// Creates `path` (which must not exist) with `mode` bits and `text`.
-fn create_new(path: &Path, mode: u32, text: &str) -> Result<()> {
+pub(crate) fn create_new(path: &Path, mode: u32, text: &str) -> Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)

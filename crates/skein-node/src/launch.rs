@@ -2,7 +2,7 @@
 //!
 //! [`launch`] runs a scenario in lockstep with one `skein-node agent`
 //! process per agent on this machine, connected in a full mesh of Zenoh
-//! peers over loopback TCP, and the recorder in its own process (the
+//! peers over loopback TCP (or QUIC with mutual TLS, [`LaunchOptions::tls`]), and the recorder in its own process (the
 //! launcher): node `k` listens on its own port and connects to every node
 //! started before it. It supervises the agents (a child that exits with an
 //! error is reported at once; every child it started is killed, by its
@@ -114,6 +114,10 @@ pub struct LaunchOptions {
     /// ([`crate::keys::generate`]); the drop counters of every node go into
     /// `summary.json`.
     pub keys: Option<PathBuf>,
+    /// Mutual TLS on every link with this TLS folder ([`crate::tls`]):
+    /// the nodes listen on `quic/127.0.0.1:<port>` (Zenoh 1.10's `tls/`
+    /// link lost lockstep messages, docs/security.md).
+    pub tls: Option<PathBuf>,
 }
 
 /// Reads and validates a scenario file; the error lists every diagnostic.
@@ -173,9 +177,16 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         Some(p) => (0..=n as u16).map(|k| p + k).collect(),
         None => (0..=n).map(|_| free_port()).collect::<Result<_>>()?,
     };
-    let endpoint = |p: u16| format!("tcp/127.0.0.1:{p}");
+    let protocol = if opts.tls.is_some() { "quic" } else { "tcp" };
+    let endpoint = |p: u16| format!("{protocol}/127.0.0.1:{p}");
+    if let Some(dir) = &opts.tls {
+        // Every node's files are checked here, before any process starts.
+        for name in &names {
+            crate::tls::TlsFiles::of(dir, name)?;
+        }
+    }
 
-    let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], ..ZenohOptions::default() };
+    let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], tls: opts.tls.clone(), ..ZenohOptions::default() };
     let recorder: Box<dyn Endpoint> =
         Box::new(ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?);
     let (recorder, counts) = match &opts.keys {
@@ -216,6 +227,9 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         }
         if let Some(dir) = &opts.keys {
             cmd.arg("--keys").arg(dir).arg("--drops-out").arg(drops_file(id));
+        }
+        if let Some(dir) = &opts.tls {
+            cmd.arg("--tls").arg(dir);
         }
         let child = cmd.spawn().with_context(|| format!("starting {} for agent {id}", opts.exe.display()))?;
         children.0.push((id, child));

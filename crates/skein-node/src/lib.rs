@@ -16,6 +16,7 @@
 //! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]);
 //! - [`keys`]: the swarm roster and key files; [`auth`]: authenticated
 //!   messages ([`auth::Sealed`], an [`bus::Endpoint`] that signs and checks);
+//!   [`tls`]: the swarm CA and certificates of Zenoh's mutual TLS;
 //! - [`election`]: a new AA for an alliance that lost its own, agreed
 //!   over the network.
 #![warn(missing_docs)]
@@ -27,6 +28,7 @@ pub mod keys;
 pub mod launch;
 pub mod lockstep;
 pub mod node;
+pub mod tls;
 pub mod vehicle;
 pub mod wire;
 pub mod zenoh_bus;

@@ -13,7 +13,7 @@ use skein_node::launch::{LaunchOptions, agent_name, launch, load_scenario, locks
 use skein_node::node::{NodeOptions, agent_count, dim, run_agent};
 use skein_node::wire::{self, FORMAT_VERSION, LeaderMsg, Message};
 use skein_node::zenoh_bus::{DEFAULT_LEASE_MS, ZenohEndpoint, ZenohOptions};
-use skein_node::{auth, keys};
+use skein_node::{auth, keys, tls};
 use skein_scenario::scenario::BuiltModel;
 
 #[derive(Parser)]
@@ -44,6 +44,10 @@ struct Net {
     /// Gossip scouting: peers find each other through those they reach.
     #[arg(long)]
     gossip: bool,
+    /// Mutual TLS on every link: the folder of `keys gen --tls` (its ca.pem
+    /// and this node's certificate and key); every endpoint must be quic/… or tls/….
+    #[arg(long)]
+    tls: Option<PathBuf>,
 }
 
 impl Net {
@@ -54,6 +58,7 @@ impl Net {
             connect: self.connect.clone(),
             lease_ms: self.lease_ms,
             gossip: self.gossip,
+            tls: self.tls.clone(),
             ..ZenohOptions::default()
         }
     }
@@ -131,6 +136,10 @@ enum Cmd {
         /// Authenticate every message with the key folder of `skein-node keys gen`.
         #[arg(long)]
         keys: Option<PathBuf>,
+        /// Mutual TLS on every link (quic/127.0.0.1 endpoints): the folder of
+        /// `keys gen --tls` (KEYS/tls).
+        #[arg(long)]
+        tls: Option<PathBuf>,
     },
 }
 
@@ -150,6 +159,14 @@ enum KeysCmd {
         /// ed25519 (a key per member, the default) or hmac (one swarm key).
         #[arg(long, default_value = "ed25519")]
         mode: String,
+        /// Also a swarm CA and a TLS certificate per member, into OUT/tls,
+        /// for Zenoh's mutual TLS (`--tls OUT/tls`).
+        #[arg(long)]
+        tls: bool,
+        /// A host name or IP address for a member's TLS certificate, besides
+        /// localhost and 127.0.0.1 (repeatable): MEMBER=HOST, e.g. agent-3=10.0.0.3.
+        #[arg(long, value_name = "MEMBER=HOST")]
+        host: Vec<String>,
     },
 }
 
@@ -165,8 +182,25 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Cmd::Keys { command: KeysCmd::Gen { out, swarm, agents, mode } } => {
-            let written = keys::generate(&out, &swarm, agents, keys::Mode::parse(&mode)?)?;
+        Cmd::Keys { command: KeysCmd::Gen { out, swarm, agents, mode, tls: with_tls, host } } => {
+            let hosts: Vec<(String, String)> = host
+                .iter()
+                .map(|h| match h.split_once('=') {
+                    Some((m, h)) if !m.is_empty() && !h.is_empty() => Ok((m.to_string(), h.to_string())),
+                    _ => Err(anyhow!("--host {h}: expected MEMBER=HOST, e.g. agent-3=10.0.0.3")),
+                })
+                .collect::<Result<_>>()?;
+            if !with_tls && !hosts.is_empty() {
+                return Err(anyhow!("--host names a TLS certificate's host: it needs --tls"));
+            }
+            let tls_dir = out.join("tls");
+            if with_tls && std::fs::symlink_metadata(&tls_dir).is_ok() {
+                return Err(anyhow!("refusing to replace existing files: {}", tls_dir.display()));
+            }
+            let mut written = keys::generate(&out, &swarm, agents, keys::Mode::parse(&mode)?)?;
+            if with_tls {
+                written.extend(tls::generate(&tls_dir, &swarm, &keys::member_names(agents), &hosts)?);
+            }
             eprintln!("skein-node: wrote {} files into {} (private keys mode 0600)", written.len(), out.display());
             Ok(())
         }
@@ -216,7 +250,7 @@ fn run(cli: Cli) -> Result<()> {
                 BuiltModel::D3(b) => publish_leader(&mut endpoint, &swarm, &b.model, b.settings.t_end, rate, speed),
             }
         }
-        Cmd::Launch { scenario, lockstep, out, force, deadline_ms, quiet, base_port, keys } => {
+        Cmd::Launch { scenario, lockstep, out, force, deadline_ms, quiet, base_port, keys, tls } => {
             if !lockstep {
                 return Err(anyhow!("launch: only the lockstep clock is built so far: pass --lockstep"));
             }
@@ -230,6 +264,7 @@ fn run(cli: Cli) -> Result<()> {
                 quiet,
                 base_port,
                 keys,
+                tls,
             };
             let (summary, placed) = launch(&scenario, &opts)?;
             println!("{}", skein_cli::run::describe(&summary, placed.path()));

@@ -17,10 +17,14 @@
 //! its members as **clients** (a router routes between clients, not
 //! between peers).
 //!
+//! With [`ZenohOptions::tls`], every link is mutual TLS with the swarm's
+//! CA, over QUIC or TCP ([`crate::tls`]).
+//!
 //! Each node also declares a liveliness token `skein/<swarm>/alive/<name>`,
 //! which the others see vanish when it dies (within the lease).
 
 use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
 use std::time::Duration;
 
@@ -32,6 +36,7 @@ use zenoh::sample::{Locality, Sample};
 
 use crate::auth::RateLimitedLog;
 use crate::bus::{Endpoint, TransportError};
+use crate::tls::TlsFiles;
 use crate::wire::MAX_MESSAGE_BYTES;
 
 /// Default link lease (ms): a silent partition is noticed within about
@@ -58,6 +63,9 @@ pub struct ZenohOptions {
     pub gossip: bool,
     /// How long opening waits for the `connect` endpoints (ms).
     pub connect_timeout_ms: u64,
+    /// Mutual TLS: the TLS folder of `skein-node keys gen --tls`
+    /// ([`crate::tls`]); every endpoint must then be `quic/…` or `tls/…`.
+    pub tls: Option<PathBuf>,
 }
 
 impl Default for ZenohOptions {
@@ -69,19 +77,20 @@ impl Default for ZenohOptions {
             lease_ms: DEFAULT_LEASE_MS,
             gossip: false,
             connect_timeout_ms: 30_000,
+            tls: None,
         }
     }
 }
 
 impl ZenohOptions {
-    /// The Zenoh configuration of these options.
-    pub fn config(&self) -> Result<zenoh::Config, TransportError> {
+    /// The Zenoh configuration of these options for node `name` (whose
+    /// certificate a TLS folder holds).
+    pub fn config(&self, name: &str) -> Result<zenoh::Config, TransportError> {
         if !matches!(self.mode.as_str(), "peer" | "client") {
             return Err(TransportError(format!("mode {:?}: expected peer or client", self.mode)));
         }
         let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
-        let mut c = zenoh::Config::default();
-        let settings = [
+        let mut settings = vec![
             ("mode", format!("{:?}", self.mode)),
             ("scouting/multicast/enabled", "false".into()),
             ("scouting/gossip/enabled", self.gossip.to_string()),
@@ -90,6 +99,36 @@ impl ZenohOptions {
             ("connect/timeout_ms", self.connect_timeout_ms.to_string()),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
         ];
+        let mut endpoints =
+            self.listen.iter().map(|e| ("--listen", e)).chain(self.connect.iter().map(|e| ("--connect", e)));
+        let secure = |e: &str| e.starts_with("quic/") || e.starts_with("tls/");
+        match endpoints.find(|(_, e)| secure(e) != self.tls.is_some()) {
+            Some((flag, e)) if self.tls.is_some() => {
+                return Err(TransportError(format!(
+                    "{flag} {e}: with --tls every endpoint must be a quic/<host>:<port> or tls/<host>:<port> one"
+                )));
+            }
+            Some((flag, e)) => {
+                return Err(TransportError(format!(
+                    "{flag} {e}: a quic/ or tls/ endpoint needs --tls (the folder of keys gen --tls)"
+                )));
+            }
+            None => {}
+        }
+        if let Some(dir) = &self.tls {
+            let files = TlsFiles::of(dir, name).map_err(|e| TransportError(format!("{e:#}")))?;
+            let path = |p: &Path| serde_json::to_string(&p.display().to_string()).expect("strings serialise");
+            settings.extend([
+                ("transport/link/tls/root_ca_certificate", path(&files.ca)),
+                ("transport/link/tls/listen_certificate", path(&files.cert)),
+                ("transport/link/tls/listen_private_key", path(&files.key)),
+                ("transport/link/tls/connect_certificate", path(&files.cert)),
+                ("transport/link/tls/connect_private_key", path(&files.key)),
+                ("transport/link/tls/enable_mtls", "true".into()),
+                ("transport/link/tls/verify_name_on_connect", "true".into()),
+            ]);
+        }
+        let mut c = zenoh::Config::default();
         for (key, value) in settings {
             c.insert_json5(key, &value).map_err(|e| TransportError(format!("zenoh config {key} = {value}: {e}")))?;
         }
@@ -111,7 +150,7 @@ impl ZenohEndpoint {
     /// declares the liveliness token of node `name`.
     pub fn open(opts: &ZenohOptions, swarm: &str, name: &str) -> Result<Self, TransportError> {
         let err = |what: &str, e: zenoh::Error| TransportError(format!("{what}: {e}"));
-        let session = zenoh::open(opts.config()?).wait().map_err(|e| err("opening the zenoh session", e))?;
+        let session = zenoh::open(opts.config(name)?).wait().map_err(|e| err("opening the zenoh session", e))?;
         let (tx, inbox) = sync_channel(INBOX_CAPACITY);
         let log = std::sync::Mutex::new(RateLimitedLog::new(Duration::from_secs(1)));
         let subscriber = session

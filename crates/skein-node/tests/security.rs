@@ -3,7 +3,9 @@
 //! the same bus publishes at about 1 kHz for the whole run. The recorder's
 //! `trajectory.csv` must equal `skein run`'s byte for byte, and its drop
 //! counters must count exactly the intruder's messages it read (a tap
-//! under its `Sealed` endpoint counts those independently).
+//! under its `Sealed` endpoint counts those independently). The last
+//! tests launch the nodes as processes over Zenoh, one with a rogue peer
+//! of its own dialling every node.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -19,6 +21,8 @@ use skein_node::node::{NodeOptions, record, run_agent};
 use skein_node::wire::{self, FORMAT_VERSION, LeaderMsg, Message, StateMsg};
 use skein_scenario::scenario::Scenario;
 use skein_scenario::validate::{ValidateOptions, validate};
+
+mod common;
 
 const SWARM: &str = "sec";
 
@@ -319,48 +323,22 @@ fn a_member_cannot_speak_for_another_nor_send_bad_numbers() {
 #[test]
 fn launch_with_keys_over_processes() {
     use std::os::unix::fs::PermissionsExt;
-    use std::process::Command;
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("fig4.toml");
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/paper-fig4-rk4.toml");
-    let text = std::fs::read_to_string(src).unwrap();
-    let cut: Vec<String> = text
-        .lines()
-        .map(|l| if l.starts_with("t_end =") { "t_end = 2.0".to_string() } else { l.to_string() })
-        .collect();
-    std::fs::write(&path, cut.join("\n")).unwrap();
-    let exe = env!("CARGO_BIN_EXE_skein-node");
+    let path = common::fig4_rk4(dir.path(), 2.0);
     let keys = dir.path().join("keys");
-    let made = Command::new(exe)
-        .args(["keys", "gen", "--swarm", "paper-fig4-rk4", "--agents", "4", "--out"])
-        .arg(&keys)
-        .output()
-        .unwrap();
+    let made = common::keys_gen(&keys, &[]);
     assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
     let secret = std::fs::read_to_string(keys.join("agent-1.key")).unwrap();
     assert!(!String::from_utf8_lossy(&made.stdout).contains(secret.trim()));
     assert!(!String::from_utf8_lossy(&made.stderr).contains(secret.trim()));
     // Never replaced.
-    let again = Command::new(exe)
-        .args(["keys", "gen", "--swarm", "paper-fig4-rk4", "--agents", "4", "--out"])
-        .arg(&keys)
-        .output()
-        .unwrap();
+    let again = common::keys_gen(&keys, &[]);
     assert!(!again.status.success());
     assert_eq!(std::fs::read_to_string(keys.join("agent-1.key")).unwrap(), secret);
 
-    let (s, built) = skein_node::launch::load_scenario(&path).unwrap();
-    let sim = dir.path().join("sim");
-    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
+    let sim = common::skein_run(&path, dir.path());
     let net = dir.path().join("net");
-    let out = Command::new(exe)
-        .args(["launch", "--lockstep", "--quiet", "--keys"])
-        .arg(&keys)
-        .arg("--out")
-        .arg(&net)
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = common::launch(&path, &net, [Path::new("--keys"), &keys]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let (a, b) =
         (std::fs::read(sim.join("trajectory.csv")).unwrap(), std::fs::read(net.join("trajectory.csv")).unwrap());
@@ -373,15 +351,125 @@ fn launch_with_keys_over_processes() {
     assert!(plain.get("dropped").is_none());
 
     std::fs::set_permissions(keys.join("agent-2.key"), std::fs::Permissions::from_mode(0o644)).unwrap();
-    let out = Command::new(exe)
-        .args(["launch", "--lockstep", "--quiet", "--deadline-ms", "3000", "--keys"])
-        .arg(&keys)
-        .arg("--out")
-        .arg(dir.path().join("refused"))
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = common::launch(
+        &path,
+        &dir.path().join("refused"),
+        [Path::new("--deadline-ms"), Path::new("3000"), Path::new("--keys"), &keys],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("agent-2.key") && stderr.contains("mode 0644"), "{stderr}");
+}
+
+/// `n` consecutive free loopback ports, the first returned.
+fn free_ports(n: u16) -> u16 {
+    loop {
+        let first = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        if first < u16::MAX - n && (0..n).all(|k| std::net::TcpListener::bind(("127.0.0.1", first + k)).is_ok()) {
+            return first;
+        }
+    }
+}
+
+/// A rogue *process* (this test's own, outside the launched run and
+/// without the swarm's keys) dials every node of a `launch --keys` run over
+/// Zenoh and publishes, at about 1 kHz for the whole run, forged envelopes
+/// signed by its own keys under the members' names, bare messages and
+/// garbage on the swarm's state, leader and clock keys: the trajectory is
+/// `skein run`'s byte for byte and the nodes count the rogue's messages.
+#[test]
+fn a_rogue_peer_flooding_a_launched_run_moves_nothing() {
+    use std::process::{Command, Stdio};
+    use zenoh::Wait;
+    let dir = tempfile::tempdir().unwrap();
+    let path = common::fig4_rk4(dir.path(), 5.0);
+    let keys = dir.path().join("keys");
+    let made = common::keys_gen(&keys, &[]);
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let sim = common::skein_run(&path, dir.path());
+
+    // The rogue: its own keys under the members' names.
+    let swarm = common::FIG4_SWARM;
+    let (fake_roster, fake_ids) = Roster::generate(swarm, Mode::Ed25519, &member_names(4)).unwrap();
+    let fake_roster = Arc::new(fake_roster);
+    let mut forgers: Vec<Sealed<MemoryEndpoint>> =
+        fake_ids.iter().map(|i| sealer(fake_roster.clone(), i.clone())).collect();
+    let base = free_ports(5);
+    let net = dir.path().join("net");
+    let mut child = Command::new(common::EXE)
+        .args(["launch", "--lockstep", "--quiet", "--keys"])
+        .arg(&keys)
+        .args(["--base-port", &base.to_string(), "--out"])
+        .arg(&net)
+        .arg(&path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The rogue dials every node once all of them listen (the nodes meet
+    // and run for seconds after that).
+    let start = Instant::now();
+    while !(0..5).all(|k| std::net::TcpStream::connect(("127.0.0.1", base + k)).is_ok()) {
+        assert!(start.elapsed() < Duration::from_secs(60), "the launched nodes never listened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut config = zenoh::Config::default();
+    let endpoints: Vec<String> = (0..5).map(|k| format!("tcp/127.0.0.1:{}", base + k)).collect();
+    for (k, v) in [
+        ("mode", "\"peer\"".to_string()),
+        ("scouting/multicast/enabled", "false".into()),
+        ("connect/endpoints", serde_json::to_string(&endpoints).unwrap()),
+        ("connect/timeout_ms", "10000".into()),
+    ] {
+        config.insert_json5(k, &v).unwrap();
+    }
+    let rogue = zenoh::open(config).wait().unwrap();
+    let state = |id: u32, x: f64| {
+        wire::encode(&Message::State(StateMsg {
+            version: FORMAT_VERSION,
+            id,
+            seq: 0,
+            step: 1,
+            stage: wire::stage::K2,
+            t: 0.01,
+            x: vec![x, x],
+            v: vec![0.0, 0.0],
+            role: "follower".into(),
+            alliance: 1,
+            slot: None,
+        }))
+    };
+    let mut sent = 0u64;
+    for tick in 0u64.. {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        let id = 1 + (tick / 4 % 4) as u32;
+        let key = wire::state_key(swarm, id);
+        let (key, payload) = match tick % 4 {
+            0 => (key.clone(), forgers[1 + id as usize].seal(&key, state(id, 50.0))),
+            1 => (wire::leader_key(swarm), forgers[0].seal(&wire::leader_key(swarm), leader_msg(9.0))),
+            2 => (key, state(id, -50.0)),
+            _ => (wire::clock_key(swarm), vec![0xa1, 0x61, 0x76, 0xff, tick as u8]),
+        };
+        rogue.put(key, payload).wait().unwrap();
+        sent += 1;
+
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    drop(rogue);
+    let (a, b) =
+        (std::fs::read(sim.join("trajectory.csv")).unwrap(), std::fs::read(net.join("trajectory.csv")).unwrap());
+    assert!(a.len() > 10_000 && a == b, "trajectory.csv differs from skein run's under the rogue's flood");
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(net.join("summary.json")).unwrap()).unwrap();
+    let dropped = &summary["dropped"];
+    for reason in ["bad_tag", "malformed"] {
+        assert!(dropped[reason].as_u64().unwrap() > 0, "{reason}: {dropped} after {sent} rogue messages");
+    }
+    let total: u64 = dropped.as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    // Every node that heard a rogue message counted it; 5 nodes hear each.
+    assert!(total <= 5 * sent, "{total} drops counted for {sent} messages sent");
+    eprintln!("the rogue sent {sent} messages; the nodes dropped {total}: {dropped}");
 }

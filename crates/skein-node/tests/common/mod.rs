@@ -1,0 +1,59 @@
+//! What the tests of launched runs share: a cut scenario, a key folder,
+//! and `skein run`'s folder to compare with.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use skein_cli::outdir::Target;
+
+/// The `skein-node` binary under test.
+pub const EXE: &str = env!("CARGO_BIN_EXE_skein-node");
+
+/// The swarm name of a launched paper-fig4-rk4 run.
+pub const FIG4_SWARM: &str = "paper-fig4-rk4";
+
+/// paper-fig4-rk4 (4 agents) cut to `t_end` seconds, written into `dir`.
+pub fn fig4_rk4(dir: &Path, t_end: f64) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/paper-fig4-rk4.toml");
+    let text = std::fs::read_to_string(src).unwrap();
+    let cut: Vec<String> = text
+        .lines()
+        .map(|l| if l.starts_with("t_end =") { format!("t_end = {t_end:?}") } else { l.to_string() })
+        .collect();
+    let path = dir.join("fig4.toml");
+    std::fs::write(&path, cut.join("\n")).unwrap();
+    path
+}
+
+/// `skein-node keys gen` of the 4-agent paper-fig4-rk4 swarm into `keys`,
+/// with `extra` arguments.
+pub fn keys_gen(keys: &Path, extra: &[&str]) -> Output {
+    Command::new(EXE)
+        .args(["keys", "gen", "--swarm", FIG4_SWARM, "--agents", "4", "--out"])
+        .arg(keys)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// `skein run` of the scenario at `path` into `dir/sim`.
+pub fn skein_run(path: &Path, dir: &Path) -> PathBuf {
+    let (s, built) = skein_node::launch::load_scenario(path).unwrap();
+    let sim = dir.join("sim");
+    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
+    sim
+}
+
+/// `skein-node launch --lockstep --quiet` of `path` into `out`, with
+/// `extra` arguments before the scenario.
+pub fn launch<S: AsRef<std::ffi::OsStr>>(path: &Path, out: &Path, extra: impl IntoIterator<Item = S>) -> Output {
+    Command::new(EXE)
+        .args(["launch", "--lockstep", "--quiet"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .arg(path)
+        .output()
+        .unwrap()
+}
