@@ -40,9 +40,11 @@ fn state(step: u64) -> Vec<u8> {
 fn cpu_time() -> Duration {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
     let after = stat.rsplit(')').next().unwrap_or("");
-    let f: Vec<u64> = after.split_whitespace().filter_map(|s| s.parse().ok()).collect();
-    // Fields 14 and 15 (utime, stime) are the 12th and 13th after the name.
-    let ticks = f.get(11).copied().unwrap_or(0) + f.get(12).copied().unwrap_or(0);
+    // Fields 14 and 15 (utime, stime) are the 12th and 13th after the name
+    // (the first after it is the state, a letter).
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let field = |i: usize| f.get(i).and_then(|s| s.parse::<u64>().ok()).unwrap_or(0);
+    let ticks = field(11) + field(12);
     Duration::from_secs_f64(ticks as f64 / 100.0)
 }
 
