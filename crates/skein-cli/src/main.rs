@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use skein_cli::analyze::{analyze_built, report, to_json};
-use skein_cli::outdir::{self, EXIT_FAILED, EXIT_IO, Placed, Target};
+use skein_cli::outdir::{self, EXIT_FAILED, Target};
 use skein_cli::presets::{self, PRESETS};
 use skein_cli::run::{describe, run_to, stop_on_signals};
 use skein_cli::validate::{REPORT_MAX, ValidateOptions, Validated, validate};
@@ -159,39 +159,8 @@ enum Command {
         /// Tune a built-in preset instead of a file (default: paper-fig4).
         #[arg(long, conflicts_with = "scenario")]
         preset: Option<String>,
-        /// A key to tune and its range, KEY=LOW..HIGH (gains.a=1..40); repeat for more keys.
-        #[arg(long = "param", required = true, allow_hyphen_values = true)]
-        params: Vec<String>,
-        /// Search this tuned key on a log scale (LOW > 0); repeat for more keys.
-        #[arg(long)]
-        log: Vec<String>,
-        /// Training seeds: A..B (B left out), A..=B or a list; default: the scenario's seed.
-        #[arg(long)]
-        seeds: Option<String>,
-        /// Fresh seeds for the generalisation check (default: the 100 after the largest training seed).
-        #[arg(long)]
-        test_seeds: Option<String>,
-        /// Evaluations (points, each over every seed), rounded up to whole generations.
-        #[arg(long, default_value_t = 200)]
-        budget: usize,
-        /// Points per generation (default: 4 + ⌊3 ln n⌋ for n keys).
-        #[arg(long)]
-        population: Option<usize>,
-        /// Seed of CMA-ES's draws.
-        #[arg(long, default_value_t = 0)]
-        tune_seed: u64,
-        /// Output folder (default: a fresh `out/<name>-tune/<stamp>`, with `latest` linking to it).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Replace an existing `--out` folder, only if skein wrote it.
-        #[arg(long, requires = "out")]
-        force: bool,
-        /// Continue the tune in this folder from its tune.csv (written again there unless --out).
-        #[arg(long)]
-        resume: Option<PathBuf>,
-        /// Print tune.json instead of the report.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        opts: skein_cli::tune::TuneOptions,
         #[command(flatten)]
         threads: Threads,
     },
@@ -336,18 +305,6 @@ fn result_folder(dir: &std::path::Path) -> PathBuf {
     resolved
 }
 
-/// Prints where a result went; for one kept beside a folder that was taken
-/// during the run, an error saying so. The exit status that implies, if any.
-fn report_placed(placed: &Placed, what: &str) -> Option<ExitCode> {
-    let Placed::Kept { wanted, kept, why } = placed else { return None };
-    eprintln!(
-        "error: {} was taken during the {what} by {why} and was left as it is; this {what}'s result is in {}",
-        wanted.display(),
-        kept.display()
-    );
-    Some(ExitCode::from(EXIT_IO))
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -377,7 +334,7 @@ fn main() -> ExitCode {
             let (summary, placed) = run_to(&s, built, &target, quiet)?;
             let out = placed.path();
             out!("{}", describe(&summary, out));
-            if let Some(code) = report_placed(&placed, "run") {
+            if let Some(code) = placed.report_kept("run") {
                 return Ok(code);
             }
             if plot {
@@ -397,37 +354,9 @@ fn main() -> ExitCode {
             let opts = skein_cli::sweep::SweepOptions { param, values, seeds, out, force, json };
             skein_cli::sweep::sweep(&text, &origin, &opts)
         })(),
-        Command::Tune {
-            scenario,
-            preset,
-            params,
-            log,
-            seeds,
-            test_seeds,
-            budget,
-            population,
-            tune_seed,
-            out,
-            force,
-            resume,
-            json,
-            threads,
-        } => (|| {
+        Command::Tune { scenario, preset, opts, threads } => (|| {
             let (text, origin) = load(scenario, preset)?;
             start_pool(threads.threads.or(cli.threads));
-            let opts = skein_cli::tune::TuneOptions {
-                params,
-                log,
-                seeds,
-                test_seeds,
-                budget,
-                population,
-                tune_seed,
-                out,
-                force,
-                resume,
-                json,
-            };
             skein_cli::tune::tune(&text, &origin, &opts)
         })(),
         Command::Bench { max_n, agent_steps, all_pairs_max, json, threads } => (|| {

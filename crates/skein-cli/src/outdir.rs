@@ -244,6 +244,19 @@ impl Placed {
             Self::Kept { kept, .. } => kept,
         }
     }
+
+    /// For a result kept beside a folder that was taken during the `what`
+    /// (`run`, `sweep`, `tune`), prints an error saying so and returns the
+    /// exit status it implies ([`EXIT_IO`]); `None` for a result in place.
+    pub fn report_kept(&self, what: &str) -> Option<std::process::ExitCode> {
+        let Self::Kept { wanted, kept, why } = self else { return None };
+        eprintln!(
+            "error: {} was taken during the {what} by {why} and was left as it is; this {what}'s result is in {}",
+            wanted.display(),
+            kept.display()
+        );
+        Some(std::process::ExitCode::from(EXIT_IO))
+    }
 }
 
 /// Why `path` may not be replaced by `--force` (None: it may, or it does not exist).

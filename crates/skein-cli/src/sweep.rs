@@ -65,7 +65,7 @@ use serde::Serialize;
 use std::sync::Mutex;
 
 use crate::keypath::{PathSegment, check_key_path, display_key_path, parse_key_path, set_path};
-use crate::outdir::{EXIT_IO, Marker, Placed, Staging, Target, io_failure};
+use crate::outdir::{Marker, Staging, Target, io_failure};
 use crate::run::{Summary, run_summary_built, stop_on_signals, stop_requested};
 use crate::scenario::{BuiltModel, Scenario, sha256_hex};
 use crate::validate::{Diagnostic, Severity, ValidateOptions, validate};
@@ -634,13 +634,8 @@ pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> 
             out.display(),
         )
     };
-    if let Placed::Kept { wanted, kept, why } = &placed {
-        eprintln!(
-            "error: {} was taken during the sweep by {why} and was left as it is; this sweep's result is in {}",
-            wanted.display(),
-            kept.display()
-        );
-        return Ok(ExitCode::from(EXIT_IO));
+    if let Some(code) = placed.report_kept("sweep") {
+        return Ok(code);
     }
     Ok(if interrupted || failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }

@@ -58,37 +58,47 @@ pub use skein_tune::{
     csv_header, parse_param, read_csv, reflect, search,
 };
 
-use crate::outdir::{EXIT_IO, Marker, Placed, Staging, Target, io_failure};
+use crate::outdir::{Marker, Staging, Target, io_failure};
 use crate::run::{run_to, stop_on_signals, stop_requested};
 use crate::scenario::sha256_hex;
 use crate::sweep::parse_seeds;
 use crate::validate::{ValidateOptions, validate};
 
-/// What to tune and where to write it.
-#[derive(Debug, Clone, Default)]
+/// What to tune and where to write it: the options of `skein tune`.
+#[derive(Debug, Clone, clap::Args)]
 pub struct TuneOptions {
-    /// `KEY=LOW..HIGH`, one per tuned key.
+    /// A key to tune and its range, KEY=LOW..HIGH (gains.a=1..40); repeat for more keys.
+    #[arg(long = "param", required = true, allow_hyphen_values = true)]
     pub params: Vec<String>,
-    /// Keys searched on a log scale.
+    /// Search this tuned key on a log scale (LOW > 0); repeat for more keys.
+    #[arg(long)]
     pub log: Vec<String>,
-    /// Training seeds (`A..B`, `A..=B` or a list; none: the scenario's seed).
+    /// Training seeds: A..B (B left out), A..=B or a list; default: the scenario's seed.
+    #[arg(long)]
     pub seeds: Option<String>,
-    /// Fresh seeds of the generalisation check (none: the next
-    /// [`DEFAULT_TEST_SEEDS`] after the largest training seed).
+    /// Fresh seeds for the generalisation check (default: the 100 after the largest training seed).
+    #[arg(long)]
     pub test_seeds: Option<String>,
-    /// Evaluations (points), rounded up to whole generations.
+    /// Evaluations (points, each over every seed), rounded up to whole generations.
+    #[arg(long, default_value_t = 200)]
     pub budget: usize,
-    /// Points per generation (none: CMA-ES's default `4 + ⌊3 ln n⌋`).
+    /// Points per generation (default: 4 + ⌊3 ln n⌋ for n keys).
+    #[arg(long)]
     pub population: Option<usize>,
     /// Seed of CMA-ES's draws.
+    #[arg(long, default_value_t = 0)]
     pub tune_seed: u64,
-    /// Output folder.
+    /// Output folder (default: a fresh `out/<name>-tune/<stamp>`, with `latest` linking to it).
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Replace an existing output folder that skein wrote.
+    /// Replace an existing `--out` folder, only if skein wrote it.
+    #[arg(long, requires = "out")]
     pub force: bool,
-    /// Continue the tune in this folder from its `tune.csv`.
+    /// Continue the tune in this folder from its tune.csv (written again there unless --out).
+    #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Print `tune.json` instead of the report.
+    /// Print tune.json instead of the report.
+    #[arg(long)]
     pub json: bool,
 }
 
@@ -211,10 +221,7 @@ pub fn tune(text: &str, origin: &str, opts: &TuneOptions) -> Result<ExitCode> {
     if let Some(s) = test_seeds.iter().find(|s| seeds.contains(s)) {
         bail!("--test-seeds: seed {s} is also a training seed, expected fresh seeds the tune never saw");
     }
-    let population = opts.population.unwrap_or(4 + (3.0 * (n as f64).ln()).floor() as usize);
-    if population < 2 {
-        bail!("--population: found {population}, expected at least 2 points per generation");
-    }
+    let population = skein_tune::population(opts.population, n).map_err(|e| anyhow!("--population: {e}"))?;
     let sha = sha256_hex(text);
     let known = match &opts.resume {
         Some(dir) => {
@@ -249,13 +256,8 @@ pub fn tune(text: &str, origin: &str, opts: &TuneOptions) -> Result<ExitCode> {
     } else {
         writeln!(stdout, "{}  output: {}", report(&json), out.display())
     };
-    if let Placed::Kept { wanted, kept, why } = &placed {
-        eprintln!(
-            "error: {} was taken during the tune by {why} and was left as it is; this tune's result is in {}",
-            wanted.display(),
-            kept.display()
-        );
-        return Ok(ExitCode::from(EXIT_IO));
+    if let Some(code) = placed.report_kept("tune") {
+        return Ok(code);
     }
     Ok(if interrupted || !status_ok { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }

@@ -66,12 +66,8 @@ pub fn tune_json(
         .detach(|| Problem::new(&text, &origin, &params, &log, stop_requested))
         .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
     let n = problem.params.len();
-    let population = population.unwrap_or(4 + (3.0 * (n as f64).ln()).floor() as usize);
-    if population < 2 {
-        return Err(PyValueError::new_err(format!(
-            "population: found {population}, expected at least 2 points per generation"
-        )));
-    }
+    let population =
+        skein_tune::population(population, n).map_err(|e| PyValueError::new_err(format!("population: {e}")))?;
     STOP.store(false, Ordering::Relaxed);
     let (searched, interrupt) = py.detach(|| {
         std::thread::scope(|scope| {

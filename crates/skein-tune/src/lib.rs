@@ -62,6 +62,13 @@ pub const SIGMA0: f64 = 0.3;
 /// The most evaluations one tune may have.
 pub const MAX_BUDGET: usize = 100_000;
 
+/// The points per generation: `asked`, or CMA-ES's default `4 + ⌊3 ln n⌋`
+/// for `n` tuned keys; an error (the text after the option's name) below 2.
+pub fn population(asked: Option<usize>, n: usize) -> Result<usize, String> {
+    let p = asked.unwrap_or(4 + (3.0 * (n as f64).ln()).floor() as usize);
+    if p < 2 { Err(format!("found {p}, expected at least 2 points per generation")) } else { Ok(p) }
+}
+
 /// Fresh seeds of the generalisation check by default.
 pub const DEFAULT_TEST_SEEDS: usize = 100;
 
@@ -717,6 +724,14 @@ mod tests {
         assert!(s.rows.iter().any(|r| r.a.feasible));
         assert!(b.a.feasible, "best {:?}", b.a.objective);
         assert!(s.rows.iter().filter(|r| !r.a.feasible).all(|r| r.a.objective > b.a.objective));
+    }
+
+    #[test]
+    fn the_default_population_is_cma_es_rule() {
+        // 4 + ⌊3 ln n⌋: n = 1 → 4, n = 4 → 4 + ⌊4.16⌋ = 8, n = 20 → 4 + ⌊8.99⌋ = 12.
+        assert_eq!([1, 4, 20].map(|n| population(None, n).unwrap()), [4, 8, 12]);
+        assert_eq!(population(Some(6), 4), Ok(6));
+        assert!(population(Some(1), 4).unwrap_err().contains("at least 2"));
     }
 
     #[test]

@@ -16,7 +16,7 @@ use arrow_schema::DataType;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use skein_cli::rundata::RunData;
 
-use crate::command::{THREE_D, skein, text};
+use crate::command::{THREE_D, interrupt, skein, text};
 use crate::faults::{blow_up, fig4, peak_rss};
 
 /// A Parquet file, read whole: its batches and row-group sizes.
@@ -255,7 +255,7 @@ fn an_interrupted_parquet_run_is_valid_and_keeps_its_rows() {
     let tmp = tempfile::tempdir().unwrap();
     let body = fig4(&[("t_end = 50.0", "t_end = 1e6"), ("output_dt = 0.01", "output_dt = 1.0")]);
     fs::write(tmp.path().join("long.toml"), body + "\n[output]\nformat = \"parquet\"\n").unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_skein"))
+    let child = Command::new(env!("CARGO_BIN_EXE_skein"))
         .args(["run", "long.toml", "--out", "o"])
         .current_dir(tmp.path())
         .stdout(Stdio::piped())
@@ -269,16 +269,7 @@ fn an_interrupted_parquet_run_is_valid_and_keeps_its_rows() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(300));
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(30) {
-            child.kill().unwrap();
-            panic!("SIGINT did not stop the run");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let o = child.wait_with_output().unwrap();
+    let o = interrupt(child);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let out = tmp.path().join("o");
     assert_eq!(summary(&out)["status"], "interrupted");

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::command::{skein, text};
+use crate::command::{interrupt, skein, text};
 
 /// The paper-fig4 preset with `from` replaced by `to` in order.
 fn fig4(edits: &[(&str, &str)]) -> String {
@@ -377,7 +377,7 @@ fn sigint_keeps_the_finished_rows() {
     let tmp = tempfile::tempdir().unwrap();
     fs::write(tmp.path().join("f.toml"), fig4(&[("output_dt = 0.01", "output_dt = 1.0")])).unwrap();
     // One thread: the 1 s run ends, then the 10⁶ s run would take minutes.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_skein"))
+    let child = Command::new(env!("CARGO_BIN_EXE_skein"))
         .args(["--threads", "1", "sweep", "f.toml", "--param", "sim.t_end", "--values", "1,1e6", "--out", "o"])
         .current_dir(tmp.path())
         .stdout(Stdio::piped())
@@ -391,16 +391,7 @@ fn sigint_keeps_the_finished_rows() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(200));
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(30) {
-            child.kill().unwrap();
-            panic!("SIGINT did not stop the sweep");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let o = child.wait_with_output().unwrap();
+    let o = interrupt(child);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let sweep = json(&tmp.path().join("o/sweep.json"));
     assert_eq!(sweep["status"], "interrupted");
