@@ -548,7 +548,7 @@ pub fn format_table(key: &str, rows: &[Row]) -> String {
 /// `skein sweep`: checks the key and every point, runs them and writes the
 /// output folder. Exit status 0 when every run is `ok`, 1 when some run
 /// failed or the sweep was interrupted, 2 for bad input (nothing written),
-/// 3 ([`EXIT_IO`]) when the output folder was taken during the sweep (the
+/// 3 ([`EXIT_IO`](crate::outdir::EXIT_IO)) when the output folder was taken during the sweep (the
 /// result is kept beside it) or the file system refused a write.
 pub fn sweep(text: &str, origin: &str, opts: &SweepOptions) -> Result<ExitCode> {
     let path = parse_key_path(&opts.param).map_err(|e| anyhow::anyhow!("--param {:?}: {e}", opts.param))?;
