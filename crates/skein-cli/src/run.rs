@@ -13,6 +13,9 @@
 //!   `metrics.parquet` instead, with `"both"` both; same columns, typed
 //!   (`id` and `graph_switches` integers, `role` a string, the rest `f64`),
 //!   written in row groups ([`crate::table`]);
+//! - with quadrotors (`[vehicle]`), `vehicles.csv` (or `.parquet`):
+//!   `t,id,model,` then [`VEHICLE_COLUMNS`], one row per agent per output
+//!   time;
 //! - `summary.json`: the run's figures and `status` (`ok` | `failed` |
 //!   `interrupted`, with a `reason` when not `ok`), the skein version, the
 //!   scenario's SHA-256 and the seed;
@@ -48,8 +51,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use skein_core::Model;
+use skein_core::integrate::Fleet;
 use skein_core::metrics::{RunMetrics, Tracker};
 use skein_core::simulate::{Observer, Sample, StepInfo, simulate};
+use skein_core::vehicle::VehicleModel;
 
 pub use skein_scenario::summary::{
     CONVERGED_VELOCITY_ERROR, CollisionRecord, CommSummary, FailureRecord, ObstacleCollisionRecord, Summary,
@@ -109,6 +114,8 @@ pub(crate) fn stop_requested() -> bool {
 /// Streams trajectory and metrics rows, folds the run metrics.
 struct Writer {
     trajectory: Option<Table>,
+    /// `vehicles.csv`, when a fleet flies the run.
+    vehicles: Option<Table>,
     /// Agents written to the trajectory (the first ones).
     agents: usize,
     metrics: Table,
@@ -135,6 +142,9 @@ impl Writer {
         let m = s.model;
         if let Some(w) = &mut self.trajectory {
             write_trajectory_rows(w, m, s.t, s.y, self.agents)?;
+        }
+        if let (Some(w), Some(fleet)) = (&mut self.vehicles, s.fleet) {
+            write_vehicle_rows(w, fleet, s.t, self.agents)?;
         }
         let sm = m.sample_metrics(s.t, s.y);
         self.run.add(&sm);
@@ -222,6 +232,58 @@ pub fn write_trajectory_rows<const D: usize>(
         w.end_row()?;
     }
     Ok(())
+}
+
+/// The [`VEHICLE_COLUMNS`] rows of one sample at `t`: one per agent of
+/// the first `agents`.
+pub fn write_vehicle_rows(w: &mut Table, fleet: &Fleet, t: f64, agents: usize) -> std::io::Result<()> {
+    use skein_core::vehicle::quadrotor::{at, attitude, euler, tilt};
+    let vehicle = &fleet.config().vehicle;
+    for i in 0..agents.min(fleet.config().models.len()) {
+        let s = fleet.state(i);
+        let quad = fleet.config().models[i] == VehicleModel::Quadrotor;
+        let q = attitude(s);
+        w.float(t)?;
+        w.int(i as i64 + 1)?;
+        w.text(if quad { "quadrotor" } else { "point" })?;
+        w.float(s[at::X + 2])?;
+        w.float(s[at::V + 2])?;
+        for c in q {
+            w.float(c)?;
+        }
+        for angle in euler(&q) {
+            w.float(angle.to_degrees())?;
+        }
+        w.float(tilt(&q).to_degrees())?;
+        w.float(if quad { vehicle.thrust(s) } else { f64::NAN })?;
+        for k in 0..4 {
+            w.float(if quad { s[at::ROTOR + k] } else { f64::NAN })?;
+        }
+        let (u, a) = (fleet.command(i), fleet.acceleration(i));
+        for c in u.iter().chain(&a) {
+            w.float(*c)?;
+        }
+        w.float((0..3).map(|k| (u[k] - a[k]).powi(2)).sum::<f64>().sqrt())?;
+        w.int(i64::from(fleet.saturated(i)))?;
+        w.end_row()?;
+    }
+    Ok(())
+}
+
+/// The columns of `vehicles.csv` after `t,id,model`: altitude and climb
+/// rate, the attitude quaternion, roll, pitch, yaw and tilt (degrees), the
+/// total thrust (N), the four rotor speeds (rad/s), the commanded and the
+/// achieved acceleration, their distance (the tracking error) and whether
+/// a rotor saturated at the last attitude tick.
+pub const VEHICLE_COLUMNS: &str = "z,vz,qw,qx,qy,qz,roll_deg,pitch_deg,yaw_deg,tilt_deg,thrust,rotor_1,rotor_2,rotor_3,rotor_4,ax_cmd,ay_cmd,az_cmd,ax,ay,az,tracking_error,saturated";
+
+/// `t,id,model,` then [`VEHICLE_COLUMNS`].
+pub fn vehicle_columns() -> Vec<Column> {
+    let mut columns = vec![Column::float("t").repeating(), Column::int("id"), Column::text("model")];
+    let names: Vec<&str> = VEHICLE_COLUMNS.split(',').collect();
+    columns.extend(names[..names.len() - 1].iter().map(|&c| Column::float(c)));
+    columns.push(Column::int("saturated"));
+    columns
 }
 
 /// `t,id,role,x,y,vx,vy` (3-D: `t,id,role,x,y,z,vx,vy,vz`).
@@ -312,6 +374,10 @@ fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, qu
     let table = |stem: &str, columns| Table::create(dir, stem, columns, out.format, out.row_group_rows);
     let writer = Writer {
         trajectory: if out.trajectory { Some(table("trajectory", trajectory_columns(D))?) } else { None },
+        vehicles: match integrator.fleet() {
+            Some(_) if out.trajectory => Some(table("vehicles", vehicle_columns())?),
+            _ => None,
+        },
         agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
         metrics: table("metrics", metrics_columns(obstacles, alliances, model.comm.is_some()))?,
         run: RunMetrics::default(),
@@ -328,7 +394,7 @@ fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, qu
     let wall_time_s = start.elapsed().as_secs_f64();
     let Tee(writer, progress) = observers;
     progress.finish();
-    let Writer { trajectory, metrics, run, tracker, error, interrupted, .. } = writer;
+    let Writer { trajectory, vehicles, metrics, run, tracker, error, interrupted, .. } = writer;
     if let Some(e) = error {
         return Err(e).context("writing the trajectory and metrics");
     }
@@ -336,6 +402,9 @@ fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, qu
     // Parquet footers, so that what is published is complete.
     if let Some(w) = trajectory {
         w.finish().context("writing the trajectory")?;
+    }
+    if let Some(w) = vehicles {
+        w.finish().context("writing the vehicles")?;
     }
     metrics.finish().context("writing the metrics")?;
 

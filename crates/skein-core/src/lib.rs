@@ -55,6 +55,7 @@ pub mod spectrum;
 pub mod structure;
 pub mod test_models;
 pub mod topology;
+pub mod vehicle;
 
 pub use error::ModelError;
 pub use math::Vector;

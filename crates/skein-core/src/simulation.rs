@@ -68,6 +68,7 @@ use std::ops::ControlFlow;
 
 use crate::comm::{Comm, CommSample};
 use crate::events::{Record, Schedule};
+use crate::integrate::Fleet;
 use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
 use crate::model::{Dynamics, Model};
@@ -125,6 +126,10 @@ pub struct Sample<'a, const D: usize> {
     pub model: &'a Model<D>,
     /// The messages the agents hold (with a communication model).
     pub comm: Option<&'a Comm<D>>,
+    /// The vehicles, when a [`Fleet`] flies the run: their state at the
+    /// end of the step that holds `t` (at `t` itself when `t` ends a step,
+    /// else within one attitude period after it).
+    pub fleet: Option<&'a Fleet>,
 }
 
 impl<const D: usize> Sample<'_, D> {
@@ -147,6 +152,8 @@ pub struct StepInfo<'a, const D: usize> {
     pub model: &'a Model<D>,
     /// The messages the agents hold (with a communication model).
     pub comm: Option<&'a Comm<D>>,
+    /// The vehicles at `t`, when a [`Fleet`] flies the run.
+    pub fleet: Option<&'a Fleet>,
     /// Integrator work so far.
     pub stats: Stats,
 }
@@ -580,8 +587,14 @@ impl<const D: usize> Simulation<D> {
         let t_end = settings.t_end;
         let mut k = (0..=last).find(|&k| settings.output_time(k) >= self.t()).unwrap_or(last + 1);
         if k <= last && settings.output_time(k) == self.t() {
-            let sample =
-                Sample { index: k, t: self.t(), y: self.integrator.y(), model: &self.model, comm: self.comm.as_ref() };
+            let sample = Sample {
+                index: k,
+                t: self.t(),
+                y: self.integrator.y(),
+                model: &self.model,
+                comm: self.comm.as_ref(),
+                fleet: self.integrator.fleet(),
+            };
             if observer.sample(&sample).is_break() {
                 return Outcome::Stopped;
             }
@@ -600,8 +613,9 @@ impl<const D: usize> Simulation<D> {
                     self.integrator.interpolate(tk, &mut self.buf);
                     &self.buf
                 };
+                let fleet = self.integrator.fleet();
                 if observer
-                    .sample(&Sample { index: k, t: tk, y, model: &self.model, comm: self.comm.as_ref() })
+                    .sample(&Sample { index: k, t: tk, y, model: &self.model, comm: self.comm.as_ref(), fleet })
                     .is_break()
                 {
                     return Outcome::Stopped;
@@ -616,6 +630,7 @@ impl<const D: usize> Simulation<D> {
                 y: self.integrator.y(),
                 model: &self.model,
                 comm: self.comm.as_ref(),
+                fleet: self.integrator.fleet(),
                 stats: self.integrator.stats(),
             };
             if observer.step(&info).is_break() {

@@ -52,6 +52,7 @@ pub mod summary;
 pub mod syntax;
 pub mod tune;
 pub mod validate;
+pub mod vehicle;
 
 pub use error::{Diagnostic, ScenarioError, Severity};
 pub use scenario::{Built, InitialState, Scenario};

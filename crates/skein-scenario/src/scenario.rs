@@ -27,7 +27,10 @@ use skein_core::simulate::RunSettings;
 use skein_core::structure::TakeoverRule;
 use skein_core::structure::{Alliance, Structure};
 use skein_core::topology::{Crossings, Proximity, Topology};
+use skein_core::vehicle::VehicleModel;
 use skein_core::{Model, ModelError, Vector};
+
+use crate::vehicle::VehicleModelKey;
 
 use crate::error::{Diagnostic, ScenarioError};
 use crate::schema::{Bound, Kind};
@@ -105,6 +108,9 @@ pub struct Scenario {
     /// The objective of `skein tune` (default: its defaults).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tune: Option<crate::tune::TuneSection>,
+    /// What flies the formation (default: point masses).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<crate::vehicle::VehicleSection>,
 }
 
 /// `[formation]`: how shapes and take-overs behave.
@@ -901,7 +907,7 @@ pub struct KeyProblem {
 }
 
 impl KeyProblem {
-    fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+    pub(crate) fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
         Self { key: key.into(), message: message.into() }
     }
 
@@ -1195,6 +1201,9 @@ pub struct AgentSection {
     /// This agent's largest acceleration (default: `[limits]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_acceleration: Option<f64>,
+    /// This agent's dynamics (default: `[vehicle] model`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<crate::vehicle::VehicleModelKey>,
 }
 
 /// `[swarm]`: random agents.
@@ -1588,6 +1597,15 @@ impl Scenario {
         toml::to_string(self).expect("a scenario always serialises")
     }
 
+    /// Each agent's dynamics: its own `vehicle`, else `[vehicle] model`.
+    pub fn vehicle_models(&self) -> Vec<VehicleModel> {
+        let all = self.vehicle.as_ref().map_or(VehicleModelKey::Point, |v| v.model);
+        match self.swarm {
+            Some(ref s) => vec![all.into(); s.count],
+            None => self.agents.iter().map(|a| a.vehicle.unwrap_or(all).into()).collect(),
+        }
+    }
+
     /// Number of agents.
     pub fn agent_count(&self) -> usize {
         self.swarm.as_ref().map_or(self.agents.len(), |s| s.count)
@@ -1845,14 +1863,19 @@ impl Scenario {
         velocities.iter().for_each(|v| y0.extend_from_slice(v.as_slice()));
 
         let len = y0.len();
-        let integrator: Box<dyn Integrator + Send> = match sim.integrator {
-            IntegratorKind::Dopri5 => {
-                positive(sim.rtol, "sim.rtol")?;
-                positive(sim.atol, "sim.atol")?;
-                Box::new(Dopri5::new(len, Dopri5Options { rtol: sim.rtol, atol: sim.atol, ..Default::default() }))
+        let models = self.vehicle_models();
+        let integrator: Box<dyn Integrator + Send> = if models.contains(&VehicleModel::Quadrotor) {
+            Box::new(self.vehicle.clone().unwrap_or_default().fleet(models, D)?)
+        } else {
+            match sim.integrator {
+                IntegratorKind::Dopri5 => {
+                    positive(sim.rtol, "sim.rtol")?;
+                    positive(sim.atol, "sim.atol")?;
+                    Box::new(Dopri5::new(len, Dopri5Options { rtol: sim.rtol, atol: sim.atol, ..Default::default() }))
+                }
+                IntegratorKind::Rk4 => Box::new(Rk4::new(len, positive(sim.dt, "sim.dt")?)),
+                IntegratorKind::SemiImplicitEuler => Box::new(SemiImplicitEuler::new(len, positive(sim.dt, "sim.dt")?)),
             }
-            IntegratorKind::Rk4 => Box::new(Rk4::new(len, positive(sim.dt, "sim.dt")?)),
-            IntegratorKind::SemiImplicitEuler => Box::new(SemiImplicitEuler::new(len, positive(sim.dt, "sim.dt")?)),
         };
         let mut neighbors = NeighborSearch::new(match sim.neighbor_search {
             NeighborSearchKey::Auto => SearchMode::Auto,

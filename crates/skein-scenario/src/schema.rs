@@ -307,6 +307,7 @@ pub const AGENT: &[Field] = &[
     opt("velocity", Kind::Vector, "0", "Initial velocity."),
     opt("max_speed", POS, "`limits.max_speed`", "This agent's largest speed."),
     opt("max_acceleration", POS, "`limits.max_acceleration`", "This agent's largest acceleration."),
+    opt("vehicle", Kind::Choice(&["point", "quadrotor"]), "`vehicle.model`", "This agent's dynamics."),
 ];
 
 /// `[formation]`.
@@ -466,6 +467,12 @@ pub const SCENARIO: &[Field] = &[
         "Radio links; without it every agent knows its neighbours' true states.",
     ),
     opt("tune", Kind::Table(crate::tune::TUNE), "the defaults below", "The objective of skein tune."),
+    opt(
+        "vehicle",
+        Kind::Table(crate::vehicle::VEHICLE),
+        "point masses",
+        "What flies the formation: point masses or quadrotors (docs/vehicles.md).",
+    ),
 ];
 
 /// The closest of `options` to `word` by edit distance (Damerau–Levenshtein),
@@ -665,6 +672,7 @@ mod tests {
         agree::<CommSection>("comm", COMM);
         agree::<LinkSection>("comm.leader", COMM_LINK);
         agree::<crate::tune::TuneSection>("tune", crate::tune::TUNE);
+        agree::<crate::vehicle::VehicleSection>("vehicle", crate::vehicle::VEHICLE);
     }
 
     /// Sets a sample value at `path` (`alliances[].shape`) below `table`
@@ -723,6 +731,7 @@ mod tests {
             "comm.intra",
             "comm.inter",
             "tune",
+            "vehicle",
         ];
         let tables: Vec<String> = keys()
             .into_iter()

@@ -187,6 +187,44 @@ pub struct Summary {
     /// (docs/security.md); absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dropped: Option<std::collections::BTreeMap<String, u64>>,
+    /// What the vehicles did, when quadrotors fly the run (`[vehicle]`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicles: Option<VehicleSummary>,
+}
+
+/// The vehicles of a run flown by quadrotors, in `summary.json`
+/// (docs/vehicles.md).
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleSummary {
+    /// Agents flown as quadrotors.
+    pub quadrotors: usize,
+    /// Rate of the formation controller (Hz).
+    pub formation_rate: f64,
+    /// Rate of the attitude loop (Hz).
+    pub attitude_rate: f64,
+    /// Largest tilt of any vehicle at the end of any step (degrees).
+    pub max_tilt_deg: f64,
+    /// Time during which some rotor of some vehicle was saturated (s).
+    pub saturated_time_s: f64,
+    /// Largest `|u_i − v̇_i|` between the formation's command and the
+    /// achieved acceleration at the end of any step (m/s²).
+    pub max_acceleration_gap: f64,
+}
+
+impl VehicleSummary {
+    /// The figures of `fleet` so far.
+    pub fn of(fleet: &skein_core::integrate::Fleet) -> Self {
+        let c = fleet.config();
+        let t = fleet.telemetry();
+        Self {
+            quadrotors: c.models.iter().filter(|m| **m == skein_core::vehicle::VehicleModel::Quadrotor).count(),
+            formation_rate: c.formation_rate,
+            attitude_rate: c.attitude_rate,
+            max_tilt_deg: t.max_tilt.to_degrees(),
+            saturated_time_s: t.saturated_time,
+            max_acceleration_gap: t.max_acceleration_gap,
+        }
+    }
 }
 
 /// Message counts of one tier in `summary.json`.
@@ -431,6 +469,7 @@ pub fn summarize<const D: usize>(
         wall_time_s,
         comm: sim.comm().map(|c| CommSummary::of(c, tracker.comm.as_ref())),
         dropped: None,
+        vehicles: sim.integrator().fleet().map(VehicleSummary::of),
     })
 }
 

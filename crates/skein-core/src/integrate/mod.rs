@@ -8,7 +8,10 @@
 //! - [`Rk4`]: the classical fixed-step Runge–Kutta method, with its 3rd-order
 //!   continuous extension as dense output;
 //! - [`SemiImplicitEuler`]: the symplectic Euler method for second-order
-//!   systems `q̇ = p, ṗ = a(t, q, p)`, with linear dense output.
+//!   systems `q̇ = p, ṗ = a(t, q, p)`, with linear dense output;
+//! - [`Fleet`]: vehicles in place of `ẏ = [v; u]` ([`crate::vehicle`]):
+//!   `u` sampled at the formation rate, each quadrotor's rigid body
+//!   integrated with RK4 steps at its attitude loop's rate.
 //!
 //! An integrator never steps past the `t_stop` it is given and lands on it
 //! exactly (bit-for-bit `t == t_stop`), which is how the driver makes it stop
@@ -28,10 +31,12 @@
 //!   2nd ed., Springer 2006, §I.1 (symplectic Euler).
 
 mod dopri5;
+pub mod fleet;
 mod rk4;
 mod symplectic;
 
 pub use dopri5::{Dopri5, Dopri5Options};
+pub use fleet::{Fleet, FleetConfig, Telemetry};
 pub use rk4::Rk4;
 pub use symplectic::SemiImplicitEuler;
 
@@ -129,4 +134,11 @@ pub trait Integrator: Send {
     /// Bytes of state and work vectors the integrator holds (its memory per
     /// agent is this over `N`).
     fn workspace_bytes(&self) -> usize;
+
+    /// The vehicles, when the integrator is a [`Fleet`]
+    /// (their attitudes, rotors and telemetry); `None` for the integrators
+    /// of `ẏ = f(t, y)` alone.
+    fn fleet(&self) -> Option<&Fleet> {
+        None
+    }
 }

@@ -14,6 +14,7 @@ mod spectrum;
 mod stepping;
 mod switching;
 mod theorems;
+mod vehicles;
 
 use std::ops::ControlFlow;
 
