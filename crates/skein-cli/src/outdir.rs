@@ -70,6 +70,8 @@ pub const SKEIN_FILES: &[&str] = &[
     "trajectory.parquet",
     "metrics.csv",
     "metrics.parquet",
+    "vehicles.csv",
+    "vehicles.parquet",
     "sweep.csv",
     "sweep.json",
     "view.html",

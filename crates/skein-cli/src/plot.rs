@@ -17,6 +17,10 @@
 //!   [`crate::run::CONVERGED_VELOCITY_ERROR`].
 //! - `distances`: `min_{i<j} |x_i − x_j|` and `min_{i,o} |x_i − c_o| − r_crit,o`
 //!   against time, with `d_safe` and the critical ring (clearance 0).
+//! - `vehicles` (a run flown by quadrotors, docs/vehicles.md): the largest
+//!   tilt against time, and the largest gap between the formation's
+//!   commanded and the vehicles' achieved acceleration with the number of
+//!   vehicles whose rotors saturated.
 //!
 //! Above [`LARGE_SWARM`] agents one line per agent is unreadable: the
 //! trajectory plot draws [`SAMPLED_PATHS`] sampled paths (every AA, then
@@ -259,8 +263,11 @@ pub fn plot(dir: &Path) -> Result<Vec<PathBuf>> {
     let out = dir.join("plots");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = Vec::new();
-    let figures: &[&str] = if ctx.d.has_trajectory { &FIGURES } else { &METRIC_FIGURES };
-    for &name in figures {
+    let mut figures: Vec<&str> = if ctx.d.has_trajectory { FIGURES.to_vec() } else { METRIC_FIGURES.to_vec() };
+    if ctx.d.metric("max_tilt_deg").is_some() {
+        figures.push("vehicles");
+    }
+    for name in figures {
         let size = figure_size(name, ctx.d.dim);
         let notes = figure_notes(name, &ctx);
         let png = out.join(format!("{name}.png"));
@@ -289,6 +296,7 @@ fn figure_columns(name: &str) -> (&'static [&'static str], bool) {
         "energy" => (&["J", "V_a", "V_l", "H"], false),
         "errors" => (&["max_velocity_error", "aa_position_error"], true),
         "distances" => (&["min_pair_distance"], false),
+        "vehicles" => (&["max_tilt_deg", "max_tracking_error", "saturated_vehicles"], false),
         _ => (&[], false),
     }
 }
@@ -375,6 +383,7 @@ where
         "velocities" => state_plot(ctx, &area, true)?,
         "energy" => energy_plot(ctx, &area)?,
         "errors" => errors_plot(ctx, &area)?,
+        "vehicles" => vehicles_plot(ctx, &area)?,
         _ => distances_plot(ctx, &area)?,
     }
     Ok(())
@@ -420,6 +429,7 @@ fn figure_title(name: &str) -> &'static str {
         "velocities" => "Velocities",
         "energy" => "Energy J = V_a + V_l + H",
         "errors" => "Consensus errors",
+        "vehicles" => "Vehicles",
         _ => "Distances",
     }
 }
@@ -1077,6 +1087,31 @@ where
     ];
     let tol = crate::run::CONVERGED_VELOCITY_ERROR;
     log_plot(ctx, area, "error (m/s, m; log scale)", &curves, &[(format!("settling tolerance {tol:e} m/s"), tol)])
+}
+
+fn vehicles_plot<DB: DrawingBackend>(ctx: &Ctx, area: &DrawingArea<DB, Shift>) -> Draw
+where
+    DB::ErrorType: 'static,
+{
+    let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
+    let tilt = [Curve {
+        label: "largest tilt".into(),
+        values: column(ctx, "max_tilt_deg")?,
+        color: PALETTE[0],
+        dashed: false,
+    }];
+    linear_plot(ctx, &top, "tilt (degrees)", &tilt)?;
+    let saturated = column(ctx, "saturated_vehicles")?;
+    let tracking = [
+        Curve {
+            label: "largest |u_i − dv_i/dt| (commanded − achieved)".into(),
+            values: column(ctx, "max_tracking_error")?,
+            color: AA,
+            dashed: false,
+        },
+        Curve { label: "vehicles with saturated rotors".into(), values: saturated, color: PALETTE[1], dashed: true },
+    ];
+    linear_plot(ctx, &bottom, "m/s²; vehicles", &tracking)
 }
 
 fn distances_plot<DB: DrawingBackend>(ctx: &Ctx, area: &DrawingArea<DB, Shift>) -> Draw

@@ -8,7 +8,8 @@
 //!   (plus `min_obstacle_clearance` when there are obstacles), then
 //!   `lambda_min_La,graph_switches,control_effort,sum_u2,max_u,formation_error_1,…`
 //!   (one formation error per alliance; [`skein_core::metrics::Tracker`]),
-//!   and with `[comm]` the [`COMM_COLUMNS`];
+//!   with `[comm]` the [`COMM_COLUMNS`], and with quadrotors the
+//!   [`VEHICLE_METRICS`];
 //! - with `[output] format = "parquet"` `trajectory.parquet` and
 //!   `metrics.parquet` instead, with `"both"` both; same columns, typed
 //!   (`id` and `graph_switches` integers, `role` a string, the rest `f64`),
@@ -58,7 +59,7 @@ use skein_core::vehicle::VehicleModel;
 
 pub use skein_scenario::summary::{
     CONVERGED_VELOCITY_ERROR, CollisionRecord, CommSummary, FailureRecord, ObstacleCollisionRecord, Summary,
-    TakeoverRecord, TierCounts, format_time,
+    TakeoverRecord, TierCounts, VEHICLE_METRICS, VehicleSample, format_time,
 };
 use skein_scenario::summary::{initial_lambda_min, new_tracker, summarize};
 
@@ -176,6 +177,12 @@ impl Writer {
             for v in [last.age_mean(), last.age_max, last.no_news_max] {
                 w.float(v)?;
             }
+        }
+        if let Some(fleet) = s.fleet {
+            let v = VehicleSample::of(fleet);
+            w.float(v.max_tilt_deg)?;
+            w.float(v.max_tracking_error)?;
+            w.int(v.saturated as i64)?;
         }
         w.end_row()
     }
@@ -296,7 +303,7 @@ pub fn trajectory_columns(dim: usize) -> Vec<Column> {
 }
 
 /// `t,J,…,min_pair_distance[,min_obstacle_clearance],lambda_min_La,graph_switches,…,formation_error_A`.
-fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column> {
+fn metrics_columns(obstacles: bool, alliances: usize, comm: bool, vehicles: bool) -> Vec<Column> {
     let mut columns: Vec<Column> =
         ["t", "J", "V_a", "V_l", "H", "max_velocity_error", "aa_position_error", "min_pair_distance"]
             .into_iter()
@@ -314,6 +321,11 @@ fn metrics_columns(obstacles: bool, alliances: usize, comm: bool) -> Vec<Column>
         let names: Vec<&str> = COMM_COLUMNS.split(',').collect();
         columns.extend(names[..3].iter().map(|&c| Column::int(c)));
         columns.extend(names[3..].iter().map(|&c| Column::float(c)));
+    }
+    if vehicles {
+        let names: Vec<&str> = VEHICLE_METRICS.split(',').collect();
+        columns.extend(names[..2].iter().map(|&c| Column::float(c)));
+        columns.push(Column::int(names[2]));
     }
     columns
 }
@@ -379,7 +391,10 @@ fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, qu
             _ => None,
         },
         agents: out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()),
-        metrics: table("metrics", metrics_columns(obstacles, alliances, model.comm.is_some()))?,
+        metrics: table(
+            "metrics",
+            metrics_columns(obstacles, alliances, model.comm.is_some(), integrator.fleet().is_some()),
+        )?,
         run: RunMetrics::default(),
         tracker: new_tracker(scenario, &model),
         obstacles,

@@ -25,6 +25,7 @@ use crate::SimulationError;
 use crate::interrupt::Poll;
 use crate::scenario::{Scenario, validated};
 use crate::summary::{initial_lambda_min, new_tracker, summary_json};
+use skein_scenario::summary::{VEHICLE_METRICS, VehicleSample};
 
 /// One dimension's simulation and what its runs need.
 struct State<const D: usize> {
@@ -182,7 +183,7 @@ struct Metrics {
 }
 
 impl Metrics {
-    fn new<const D: usize>(model: &Model<D>) -> Self {
+    fn new<const D: usize>(model: &Model<D>, vehicles: bool) -> Self {
         let mut m = Metrics::default();
         let mut add = |name: &str, int: bool| {
             m.names.push(name.to_string());
@@ -210,6 +211,12 @@ impl Metrics {
             for c in ["information_age_mean", "information_age_max", "no_news_max"] {
                 add(c, false);
             }
+        }
+        if vehicles {
+            let names: Vec<&str> = VEHICLE_METRICS.split(',').collect();
+            add(names[0], false);
+            add(names[1], false);
+            add(names[2], true);
         }
         m
     }
@@ -248,7 +255,11 @@ impl<'a, const D: usize> Recorder<'a, D> {
             trajectory,
             record_trajectory,
             agents,
-            metrics: Metrics::new(model),
+            // A quadrotor in the swarm makes the run's integrator a fleet (Scenario::build).
+            metrics: Metrics::new(
+                model,
+                scenario.vehicle_models().contains(&skein_core::vehicle::VehicleModel::Quadrotor),
+            ),
             run: RunMetrics::default(),
             tracker: new_tracker(scenario, model),
             obstacles: !model.obstacles.list.is_empty(),
@@ -311,6 +322,10 @@ impl<'a, const D: usize> Recorder<'a, D> {
             // Counts far below 2⁵³: exact as f64, handed out as int64.
             row.extend([total.sent as f64, total.delivered as f64, total.lost as f64]);
             row.extend([last.age_mean(), last.age_max, last.no_news_max]);
+        }
+        if let Some(fleet) = s.fleet {
+            let v = VehicleSample::of(fleet);
+            row.extend([v.max_tilt_deg, v.max_tracking_error, v.saturated as f64]);
         }
         for (column, v) in self.metrics.values.iter_mut().zip(row) {
             column.push(v);

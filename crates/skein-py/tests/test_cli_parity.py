@@ -97,3 +97,23 @@ def test_other_presets_equal_cli(preset, skein, tmp_path):
     assert_table_equals_csv(run.trajectory, out / "trajectory.csv")
     assert_table_equals_csv(run.metrics, out / "metrics.csv")
     assert_summary_equal(run.summary, json.loads((out / "summary.json").read_text()))
+
+
+def test_a_quadrotor_run_equals_cli(skein, tmp_path):
+    """Quadrotors (docs/vehicles.md) fly the same in Python as in `skein run`: trajectory, metrics with
+    the vehicle columns, and the summary with its vehicles figures."""
+    scenario = sk.Scenario.preset("paper-fig4").with_(**{"vehicle.model": "quadrotor", "vehicle.preset": "x500", "sim.t_end": 5.0})
+    path = tmp_path / "q.toml"
+    path.write_text(scenario.to_toml())
+    out = tmp_path / "run"
+    skein("run", path, "--out", out, "--quiet", check=False)
+    run = sk.Simulation(sk.Scenario.from_toml(path)).run()
+    assert {"max_tilt_deg", "max_tracking_error", "saturated_vehicles"} <= set(run.metrics.columns)
+    assert_table_equals_csv(run.trajectory, out / "trajectory.csv")
+    assert_table_equals_csv(run.metrics, out / "metrics.csv")
+    cli = json.loads((out / "summary.json").read_text())
+    assert_summary_equal(run.summary, cli)
+    assert run.summary["integrator"] == "fleet-rk4"
+    assert run.summary["vehicles"]["quadrotors"] == 4
+    assert 0 < run.summary["vehicles"]["max_tilt_deg"] < 180
+    assert (out / "vehicles.csv").exists()

@@ -91,7 +91,7 @@ pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
                 }
             },
             (Node::Tables(fields), PathSegment::Index(_)) => Node::Table(fields),
-            (Node::Leaf(Kind::Vector), PathSegment::Index(_)) => Node::Leaf(&NUMBER),
+            (Node::Leaf(Kind::Vector | Kind::Triple), PathSegment::Index(_)) => Node::Leaf(&NUMBER),
             (Node::Leaf(Kind::Box), PathSegment::Index(_)) => Node::Leaf(&VECTOR),
             (Node::Leaf(Kind::Ids), PathSegment::Index(_)) => Node::Leaf(&INT),
             (Node::Leaf(Kind::Edges), PathSegment::Index(_)) => Node::Leaf(&IDS),

@@ -81,6 +81,8 @@ pub enum Kind {
     Bool,
     /// `dim` numbers.
     Vector,
+    /// Three numbers ≥ 0 (per body or world axis, whatever `dim`).
+    Triple,
     /// `[[min…], [max…]]`.
     Box,
     /// `[[…], [… ], …]`: points of `dim` numbers each.
@@ -111,6 +113,7 @@ impl Kind {
             Kind::Text => "a string".into(),
             Kind::Bool => "true or false".into(),
             Kind::Vector => format!("an array of {d} numbers"),
+            Kind::Triple => "an array of 3 numbers ≥ 0".into(),
             Kind::Box => format!("a box [[min…], [max…]] of two arrays of {d} numbers"),
             Kind::Points => format!("an array of points, each an array of {d} numbers"),
             Kind::Windows => "an array of windows [[t0, t1], …]".into(),
@@ -607,6 +610,7 @@ mod tests {
             Kind::Text => V::String("x".into()),
             Kind::Bool => V::Boolean(true),
             Kind::Vector => v2(),
+            Kind::Triple => V::Array(vec![V::Float(1.0), V::Float(1.0), V::Float(1.0)]),
             Kind::Box | Kind::Points => V::Array(vec![v2(), v2()]),
             Kind::Windows => V::Array(vec![V::Array(vec![V::Float(1.0), V::Float(2.0)])]),
             Kind::Ids => V::Array(vec![V::Integer(1)]),

@@ -211,6 +211,40 @@ pub struct VehicleSummary {
     pub max_acceleration_gap: f64,
 }
 
+/// The swarm's vehicles at one sample: the [`VEHICLE_METRICS`] columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleSample {
+    /// Largest tilt of a quadrotor (degrees).
+    pub max_tilt_deg: f64,
+    /// Largest `|u_i − v̇_i|` (m/s²).
+    pub max_tracking_error: f64,
+    /// Quadrotors whose last rotor command saturated.
+    pub saturated: usize,
+}
+
+impl VehicleSample {
+    /// The figures of `fleet` now.
+    pub fn of(fleet: &skein_core::integrate::Fleet) -> Self {
+        use skein_core::vehicle::quadrotor::{attitude, tilt};
+        let mut out = Self { max_tilt_deg: 0.0, max_tracking_error: 0.0, saturated: 0 };
+        for (i, m) in fleet.config().models.iter().enumerate() {
+            if *m != skein_core::vehicle::VehicleModel::Quadrotor {
+                continue;
+            }
+            out.max_tilt_deg = out.max_tilt_deg.max(tilt(&attitude(fleet.state(i))).to_degrees());
+            let (u, a) = (fleet.command(i), fleet.acceleration(i));
+            out.max_tracking_error =
+                out.max_tracking_error.max((0..3).map(|k| (u[k] - a[k]).powi(2)).sum::<f64>().sqrt());
+            out.saturated += usize::from(fleet.saturated(i));
+        }
+        out
+    }
+}
+
+/// The extra `metrics.csv` columns of a run flown by quadrotors
+/// ([`VehicleSample`]), as `skein run` writes them and Python returns them.
+pub const VEHICLE_METRICS: &str = "max_tilt_deg,max_tracking_error,saturated_vehicles";
+
 impl VehicleSummary {
     /// The figures of `fleet` so far.
     pub fn of(fleet: &skein_core::integrate::Fleet) -> Self {

@@ -536,6 +536,17 @@ impl Ctx<'_> {
                     self.check_value(item.get_ref(), &Kind::Num(Bound::Any), &ik, dim);
                 }
             }
+            Kind::Triple => {
+                let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
+                if a.len() != 3 {
+                    let numbers = if a.len() == 1 { "number" } else { "numbers" };
+                    self.error(key, format!("found {} {numbers}, expected 3", a.len()));
+                }
+                for (k, item) in a.iter().enumerate() {
+                    let ik = format!("{key}[{k}]");
+                    self.check_value(item.get_ref(), &Kind::Num(Bound::NonNegative), &ik, dim);
+                }
+            }
             Kind::Box => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 if a.len() != 2 {

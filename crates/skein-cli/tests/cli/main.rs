@@ -18,6 +18,7 @@ mod stepping;
 mod sweep;
 mod tune;
 mod validate;
+mod vehicles;
 mod video;
 
 use std::ops::ControlFlow;

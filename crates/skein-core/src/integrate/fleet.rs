@@ -38,6 +38,8 @@
 //! and `(v_x, v_y)`.
 
 use super::{IntegrateError, Integrator, OdeSystem, Stats};
+#[cfg(feature = "parallel")]
+use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::vehicle::quadrotor::{AttitudeGains, Quadrotor, STATE_LEN, State, at};
 use crate::vehicle::{VehicleModel, YawMode};
 
@@ -95,6 +97,32 @@ pub struct Telemetry {
     /// Largest `|u − v̇|` between the formation's command and the
     /// achieved acceleration at the end of a step (m/s²).
     pub max_acceleration_gap: f64,
+}
+
+/// Agent `i`'s part of an attitude tick: its command (3), rotor command (4),
+/// saturation flag and desired yaw.
+type TickSlots<'a> = (usize, (((&'a mut [f64], &'a mut [f64]), &'a mut bool), &'a mut f64));
+
+/// Agent `i`'s part of a step: its body (17), acceleration (`D`), position and velocity in `y` (`D` each).
+type StepSlots<'a> = (usize, (((&'a mut [f64], &'a mut [f64]), &'a mut [f64]), &'a mut [f64]));
+
+/// What one step did to the vehicles, folded over agents by the largest (an
+/// order-free reduction: the same for any thread count).
+#[derive(Debug, Clone, Copy, Default)]
+struct Flown {
+    tilt: f64,
+    gap: f64,
+    saturated: bool,
+}
+
+impl Flown {
+    fn max(self, other: Self) -> Self {
+        Self {
+            tilt: self.tilt.max(other.tilt),
+            gap: self.gap.max(other.gap),
+            saturated: self.saturated || other.saturated,
+        }
+    }
 }
 
 /// Everything one step changes, kept to retake the step ([`Integrator::redo`]).
@@ -276,26 +304,49 @@ impl Fleet {
                 self.now.failed[i] = self.rhs[d * i..d * i + d] != self.now.y[d * (n + i)..d * (n + i) + d];
             }
         }
-        let vehicle = &self.config.vehicle;
-        for i in 0..n {
-            let s: State = self.now.body[i * STATE_LEN..(i + 1) * STATE_LEN].try_into().expect("17 numbers");
+        let (config, now) = (&self.config, &mut self.now);
+        let (formation, altitude, failed, body) = (&now.formation, &now.altitude, &now.failed, &now.body);
+        // Agent i's attitude loop: its command, its rotor speeds, its yaw.
+        let tick = |(i, (((command, rotors), saturated), yaw)): TickSlots<'_>| {
+            let s: &State = body[i * STATE_LEN..(i + 1) * STATE_LEN].try_into().expect("17 numbers");
+            let quad = config.models[i] == VehicleModel::Quadrotor;
             let mut a = [0.0; 3];
-            a[..d].copy_from_slice(&self.now.formation[d * i..d * i + d]);
-            if d == 2 && self.config.models[i] == VehicleModel::Quadrotor {
+            a[..d].copy_from_slice(&formation[d * i..d * i + d]);
+            if d == 2 && quad {
                 let (kz, kv) = ALTITUDE_GAINS;
-                a[2] = -kz * (s[at::X + 2] - self.now.altitude[i]) - kv * s[at::V + 2];
+                a[2] = -kz * (s[at::X + 2] - altitude[i]) - kv * s[at::V + 2];
             }
-            self.now.command[3 * i..3 * i + 3].copy_from_slice(&a);
-            if self.config.models[i] != VehicleModel::Quadrotor || self.now.failed[i] {
-                continue;
+            command.copy_from_slice(&a);
+            if !quad || failed[i] {
+                return;
             }
-            if self.config.yaw == YawMode::Velocity && s[at::V].hypot(s[at::V + 1]) > YAW_MIN_SPEED {
-                self.now.desired_yaw[i] = s[at::V + 1].atan2(s[at::V]);
+            if config.yaw == YawMode::Velocity && s[at::V].hypot(s[at::V + 1]) > YAW_MIN_SPEED {
+                *yaw = s[at::V + 1].atan2(s[at::V]);
             }
-            let (cmd, saturated) = vehicle.rotor_command(&self.config.gains, &s, &a, self.now.desired_yaw[i]);
-            self.now.rotor_command[4 * i..4 * i + 4].copy_from_slice(&cmd);
-            self.now.saturated[i] = saturated;
+            let (cmd, sat) = config.vehicle.rotor_command(&config.gains, s, &a, *yaw);
+            rotors.copy_from_slice(&cmd);
+            *saturated = sat;
+        };
+        #[cfg(feature = "parallel")]
+        if n >= PARALLEL_MIN_AGENTS {
+            use rayon::prelude::*;
+            now.command
+                .par_chunks_mut(3)
+                .zip(now.rotor_command.par_chunks_mut(4))
+                .zip(now.saturated.par_iter_mut())
+                .zip(now.desired_yaw.par_iter_mut())
+                .enumerate()
+                .for_each(tick);
+            now.next_tick = k + 1;
+            return;
         }
+        now.command
+            .chunks_mut(3)
+            .zip(now.rotor_command.chunks_mut(4))
+            .zip(now.saturated.iter_mut())
+            .zip(now.desired_yaw.iter_mut())
+            .enumerate()
+            .for_each(tick);
         // The first tick after t (t is on tick k, or within the absorbed remainder past it).
         self.now.next_tick = k + 1;
     }
@@ -303,18 +354,19 @@ impl Fleet {
     /// Integrates every agent over `h` with the commands held.
     fn advance(&mut self, h: f64) -> Result<(), usize> {
         let (n, d) = (self.n, self.dim);
-        let vehicle = &self.config.vehicle;
-        let mut gap: f64 = 0.0;
-        let mut tilt: f64 = 0.0;
-        let mut saturated = false;
-        for i in 0..n {
-            let u = self.command(i);
-            if self.now.failed[i] {
-                self.now.accel[d * i..d * i + d].fill(0.0);
-                continue;
+        let (config, now) = (&self.config, &mut self.now);
+        let (command, rotor_command, failed, saturated) =
+            (&now.command, &now.rotor_command, &now.failed, &now.saturated);
+        let (xs, vs) = now.y.split_at_mut(d * n);
+        // Agent i over h: its largest tilt, its command-to-achieved gap, whether a rotor saturated.
+        let step = |(i, (((s, acc), x), v)): StepSlots<'_>| {
+            let u: [f64; 3] = command[3 * i..3 * i + 3].try_into().expect("3 numbers");
+            if failed[i] {
+                acc.fill(0.0);
+                return Flown::default();
             }
-            let s = &mut self.now.body[i * STATE_LEN..(i + 1) * STATE_LEN];
-            let a = match self.config.models[i] {
+            let mut flown = Flown::default();
+            let a = match config.models[i] {
                 VehicleModel::Point => {
                     for k in 0..d {
                         s[at::X + k] += h * s[at::V + k] + 0.5 * h * h * u[k];
@@ -323,31 +375,53 @@ impl Fleet {
                     u
                 }
                 VehicleModel::Quadrotor => {
-                    let cmd: [f64; 4] = self.now.rotor_command[4 * i..4 * i + 4].try_into().expect("4 rotors");
-                    let state: State = (&*s).try_into().expect("17 numbers");
-                    let next = vehicle.rk4_step(&state, &cmd, h);
+                    let cmd: &[f64; 4] = rotor_command[4 * i..4 * i + 4].try_into().expect("4 rotors");
+                    let state: &State = (&*s).try_into().expect("17 numbers");
+                    let next = config.vehicle.rk4_step(state, cmd, h);
                     s.copy_from_slice(&next);
-                    let a = vehicle.acceleration(&next);
-                    let q = [next[at::Q], next[at::Q + 1], next[at::Q + 2], next[at::Q + 3]];
-                    tilt = tilt.max(crate::vehicle::quadrotor::tilt(&q));
-                    let d = (0..3).map(|k| (a[k] - u[k]).powi(2)).sum::<f64>().sqrt();
-                    gap = gap.max(d);
-                    saturated |= self.now.saturated[i];
+                    let a = config.vehicle.acceleration(&next);
+                    flown.tilt = crate::vehicle::quadrotor::tilt(&crate::vehicle::quadrotor::attitude(&next));
+                    flown.gap = (0..3).map(|k| (a[k] - u[k]).powi(2)).sum::<f64>().sqrt();
+                    flown.saturated = saturated[i];
                     a
                 }
             };
-            self.now.accel[d * i..d * i + d].copy_from_slice(&a[..d]);
-            let s = &self.now.body[i * STATE_LEN..(i + 1) * STATE_LEN];
-            self.now.y[d * i..d * i + d].copy_from_slice(&s[at::X..at::X + d]);
-            self.now.y[d * (n + i)..d * (n + i) + d].copy_from_slice(&s[at::V..at::V + d]);
-        }
-        if let Some(index) = self.now.y.iter().position(|c| !c.is_finite()) {
+            acc.copy_from_slice(&a[..d]);
+            x.copy_from_slice(&s[at::X..at::X + d]);
+            v.copy_from_slice(&s[at::V..at::V + d]);
+            flown
+        };
+        // Every agent over h, in parallel from PARALLEL_MIN_AGENTS on (the fold is order-free).
+        let flown = (|| {
+            #[cfg(feature = "parallel")]
+            if n >= PARALLEL_MIN_AGENTS {
+                use rayon::prelude::*;
+                return now
+                    .body
+                    .par_chunks_mut(STATE_LEN)
+                    .zip(now.accel.par_chunks_mut(d))
+                    .zip(xs.par_chunks_mut(d))
+                    .zip(vs.par_chunks_mut(d))
+                    .enumerate()
+                    .map(step)
+                    .reduce(Flown::default, Flown::max);
+            }
+            now.body
+                .chunks_mut(STATE_LEN)
+                .zip(now.accel.chunks_mut(d))
+                .zip(xs.chunks_mut(d))
+                .zip(vs.chunks_mut(d))
+                .enumerate()
+                .map(step)
+                .fold(Flown::default(), Flown::max)
+        })();
+        if let Some(index) = now.y.iter().position(|c| !c.is_finite()) {
             return Err(index);
         }
-        let tm = &mut self.now.telemetry;
-        tm.max_tilt = tm.max_tilt.max(tilt);
-        tm.max_acceleration_gap = tm.max_acceleration_gap.max(gap);
-        if saturated {
+        let tm = &mut now.telemetry;
+        tm.max_tilt = tm.max_tilt.max(flown.tilt);
+        tm.max_acceleration_gap = tm.max_acceleration_gap.max(flown.gap);
+        if flown.saturated {
             tm.saturated_time += h;
         }
         Ok(())

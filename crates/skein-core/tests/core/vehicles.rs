@@ -166,3 +166,30 @@ fn a_faster_inner_loop_flies_closer_to_the_point_masses() {
     }
     assert!(gaps[gaps.len() - 1] < 0.25, "{gaps:?}");
 }
+
+#[test]
+fn a_fleet_flies_the_same_on_any_number_of_threads() {
+    use skein_core::potential::LeaderPotentialKind;
+    use skein_core::test_models::formation::random_formation;
+    // Above the parallel threshold (512 agents), so that the vehicles' loops split across threads.
+    let (model, y0) = random_formation::<3>(7, 600, 6, false, false, LeaderPotentialKind::Quadratic);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let models = vec![VehicleModel::Quadrotor; 600];
+            let mut sim = Simulation::new(
+                &model,
+                Box::new(Fleet::new(config(models, Quadrotor::x500(), 50.0, 500.0), 3).unwrap()),
+                &y0,
+            )
+            .unwrap();
+            sim.advance_to(0.2).unwrap();
+            let f = sim.integrator().fleet().unwrap();
+            (sim.y().to_vec(), f.telemetry(), (0..600).map(|i| *f.state(i)).collect::<Vec<_>>())
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.0, two.0);
+    assert_eq!(one.1, two.1);
+    assert_eq!(one.2, two.2);
+}
