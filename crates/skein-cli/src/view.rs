@@ -21,6 +21,10 @@
 //! `within_alliance`) at up to [`EDGE_KEYFRAMES`] keyframes, bounded by
 //! [`EDGE_PAIR_CHECKS`] pair checks (the O(N²) sampling) in all.
 //!
+//! Headings: a run flown by quadrotors (docs/vehicles.md) carries each
+//! vehicle's yaw from `vehicles.csv` ([`headings`]), drawn as a tick along
+//! its body x axis in the x–y view.
+//!
 //! Events: `collision` entries of `summary.json` are marked on the
 //! timeline; the `events` list of the embedded data (`{t, kind, label}`) is
 //! the hook for failures and take-overs. A run that failed or was
@@ -243,6 +247,7 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
     }
     // Infinite coordinates would stretch the page's bounds to infinity; NaN is skipped there.
     let pos = d.pos.iter().map(|&v| if v.is_finite() { v } else { f32::NAN });
+    let yaw = headings(d)?.map(f32_b64);
     Ok(json!({
         "name": s.name,
         "dim": d.dim,
@@ -263,7 +268,46 @@ fn embedded_data(d: &RunData) -> Result<serde_json::Value> {
         "metrics": metrics,
         "events": events,
         "summary": d.summary,
+        "yaw": yaw,
     }))
+}
+
+/// Each vehicle's yaw (rad) at each kept frame, `frames · n` numbers
+/// frame-major (NaN where a row is missing), from `vehicles.csv` of a run
+/// flown by quadrotors; `None` without it (point masses, or only
+/// `vehicles.parquet`: the page then draws no headings).
+pub fn headings(d: &RunData) -> Result<Option<Vec<f32>>> {
+    let path = d.dir.join("vehicles.csv");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .with_context(|| format!("{}: expected a column {name:?}", path.display()))
+    };
+    let (kt, kid, kyaw) = (col("t")?, col("id")?, col("yaw_deg")?);
+    // The kept frames by their time as written (the trajectory and vehicles.csv print the same f64).
+    let frame_of: std::collections::HashMap<u64, usize> =
+        d.t.iter().enumerate().map(|(f, t)| (t.to_bits(), f)).collect();
+    let n = d.traced;
+    let mut out = vec![f32::NAN; d.frames() * n];
+    for (k, line) in lines.enumerate() {
+        let v: Vec<&str> = line.split(',').collect();
+        let field = |c: usize| v.get(c).copied().unwrap_or("");
+        let bad = |c: usize| {
+            format!("{}: line {}: {}: expected a number, found {:?}", path.display(), k + 2, header[c], field(c))
+        };
+        let t: f64 = field(kt).parse().with_context(|| bad(kt))?;
+        let Some(&f) = frame_of.get(&t.to_bits()) else { continue };
+        let id: usize = field(kid).parse().with_context(|| bad(kid))?;
+        let yaw: f64 = field(kyaw).parse().with_context(|| bad(kyaw))?;
+        if (1..=n).contains(&id) {
+            out[f * n + id - 1] = yaw.to_radians() as f32;
+        }
+    }
+    Ok(Some(out))
 }
 
 #[cfg(test)]

@@ -101,6 +101,8 @@ pub struct VehicleSection {
     pub k_omega: Option<f64>,
     /// Largest tilt asked for (degrees).
     pub max_tilt: f64,
+    /// Largest body rate asked for (degrees per second).
+    pub max_rate: f64,
 }
 
 impl Default for VehicleSection {
@@ -124,6 +126,7 @@ impl Default for VehicleSection {
             k_r: None,
             k_omega: None,
             max_tilt: 45.0,
+            max_rate: skein_core::vehicle::quadrotor::DEFAULT_MAX_RATE_DEG,
         }
     }
 }
@@ -171,6 +174,7 @@ pub const VEHICLE: &[Field] = &[
     ),
     opt("k_omega", POS, "1.8 √k_R", "Body-rate gain k_ω per unit inertia (1/s)."),
     opt("max_tilt", POS, "45.0", "Largest tilt (degrees, below 90), further limited to acos(m g / T_max)."),
+    opt("max_rate", POS, "220.0", "Largest body rate the attitude loop asks for (degrees per second; PX4's default)."),
 ];
 
 fn three(v: &Option<Vec<f64>>, default: [f64; 3], key: &str) -> Result<[f64; 3], KeyProblem> {
@@ -229,6 +233,13 @@ impl VehicleSection {
             ));
         }
         gains.max_tilt = self.max_tilt.to_radians();
+        if !(self.max_rate.is_finite() && self.max_rate > 0.0) {
+            return Err(KeyProblem::new(
+                "vehicle.max_rate",
+                format!("found {}, expected degrees per second > 0", self.max_rate),
+            ));
+        }
+        gains.max_rate = self.max_rate.to_radians();
         let config = FleetConfig {
             models,
             vehicle,

@@ -337,3 +337,29 @@ fn viewer_fits_1280_by_800_without_sideways_scroll() {
         assert!(dom.contains(r#"<polygon points="6,0 12,11 0,11""#), "{mode}: legend's leader mark");
     }
 }
+
+#[test]
+fn a_quadrotor_run_shows_each_vehicles_heading() {
+    let Some(chrome) = chromium_or_skip("a_quadrotor_run_shows_each_vehicles_heading") else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    // paper-fig4 flown by x500s with yaw along the velocity (docs/vehicles.md).
+    let scenario = format!(
+        "{}\n[vehicle]\nmodel = \"quadrotor\"\npreset = \"x500\"\nyaw = \"velocity\"\n",
+        skein_cli::presets::find("paper-fig4").unwrap().toml.replace("t_end = 50.0", "t_end = 5.0")
+    );
+    fs::write(tmp.path().join("q.toml"), scenario).unwrap();
+    let o = skein(&["run", "q.toml", "--out", "q", "--quiet", "--view"], tmp.path());
+    assert!(o.status.code() == Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = tmp.path().join("q/view.html");
+    let page = fs::read_to_string(&html).unwrap();
+    assert!(page.contains("\"yaw\":\""), "the page carries the vehicles' yaw");
+    let dom = dom_of(&chrome, &html, "t=3", 4000);
+    assert_eq!(body_attr(&dom, "headings").as_deref(), Some("1"), "headings drawn");
+    // A point-mass run carries none and draws none.
+    let o = skein(&["run", "--out", "fig4", "--quiet", "--view"], tmp.path());
+    assert!(o.status.success());
+    let html = tmp.path().join("fig4/view.html");
+    assert!(fs::read_to_string(&html).unwrap().contains("\"yaw\":null"));
+    let dom = dom_of(&chrome, &html, "t=3", 4000);
+    assert_eq!(body_attr(&dom, "headings"), None);
+}

@@ -37,9 +37,14 @@
 //! F   = m (a + g e₃) + c_D ∘ v                 desired force, limited (below)
 //! b₃d = F / |F|,  b₁c = (cos ψ_d, sin ψ_d, 0),  b₂d = b₃d × b₁c / |·|,  b₁d = b₂d × b₃d
 //! e_R = ½ (R_dᵀ R − Rᵀ R_d)^∨,   e_ω = ω            (desired body rates zero)
-//! τ   = J (−K_R e_R − K_ω e_ω) + ω × J ω
+//! τ   = J (−K_ω (ω − ω_d)) + ω × J ω       ω_d = −K_ω⁻¹ K_R e_R, |ω_d| ≤ ω_max
 //! T   = F · R e₃
 //! ```
+//!
+//! which is `J (−K_R e_R − K_ω e_ω) + ω × J ω` while the rate asked for,
+//! `ω_d`, stays below `ω_max` (default 220°/s, PX4's rate limit): a large
+//! attitude error is then turned at that rate instead of with a torque the
+//! rotors cannot give.
 //!
 //! with `K_R = diag(k_R, k_R, ¼ k_R)`, `K_ω = diag(k_ω, k_ω, ½ k_ω)`: the
 //! gains are per unit inertia, so that `√k_R` is the roll and pitch loop's
@@ -368,7 +373,13 @@ impl Quadrotor {
         // Yaw at half the bandwidth of roll and pitch (its torque, from drag, is the weakest).
         let k_r = Vector3::new(gains.k_r, gains.k_r, YAW_GAIN * YAW_GAIN * gains.k_r);
         let k_w = Vector3::new(gains.k_omega, gains.k_omega, YAW_GAIN * gains.k_omega);
-        let tau = j.component_mul(&(-k_r.component_mul(&e_r) - k_w.component_mul(&w))) + w.cross(&j.component_mul(&w));
+        // −K_R e_R − K_ω ω = −K_ω (ω − ω_d) with ω_d = −K_ω⁻¹ K_R e_R, the rate asked for, limited.
+        let mut w_d = -k_r.component_div(&k_w).component_mul(&e_r);
+        let rate = w_d.norm();
+        if rate > gains.max_rate {
+            w_d *= gains.max_rate / rate;
+        }
+        let tau = j.component_mul(&(-k_w.component_mul(&(w - w_d)))) + w.cross(&j.component_mul(&w));
         let thrust = force.dot(&r.column(2)).max(0.0);
         let (f, saturated) = self.allocate(thrust, &tau);
         (f.map(|fk| (fk / self.thrust_coefficient).sqrt()), saturated)
@@ -425,14 +436,26 @@ pub struct AttitudeGains {
     pub k_omega: f64,
     /// Largest tilt `θ_max` asked for (rad).
     pub max_tilt: f64,
+    /// Largest body rate `|ω_d|` asked for (rad/s).
+    pub max_rate: f64,
 }
+
+/// The default [`AttitudeGains::max_rate`]: 220°/s, PX4's default roll and
+/// pitch rate limit (`MC_ROLLRATE_MAX`, `MC_PITCHRATE_MAX`).
+pub const DEFAULT_MAX_RATE_DEG: f64 = 220.0;
 
 impl AttitudeGains {
     /// Defaults for a vehicle with motor time constant `τ_m`: natural
-    /// frequency `ω_n = 0.5/τ_m` capped at 25 rad/s, damping 0.9, tilt 45°.
+    /// frequency `ω_n = 0.5/τ_m` capped at 25 rad/s, damping 0.9, tilt 45°,
+    /// body rates up to [`DEFAULT_MAX_RATE_DEG`].
     pub fn for_vehicle(vehicle: &Quadrotor) -> Self {
         let wn = (0.5 / vehicle.motor_time_constant).min(25.0);
-        Self { k_r: wn * wn, k_omega: 1.8 * wn, max_tilt: 45f64.to_radians() }
+        Self {
+            k_r: wn * wn,
+            k_omega: 1.8 * wn,
+            max_tilt: 45f64.to_radians(),
+            max_rate: DEFAULT_MAX_RATE_DEG.to_radians(),
+        }
     }
 }
 
@@ -578,6 +601,25 @@ mod tests {
             assert!(b1.dot(&across).abs() < 1e-6, "body x {b1:?} off the heading {yaw_d}");
             assert!(b1.dot(&Vector3::new(yaw_d.cos(), yaw_d.sin(), 0.0)) > 0.0);
         }
+    }
+
+    #[test]
+    fn a_large_step_is_flown_at_the_rate_limit_without_flipping() {
+        // The x500's roll torque saturates for a 45° step: the rate limit keeps the turn controlled.
+        let mut vehicle = Quadrotor::x500();
+        vehicle.drag = [0.0; 3];
+        let gains = AttitudeGains::for_vehicle(&vehicle);
+        let mut s = vehicle.hover([0.0; 3], [0.0; 3]);
+        let mut worst: f64 = 0.0;
+        for _ in 0..3000 {
+            let (command, _) = vehicle.rotor_command(&gains, &s, &[0.0, 60.0, 0.0], 0.0);
+            s = vehicle.rk4_step(&s, &command, 0.001);
+            worst = worst.max(tilt(&q_of(&s)));
+            let rate = Vector3::new(s[at::W], s[at::W + 1], s[at::W + 2]).norm();
+            assert!(rate < 1.2 * gains.max_rate, "body rate {rate} against the limit {}", gains.max_rate);
+        }
+        assert!(worst < gains.max_tilt + 5f64.to_radians(), "largest tilt {}°", worst.to_degrees());
+        assert!((tilt(&q_of(&s)) - gains.max_tilt).abs() < 1e-6, "settles at the tilt limit");
     }
 
     #[test]

@@ -118,7 +118,7 @@ fn a_lone_aa_flown_level_by_a_quadrotor_follows_the_closed_form() {
 /// The largest position gap over 6 s between paper-fig4 flown by point
 /// masses (dopri5, tight) and by x500s whose attitude dynamics run `β`
 /// times faster: motor time constant `τ_m/β`, inertia `J/β²`, attitude
-/// loop at `β ω_n` (so that the torque it asks for, `J k_R e_R`, keeps its
+/// loop at `β ω_n` and its rate limit `β ω_max` (so that the torque it asks for, `J k_R e_R`, keeps its
 /// size against what the rotors give), the formation controller at `50 β` Hz
 /// and the attitude loop at `500 β` Hz.
 pub fn gap_to_the_point_masses(model: &Model<2>, y0: &[f64], reference: &[Vec<f64>], beta: f64) -> f64 {
@@ -129,6 +129,7 @@ pub fn gap_to_the_point_masses(model: &Model<2>, y0: &[f64], reference: &[Vec<f6
     let base = AttitudeGains::for_vehicle(&Quadrotor::x500());
     c.gains.k_r = base.k_r * beta * beta;
     c.gains.k_omega = base.k_omega * beta;
+    c.gains.max_rate = base.max_rate * beta;
     let mut sim = Simulation::new(model, Box::new(Fleet::new(c, 2).unwrap()), y0).unwrap();
     let mut gap: f64 = 0.0;
     for (k, yr) in reference.iter().enumerate() {
