@@ -31,9 +31,18 @@ pub struct NodeOptions {
 }
 
 /// The fixed step of a scenario that lockstep can run, or why it cannot:
-/// it needs `integrator = "rk4"` and a fixed topology (module docs of
-/// [`crate::lockstep`]).
+/// it needs `integrator = "rk4"`, a fixed topology (module docs of
+/// [`crate::lockstep`]) and point-mass agents (a node's vehicle is the
+/// double integrator: a quadrotor scenario runs in `skein run` and Python,
+/// docs/vehicles.md).
 pub fn lockstep_dt(scenario: &Scenario, built: &BuiltModel) -> Result<f64> {
+    if scenario.vehicle_models().contains(&skein_core::vehicle::VehicleModel::Quadrotor) {
+        bail!(
+            "{}: vehicle.model: a node flies its agent as a point mass (the double integrator); \
+             quadrotors (docs/vehicles.md) fly in `skein run` and from Python, not yet on nodes",
+            scenario.origin
+        );
+    }
     if scenario.sim.integrator != IntegratorKind::Rk4 {
         bail!(
             "{}: sim.integrator: lockstep runs need the fixed-step \"rk4\" (found {:?}); \

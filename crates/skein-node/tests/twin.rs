@@ -79,6 +79,17 @@ fn twin_equals_simulator(name: &str) {
 }
 
 #[test]
+fn a_quadrotor_scenario_is_refused_not_flown_as_point_masses() {
+    let (mut s, _) = load("paper-fig4-rk4");
+    s.vehicle = Some(skein_scenario::vehicle::VehicleSection {
+        model: skein_scenario::vehicle::VehicleModelKey::Quadrotor,
+        ..Default::default()
+    });
+    let e = lockstep_dt(&s, &build(&s)).unwrap_err().to_string();
+    assert!(e.contains("vehicle.model") && e.contains("point mass"), "{e}");
+}
+
+#[test]
 fn paper_fig4_rk4_ideal() {
     twin_equals_simulator("paper-fig4-rk4");
 }
