@@ -270,7 +270,7 @@ pub fn write_vehicle_rows(w: &mut Table, fleet: &Fleet, t: f64, agents: usize) -
         for c in u.iter().chain(&a) {
             w.float(*c)?;
         }
-        w.float((0..3).map(|k| (u[k] - a[k]).powi(2)).sum::<f64>().sqrt())?;
+        w.float(fleet.tracking_error(i))?;
         w.int(i64::from(fleet.saturated(i)))?;
         w.end_row()?;
     }

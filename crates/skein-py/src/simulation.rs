@@ -118,7 +118,8 @@ impl<const D: usize> State<D> {
         let lambda = if fresh { self.lambda0 } else { initial_lambda_min(model, self.sim.y()) };
         let out = &self.scenario.output;
         let agents = if out.trajectory { out.trajectory_agents.unwrap_or(usize::MAX).min(model.n()) } else { 0 };
-        let mut rec = Recorder::<D>::new(&self.scenario, model, out.trajectory, agents, settings, clock);
+        let vehicles = self.sim.integrator().fleet().is_some();
+        let mut rec = Recorder::<D>::new(&self.scenario, model, vehicles, out.trajectory, agents, settings, clock);
         let start = Instant::now();
         let report = self.sim.run(settings, &mut rec);
         let wall = start.elapsed().as_secs_f64();
@@ -241,6 +242,8 @@ impl<'a, const D: usize> Recorder<'a, D> {
     fn new(
         scenario: &skein_scenario::Scenario,
         model: &Model<D>,
+        // A fleet flies the run: the vehicle metrics columns too.
+        vehicles: bool,
         record_trajectory: bool,
         agents: usize,
         settings: RunSettings,
@@ -255,11 +258,7 @@ impl<'a, const D: usize> Recorder<'a, D> {
             trajectory,
             record_trajectory,
             agents,
-            // A quadrotor in the swarm makes the run's integrator a fleet (Scenario::build).
-            metrics: Metrics::new(
-                model,
-                scenario.vehicle_models().contains(&skein_core::vehicle::VehicleModel::Quadrotor),
-            ),
+            metrics: Metrics::new(model, vehicles),
             run: RunMetrics::default(),
             tracker: new_tracker(scenario, model),
             obstacles: !model.obstacles.list.is_empty(),
@@ -668,7 +667,8 @@ pub fn run_summary(py: Python<'_>, text: String, origin: String, seed: Option<u6
         fn go<const D: usize>(parsed: skein_scenario::Scenario, b: Built<D>, clock: &AtomicU64) -> PyResult<String> {
             let settings = b.settings;
             let mut s = State::new(parsed, b).map_err(sim_error)?;
-            let mut rec = Recorder::<D>::new(&s.scenario, s.sim.model(), false, 0, settings, clock);
+            let vehicles = s.sim.integrator().fleet().is_some();
+            let mut rec = Recorder::<D>::new(&s.scenario, s.sim.model(), vehicles, false, 0, settings, clock);
             let lambda = s.lambda0;
             let start = Instant::now();
             let report = s.sim.run(settings, &mut rec);

@@ -232,9 +232,7 @@ impl VehicleSample {
                 continue;
             }
             out.max_tilt_deg = out.max_tilt_deg.max(tilt(&attitude(fleet.state(i))).to_degrees());
-            let (u, a) = (fleet.command(i), fleet.acceleration(i));
-            out.max_tracking_error =
-                out.max_tracking_error.max((0..3).map(|k| (u[k] - a[k]).powi(2)).sum::<f64>().sqrt());
+            out.max_tracking_error = out.max_tracking_error.max(fleet.tracking_error(i));
             out.saturated += usize::from(fleet.saturated(i));
         }
         out

@@ -206,9 +206,8 @@ impl VehicleSection {
             drag: three(&self.drag, base.drag, "vehicle.drag")?,
             gravity: self.gravity.unwrap_or(base.gravity),
         };
-        if let Some(p) = q.problem() {
-            let key = p.split_whitespace().next().unwrap_or("").split('[').next().unwrap_or("").to_string();
-            return Err(KeyProblem::new(format!("vehicle.{key}"), p));
+        if let Some((key, message)) = q.problem() {
+            return Err(KeyProblem::new(format!("vehicle.{key}"), message));
         }
         Ok(q)
     }

@@ -113,7 +113,7 @@ fn bad_vehicle_keys_are_refused_before_anything_is_written() {
     for (edit, expected) in [
         ("preset = \"x500\"\nattitude_rate = 120.0", "vehicle.attitude_rate"),
         ("preset = \"x501\"", "vehicle.preset"),
-        ("preset = \"x500\"\nrotor_speed_max = 100.0", "does not lift the weight"),
+        ("preset = \"x500\"\nrotor_speed_max = 100.0", "vehicle.rotor_speed_max"),
         ("preset = \"x500\"\ninertia = [1.0, 2.0]", "vehicle.inertia"),
         ("preset = \"x500\"\nmax_tilt = 95.0", "vehicle.max_tilt"),
         ("preset = \"x500\"\nmass = nan", "vehicle.mass"),

@@ -46,8 +46,7 @@ use crate::vehicle::{VehicleModel, YawMode};
 /// Altitude hold of a planar formation (module docs): `k_z` (1/s²) and `k_vz` (1/s).
 const ALTITUDE_GAINS: (f64, f64) = (4.0, 4.0);
 
-/// Speed below which [`YawMode::Velocity`] holds the last yaw (m/s)
-/// (its doc says so).
+/// Speed below which [`YawMode::Velocity`] holds the last yaw (m/s).
 const YAW_MIN_SPEED: f64 = 0.1;
 
 /// The inner loop's configuration.
@@ -125,6 +124,11 @@ impl Flown {
     }
 }
 
+/// `|a − b|` of two accelerations.
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
 /// Everything one step changes, kept to retake the step ([`Integrator::redo`]).
 #[derive(Debug, Clone)]
 struct Snapshot {
@@ -136,7 +140,6 @@ struct Snapshot {
     formation: Vec<f64>,
     /// The acceleration each vehicle flies (3 per agent; with the altitude hold in 2-D).
     command: Vec<f64>,
-    altitude: Vec<f64>,
     rotor_command: Vec<f64>,
     saturated: Vec<bool>,
     desired_yaw: Vec<f64>,
@@ -154,6 +157,8 @@ pub struct Fleet {
     per_formation: u64,
     h_attitude: f64,
     started: bool,
+    /// Each vehicle's altitude at the start, `z₀` of a planar formation's hold.
+    altitude: Vec<f64>,
     /// The current step's state (`now`) and the one at its start (`prev`).
     now: Snapshot,
     prev: Snapshot,
@@ -177,7 +182,7 @@ impl Fleet {
         if config.models.contains(&VehicleModel::Quadrotor)
             && let Some(p) = config.vehicle.problem()
         {
-            return Err(p);
+            return Err(format!("{}: {}", p.0, p.1));
         }
         let g = &config.gains;
         if !(g.k_r.is_finite() && g.k_r > 0.0 && g.k_omega.is_finite() && g.k_omega > 0.0) {
@@ -194,7 +199,6 @@ impl Fleet {
             accel: vec![0.0; dim * n],
             formation: vec![0.0; dim * n],
             command: vec![0.0; 3 * n],
-            altitude: vec![0.0; n],
             rotor_command: vec![0.0; 4 * n],
             saturated: vec![false; n],
             desired_yaw: vec![0.0; n],
@@ -209,6 +213,7 @@ impl Fleet {
             n,
             dim,
             started: false,
+            altitude: vec![0.0; n],
             prev: snapshot.clone(),
             now: snapshot,
             rhs: vec![0.0; 2 * dim * n],
@@ -226,11 +231,6 @@ impl Fleet {
         self.now.body[i * STATE_LEN..(i + 1) * STATE_LEN].try_into().expect("17 numbers")
     }
 
-    /// The formation's dimension.
-    pub fn dim(&self) -> usize {
-        self.dim
-    }
-
     /// The acceleration agent `i` flies: the held formation command `u_i`
     /// (with the altitude hold in a planar formation).
     pub fn command(&self, i: usize) -> [f64; 3] {
@@ -246,9 +246,10 @@ impl Fleet {
         }
     }
 
-    /// Agent `i`'s held rotor command.
-    pub fn rotor_command(&self, i: usize) -> [f64; 4] {
-        std::array::from_fn(|k| self.now.rotor_command[4 * i + k])
+    /// Agent `i`'s tracking error `|u_i − v̇_i|`: the acceleration asked
+    /// for against the one achieved at the end of the last step.
+    pub fn tracking_error(&self, i: usize) -> f64 {
+        distance(&self.command(i), &self.acceleration(i))
     }
 
     /// Whether agent `i`'s last rotor command saturated.
@@ -305,7 +306,7 @@ impl Fleet {
             }
         }
         let (config, now) = (&self.config, &mut self.now);
-        let (formation, altitude, failed, body) = (&now.formation, &now.altitude, &now.failed, &now.body);
+        let (formation, failed, body, altitude) = (&now.formation, &now.failed, &now.body, &self.altitude);
         // Agent i's attitude loop: its command, its rotor speeds, its yaw.
         let tick = |(i, (((command, rotors), saturated), yaw)): TickSlots<'_>| {
             let s: &State = body[i * STATE_LEN..(i + 1) * STATE_LEN].try_into().expect("17 numbers");
@@ -381,7 +382,7 @@ impl Fleet {
                     s.copy_from_slice(&next);
                     let a = config.vehicle.acceleration(&next);
                     flown.tilt = crate::vehicle::quadrotor::tilt(&crate::vehicle::quadrotor::attitude(&next));
-                    flown.gap = (0..3).map(|k| (a[k] - u[k]).powi(2)).sum::<f64>().sqrt();
+                    flown.gap = distance(&a, &u);
                     flown.saturated = saturated[i];
                     a
                 }
@@ -456,13 +457,14 @@ impl Integrator for Fleet {
     fn reset(&mut self, sys: &dyn OdeSystem, t: f64, y: &[f64]) {
         let (n, d) = (self.n, self.dim);
         debug_assert_eq!(sys.len(), 2 * d * n, "the system's length differs from the fleet's");
-        if !self.started {
+        let fresh = !self.started;
+        if fresh {
             self.started = true;
             let vehicle = self.config.vehicle;
             for i in 0..n {
                 let x = std::array::from_fn(|k| if k < d { y[d * i + k] } else { 0.0 });
                 let v = std::array::from_fn(|k| if k < d { y[d * (n + i) + k] } else { 0.0 });
-                self.now.altitude[i] = x[2];
+                self.altitude[i] = x[2];
                 let s = vehicle.hover(x, v);
                 self.now.body[i * STATE_LEN..(i + 1) * STATE_LEN].copy_from_slice(&s);
                 self.now.rotor_command[4 * i..4 * i + 4].copy_from_slice(&s[at::ROTOR..at::ROTOR + 4]);
@@ -470,11 +472,12 @@ impl Integrator for Fleet {
             // The first tick at or after t.
             self.now.next_tick = (t / self.h_attitude - ABSORB).ceil().max(0.0) as u64;
         }
-        if self.now.y != y {
+        // The accelerations follow from the bodies: recomputed only when they changed.
+        if fresh || self.now.y != y {
             self.load(y);
+            self.refresh_acceleration();
         }
         self.now.t = t;
-        self.refresh_acceleration();
         self.prev.clone_from(&self.now);
     }
 
@@ -553,14 +556,13 @@ impl Integrator for Fleet {
                 + s.body.len()
                 + s.accel.len()
                 + s.formation.len()
-                + s.altitude.len()
                 + s.command.len()
                 + s.rotor_command.len()
                 + s.desired_yaw.len())
                 + s.saturated.len()
                 + s.failed.len()
         };
-        per(&self.now) + per(&self.prev) + 8 * self.rhs.len()
+        per(&self.now) + per(&self.prev) + 8 * (self.rhs.len() + self.altitude.len())
     }
 
     fn fleet(&self) -> Option<&Fleet> {

@@ -203,51 +203,54 @@ impl Quadrotor {
         (self.mass * self.gravity / (4.0 * self.thrust_coefficient)).sqrt()
     }
 
-    /// Why these parameters cannot fly, if they cannot: a non-positive or
-    /// non-finite quantity, `Ω_min ≥ Ω_max`, or too little thrust to hover
-    /// (`T_max ≤ m g`).
-    pub fn problem(&self) -> Option<String> {
+    /// Why these parameters cannot fly, if they cannot: the parameter to
+    /// change and what is wrong with it (a non-positive or non-finite
+    /// quantity, `Ω_min ≥ Ω_max`, or thrust that cannot hover: `T_max ≤ m g`
+    /// or `T_min ≥ m g`).
+    pub fn problem(&self) -> Option<(&'static str, String)> {
         let positive = [
             ("mass", self.mass),
-            ("inertia[0]", self.inertia[0]),
-            ("inertia[1]", self.inertia[1]),
-            ("inertia[2]", self.inertia[2]),
+            ("inertia", self.inertia[0]),
+            ("inertia", self.inertia[1]),
+            ("inertia", self.inertia[2]),
             ("arm", self.arm),
             ("thrust_coefficient", self.thrust_coefficient),
             ("torque_coefficient", self.torque_coefficient),
             ("motor_time_constant", self.motor_time_constant),
             ("rotor_speed_max", self.rotor_speed_max),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Some(format!("{name} must be a finite number > 0, got {value}"));
-            }
+        if let Some((key, v)) = positive.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Some((key, format!("expected a finite number > 0, found {v}")));
         }
-        let nonnegative =
-            [("rotor_speed_min", self.rotor_speed_min), ("gravity", self.gravity), ("drag[0]", self.drag[0])];
-        for (name, value) in nonnegative.into_iter().chain([("drag[1]", self.drag[1]), ("drag[2]", self.drag[2])]) {
-            if !(value.is_finite() && value >= 0.0) {
-                return Some(format!("{name} must be a finite number ≥ 0, got {value}"));
-            }
+        let nonnegative = [
+            ("rotor_speed_min", self.rotor_speed_min),
+            ("gravity", self.gravity),
+            ("drag", self.drag[0]),
+            ("drag", self.drag[1]),
+            ("drag", self.drag[2]),
+        ];
+        if let Some((key, v)) = nonnegative.into_iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            return Some((key, format!("expected a finite number ≥ 0, found {v}")));
         }
         if self.rotor_speed_min >= self.rotor_speed_max {
-            return Some(format!(
-                "rotor_speed_min {} must be below rotor_speed_max {}",
-                self.rotor_speed_min, self.rotor_speed_max
-            ));
+            let message =
+                format!("found {}, expected below rotor_speed_max {}", self.rotor_speed_min, self.rotor_speed_max);
+            return Some(("rotor_speed_min", message));
         }
         let weight = self.mass * self.gravity;
         if self.max_thrust() <= weight {
-            return Some(format!(
+            let message = format!(
                 "the rotors' largest thrust 4·k_f·Ω_max² = {:.4} N does not lift the weight m·g = {weight:.4} N",
                 self.max_thrust()
-            ));
+            );
+            return Some(("rotor_speed_max", message));
         }
         if self.min_thrust() >= weight {
-            return Some(format!(
+            let message = format!(
                 "the rotors' smallest thrust 4·k_f·Ω_min² = {:.4} N exceeds the weight m·g = {weight:.4} N",
                 self.min_thrust()
-            ));
+            );
+            return Some(("rotor_speed_min", message));
         }
         None
     }
@@ -295,13 +298,10 @@ impl Quadrotor {
         let q = [s[at::Q], s[at::Q + 1], s[at::Q + 2], s[at::Q + 3]];
         let w = Vector3::new(s[at::W], s[at::W + 1], s[at::W + 2]);
         let f: [f64; 4] = std::array::from_fn(|k| self.thrust_coefficient * s[at::ROTOR + k] * s[at::ROTOR + k]);
-        let (thrust, tau) = self.wrench(&f);
-        let b3 = body_z(&q);
-        for i in 0..3 {
-            d[at::X + i] = s[at::V + i];
-            d[at::V + i] = (b3[i] * thrust - self.drag[i] * s[at::V + i]) / self.mass;
-        }
-        d[at::V + 2] -= self.gravity;
+        let (_, tau) = self.wrench(&f);
+        let a = self.acceleration(s);
+        d[at::X..at::X + 3].copy_from_slice(&s[at::V..at::V + 3]);
+        d[at::V..at::V + 3].copy_from_slice(&a);
         let [qw, qx, qy, qz] = q;
         d[at::Q] = 0.5 * (-qx * w.x - qy * w.y - qz * w.z);
         d[at::Q + 1] = 0.5 * (qw * w.x + qy * w.z - qz * w.y);
@@ -318,10 +318,13 @@ impl Quadrotor {
         d
     }
 
-    /// The acceleration `v̇` of state `s` (it does not depend on the command).
+    /// The acceleration `v̇ = (R e₃ T − c_D ∘ v)/m − g e₃` of state `s` (it
+    /// does not depend on the command).
     pub fn acceleration(&self, s: &State) -> [f64; 3] {
-        let d = self.derivative(s, &[0.0; 4]);
-        [d[at::V], d[at::V + 1], d[at::V + 2]]
+        let (b3, thrust) = (body_z(&attitude(s)), self.thrust(s));
+        let mut a: [f64; 3] = std::array::from_fn(|i| (b3[i] * thrust - self.drag[i] * s[at::V + i]) / self.mass);
+        a[2] -= self.gravity;
+        a
     }
 
     /// One classical Runge–Kutta step of length `h` with the rotor command

@@ -112,7 +112,7 @@ fn a_lone_aa_flown_level_by_a_quadrotor_follows_the_closed_form() {
     println!("lone AA by an x500: largest gap to the closed form {worst_error:.3e} m, altitude {worst_altitude:.3e} m");
     assert!(final_error < 1e-3, "the AA reaches the leader: {final_error}");
     assert!(worst_error < 0.02, "within 2 cm of the point mass's closed form: {worst_error}");
-    assert!(worst_altitude < 0.05, "the altitude hold keeps the plane: {worst_altitude}");
+    assert!(worst_altitude < 0.03, "the altitude hold keeps the plane: {worst_altitude}");
 }
 
 /// The largest position gap over 6 s between paper-fig4 flown by point
