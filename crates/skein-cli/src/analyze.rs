@@ -49,8 +49,8 @@ fn num(x: f64) -> String {
 
 fn eigen(e: &Eigenvalue) -> String {
     match e.method.as_str() {
-        "lanczos" => format!(
-            "{} (lanczos, residual {:.1e}{})",
+        m @ ("lanczos" | "shift-invert") => format!(
+            "{} ({m}, residual {:.1e}{})",
             num(e.value),
             e.residual,
             if e.converged { "" } else { ", NOT converged" }

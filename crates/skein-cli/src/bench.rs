@@ -18,7 +18,8 @@
 //! JSON (`--json`).
 //!
 //! `--max-n` takes [`MIN_N`] ≤ N ≤ [`MAX_N`]: rows are the powers of ten
-//! from 10² up to it.
+//! from 10² up to it. A last line gives the time of `λ_min(La)` on a
+//! swarm-like graph of `min(max-n, 10⁵)` agents ([`spectrum_line`]).
 
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -52,6 +53,25 @@ pub fn sizes(max_n: usize) -> Result<Vec<usize>> {
         anyhow::bail!("--max-n: expected at most {MAX_N} (10⁶ agents, as the swarm-1m preset), found {max_n}");
     }
     Ok(std::iter::successors(Some(MIN_N), |n| Some(n * 10)).take_while(|&n| n <= max_n).collect())
+}
+
+/// `λ_min(La)` (`a = b = 10`, one AA per 1000 agents) of the random
+/// geometric graph of `n` agents at the swarms' spacing (density `1/1.44`,
+/// linked below 2.8, mean degree about 17: the graph of `cargo bench -p
+/// skein-core --bench spectrum` at 10⁵), the way `skein analyze` computes
+/// it above 2,000 agents, and the wall time of the eigenvalue alone.
+pub fn spectrum_line(n: usize) -> Result<String> {
+    let graph = skein_core::topology::random_geometric(n, 1.0 / 1.44, 2.8, 5)?;
+    let aa = |i: usize| i.is_multiple_of(1000);
+    let start = Instant::now();
+    let e = skein_core::analysis::lambda_min_la(&graph, 10.0, 10.0, aa, skein_core::analysis::DENSE_MAX);
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(format!(
+        "lambda_min(La), plane graph of N = {n}: {:.9e} by {}{} in {seconds:.2} s\n",
+        e.value,
+        e.method.as_str(),
+        if e.converged { "" } else { " (NOT converged)" },
+    ))
 }
 
 /// One row of the table.

@@ -367,6 +367,7 @@ fn main() -> ExitCode {
             };
             let rows = skein_cli::bench::table_on(&sizes, &counts, agent_steps, all_pairs_max)?;
             out_raw!("{}", skein_cli::bench::format_table(&rows));
+            out_raw!("{}", skein_cli::bench::spectrum_line(max_n.min(100_000))?);
             if let Some(dir) = json.parent() {
                 std::fs::create_dir_all(dir)
                     .map_err(|e| outdir::io_failure(e, format!("creating {}", dir.display())))?;

@@ -1,5 +1,5 @@
-//! Wall time of the sparse spectra (thick-restart Lanczos) on graphs of
-//! 10⁵ agents and more. Prints one line per graph and figure: size, value,
+//! Wall time of the sparse spectra (thick-restart Lanczos, on the matrix or
+//! shift-inverted) on graphs of 10⁵ agents and more. Prints one line per graph and figure: size, value,
 //! residual, how it was obtained and seconds. (The matrix–vector products
 //! behind a value are in `EigenEstimate::products` of
 //! `skein_core::spectrum::smallest_eigenvalue`.)
@@ -10,36 +10,7 @@ use std::time::Instant;
 
 use skein_core::analysis::{algebraic_connectivity, lambda_min_la};
 use skein_core::initial::Uniform;
-use skein_core::topology::Topology;
-
-/// Undirected edges of a random geometric graph: `n` points uniform in a
-/// square of side `sqrt(n / density)`, linked below distance `r` (cell grid).
-fn geometric(n: usize, density: f64, r: f64, seed: u64) -> Vec<[usize; 2]> {
-    let side = (n as f64 / density).sqrt();
-    let mut rng = Uniform::new(seed);
-    let p: Vec<[f64; 2]> = (0..n).map(|_| [rng.unit() * side, rng.unit() * side]).collect();
-    let cells = (side / r).floor().max(1.0) as usize;
-    let cell = |x: f64| ((x / side * cells as f64) as usize).min(cells - 1);
-    let mut grid = vec![Vec::new(); cells * cells];
-    for (i, q) in p.iter().enumerate() {
-        grid[cell(q[0]) * cells + cell(q[1])].push(i);
-    }
-    let mut edges = Vec::new();
-    for (i, q) in p.iter().enumerate() {
-        let (cx, cy) = (cell(q[0]), cell(q[1]));
-        for gx in cx.saturating_sub(1)..=(cx + 1).min(cells - 1) {
-            for gy in cy.saturating_sub(1)..=(cy + 1).min(cells - 1) {
-                for &j in &grid[gx * cells + gy] {
-                    let d2 = (p[j][0] - q[0]).powi(2) + (p[j][1] - q[1]).powi(2);
-                    if j > i && d2 < r * r {
-                        edges.push([i, j]);
-                    }
-                }
-            }
-        }
-    }
-    edges
-}
+use skein_core::topology::{Topology, random_geometric};
 
 fn report(name: &str, t: &Topology, aas: impl Fn(usize) -> bool) {
     let start = Instant::now();
@@ -83,6 +54,6 @@ fn main() {
     // A swarm-like graph (random_formation's density, 1/1.44 per unit area):
     // linked below 2.8, mean degree ≈ 17, one AA per 1000 agents. Its
     // smallest eigenvalues are tiny and clustered (≈ (π/side)², side 380).
-    let geo = geometric(n, 1.0 / 1.44, 2.8, 5);
-    report("random geometric, mean degree ~17", &Topology::fixed(n, &geo).unwrap(), |i| i % 1000 == 0);
+    let geo = random_geometric(n, 1.0 / 1.44, 2.8, 5).unwrap();
+    report("random geometric, mean degree ~17", &geo, |i| i % 1000 == 0);
 }

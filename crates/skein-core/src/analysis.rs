@@ -7,8 +7,8 @@
 //! communication graph is connected.
 //!
 //! Eigenvalues come from nalgebra's dense symmetric QR up to
-//! [`DENSE_MAX`] agents, from thick-restart Lanczos ([`crate::spectrum`])
-//! above. Two cases are exact by the graph alone: `xᵀ La x =
+//! [`DENSE_MAX`] agents, above from thick-restart Lanczos on the inverse of
+//! a sparse Cholesky factor (shift-invert, [`crate::spectrum`]). Two cases are exact by the graph alone: `xᵀ La x =
 //! Σ_{edges} a (x_i − x_j)² + b Σ_{i ∈ W} x_i²` vanishes for the indicator of a
 //! component without an AA, so `λ_min(La) = 0` iff some agent has no path to
 //! an AA; and `λ_2(L) = 0` iff the graph has more than one component.
@@ -26,7 +26,9 @@ use crate::energy::{Energy, theorem2_dwell_bound};
 use crate::math::vector_at;
 use crate::model::Model;
 use crate::sigma::length_of_sigma_norm;
-use crate::spectrum::{LanczosOptions, SparseSymmetric, components, smallest_eigenvalue};
+use crate::spectrum::{
+    LanczosOptions, SparseSymmetric, components, smallest_eigenvalue, smallest_eigenvalue_shift_invert,
+};
 use crate::topology::{Topology, TopologyMode};
 
 /// Largest `N` solved with the dense solver by [`analyze`] (above: Lanczos).
@@ -55,17 +57,21 @@ pub enum EigenMethod {
     Graph,
     /// Dense symmetric QR (nalgebra).
     Dense,
-    /// Thick-restart Lanczos ([`crate::spectrum`]).
+    /// Thick-restart Lanczos on the matrix itself ([`crate::spectrum`]).
     Lanczos,
+    /// Thick-restart Lanczos on the inverse of a sparse Cholesky factor
+    /// (shift-invert, [`crate::spectrum::smallest_eigenvalue_shift_invert`]).
+    ShiftInvert,
 }
 
 impl EigenMethod {
-    /// `graph`, `dense` or `lanczos`.
+    /// `graph`, `dense`, `lanczos` or `shift-invert`.
     pub fn as_str(self) -> &'static str {
         match self {
             EigenMethod::Graph => "graph",
             EigenMethod::Dense => "dense",
             EigenMethod::Lanczos => "lanczos",
+            EigenMethod::ShiftInvert => "shift-invert",
         }
     }
 }
@@ -91,7 +97,10 @@ impl Eigenvalue {
 }
 
 /// `λ_min(La)`, `La = L + B`, of the active graph with weights `a` and `b`
-/// on the AAs; dense up to `dense_max` agents, Lanczos above. NaN for no agents.
+/// on the AAs; dense up to `dense_max` agents, above by shift-invert Lanczos
+/// on the sparse Cholesky factor of `La` (positive definite when every agent
+/// is connected to an AA), or by Lanczos on `La` itself should the
+/// factorisation fail. NaN for no agents.
 pub fn lambda_min_la(
     topology: &Topology,
     a: f64,
@@ -109,12 +118,14 @@ pub fn lambda_min_la(
     if n <= dense_max {
         return Eigenvalue::exact(lambda_min(&topology.la_matrix(a, b, is_aa), n), EigenMethod::Dense);
     }
-    let e = smallest_eigenvalue(&SparseSymmetric::la(topology, a, b, is_aa), &[], &LanczosOptions::default());
-    Eigenvalue { value: e.value, residual: e.residual, converged: e.converged, method: EigenMethod::Lanczos }
+    sparse_smallest(&SparseSymmetric::la(topology, a, b, is_aa), 0.0, &[])
 }
 
 /// The algebraic connectivity `λ_2(L)` of the active graph with weight `a`;
-/// dense up to `dense_max` agents, Lanczos on `1^⊥` above. `None` below two agents.
+/// dense up to `dense_max` agents, above by shift-invert Lanczos on `1^⊥`
+/// (the factor of `L + σI` with `σ = 10⁻¹⁰ ‖L‖`: far below `λ_2` of a
+/// swarm-like graph, and `0.4 λ_2` of a path of 10⁵ agents, whose
+/// `(λ_3 + σ)/(λ_2 + σ) ≈ 3` still separates well). `None` below two agents.
 pub fn algebraic_connectivity(topology: &Topology, a: f64, dense_max: usize) -> Option<Eigenvalue> {
     let n = topology.len();
     if n < 2 {
@@ -128,8 +139,21 @@ pub fn algebraic_connectivity(topology: &Topology, a: f64, dense_max: usize) -> 
         return Some(Eigenvalue::exact(symmetric_eigenvalues(&l.to_dense(), n)[1], EigenMethod::Dense));
     }
     let one = vec![1.0 / (n as f64).sqrt(); n];
-    let e = smallest_eigenvalue(&l, &[one], &LanczosOptions::default());
-    Some(Eigenvalue { value: e.value, residual: e.residual, converged: e.converged, method: EigenMethod::Lanczos })
+    Some(sparse_smallest(&l, SHIFT * l.norm_bound(), &[one]))
+}
+
+/// The relative shift `σ/‖L‖` of [`algebraic_connectivity`].
+const SHIFT: f64 = 1e-10;
+
+/// The smallest eigenvalue of `m` on the complement of `deflate`: shift-invert
+/// Lanczos with shift `shift`, plain Lanczos where the factorisation fails.
+fn sparse_smallest(m: &SparseSymmetric, shift: f64, deflate: &[Vec<f64>]) -> Eigenvalue {
+    let opts = LanczosOptions::default();
+    let (e, method) = match smallest_eigenvalue_shift_invert(m, shift, deflate, &opts) {
+        Some(e) => (e, EigenMethod::ShiftInvert),
+        None => (smallest_eigenvalue(m, deflate, &opts), EigenMethod::Lanczos),
+    };
+    Eigenvalue { value: e.value, residual: e.residual, converged: e.converged, method }
 }
 
 /// A length in both units: Euclidean `s` and `‖s‖_σ`.

@@ -132,6 +132,40 @@ impl SparseSymmetric {
             .fold(0.0, f64::max)
     }
 
+    /// Whether the breadth-first levels of the matrix's graph from row 0 stay
+    /// narrow, at most `16 √n` rows each: true of the graphs of agents in a
+    /// plane (a level is a ring about `2π ρ r` wide), whose small separators
+    /// keep a Cholesky factor sparse; false of expanders, hypercubes and
+    /// three-dimensional clouds, whose factors fill in — where even the
+    /// fill-reducing ordering costs seconds at 10⁵ rows. `O(nnz)`.
+    pub fn narrow_levels(&self) -> bool {
+        let limit = 16.0 * (self.n as f64).sqrt();
+        let mut level = vec![u32::MAX; self.n];
+        let (mut current, mut next) = (vec![0u32], Vec::new());
+        if self.n == 0 {
+            return true;
+        }
+        level[0] = 0;
+        let mut depth = 0;
+        while !current.is_empty() {
+            if current.len() as f64 > limit {
+                return false;
+            }
+            depth += 1;
+            for &i in &current {
+                for &j in &self.cols[self.offsets[i as usize]..self.offsets[i as usize + 1]] {
+                    if level[j as usize] == u32::MAX {
+                        level[j as usize] = depth;
+                        next.push(j);
+                    }
+                }
+            }
+            std::mem::swap(&mut current, &mut next);
+            next.clear();
+        }
+        true
+    }
+
     /// The dense row-major matrix (for small `n` and tests).
     pub fn to_dense(&self) -> Vec<f64> {
         let mut m = vec![0.0; self.n * self.n];
@@ -221,24 +255,51 @@ fn orthogonalise(w: &mut [f64], deflate: &[Vec<f64>], basis: &[f64], h: &mut [f6
     }
 }
 
-/// The smallest eigenvalue of the symmetric `a` on the orthogonal complement
-/// of `deflate` (orthonormal vectors of length `a.len()`), by thick-restart
-/// Lanczos with full reorthogonalisation. NaN for an empty search space.
-pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &LanczosOptions) -> EigenEstimate {
-    let n = a.len();
+/// How the stopping tolerance of [`lanczos`] scales.
+#[derive(Debug, Clone, Copy)]
+enum Scale {
+    /// Relative to a bound on the operator's norm (`‖A y − θ y‖ ≤ tol·‖A‖`).
+    Norm(f64),
+    /// Relative to the Ritz value itself (`‖M y − μ y‖ ≤ tol·|μ|`): for the
+    /// inverse operator of [`smallest_eigenvalue_shift_invert`], whose norm
+    /// is the very `1/(λ_min + σ)` being sought.
+    Ritz,
+}
+
+/// What [`lanczos`] ends with: the unit Ritz vector of the smallest Ritz
+/// value, the operator products used, and whether the space became invariant.
+struct Ritz {
+    y: Vec<f64>,
+    products: usize,
+    invariant: bool,
+}
+
+/// The unit Ritz vector of the smallest eigenvalue of the symmetric operator
+/// `op` (`op(x, y)` sets `y = M x`, order `n`) on the orthogonal complement of
+/// `deflate`, by thick-restart Lanczos with full reorthogonalisation; `None`
+/// for an empty search space.
+fn lanczos(
+    n: usize,
+    mut op: impl FnMut(&[f64], &mut [f64]),
+    scale: Scale,
+    deflate: &[Vec<f64>],
+    opts: &LanczosOptions,
+) -> Option<Ritz> {
     let dim = n.saturating_sub(deflate.len());
     if dim == 0 {
-        return EigenEstimate { value: f64::NAN, residual: f64::NAN, converged: false, products: 0 };
+        return None;
     }
     let m = opts.basis.clamp(2, dim.max(2)).min(dim);
     let keep = opts.keep.clamp(1, m.saturating_sub(1).max(1));
-    let scale = a.norm_bound().max(f64::MIN_POSITIVE);
     // The basis: m + 1 vectors of length n, each contiguous.
     let mut v = vec![0.0; (m + 1) * n];
     let mut w = vec![0.0; n];
     let mut h = vec![0.0; m + 1];
     let mut t = DMatrix::<f64>::zeros(m, m);
     let mut products = 0usize;
+    // The largest |α_j| seen: a lower bound on ‖M‖ for the invariance test
+    // when no bound is known beforehand.
+    let mut seen_norm = 0.0f64;
 
     // A deterministic start vector with every eigencomponent present (a.s.).
     let mut state = opts.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -258,7 +319,7 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
         let mut beta = 0.0;
         let mut top = m;
         for j in k..m {
-            a.mul(&v[j * n..(j + 1) * n], &mut w);
+            op(&v[j * n..(j + 1) * n], &mut w);
             products += 1;
             h[..=j].iter_mut().for_each(|x| *x = 0.0);
             orthogonalise(&mut w, deflate, &v[..(j + 1) * n], &mut h[..=j]);
@@ -266,8 +327,13 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
                 t[(i, j)] = h[i];
                 t[(j, i)] = h[i];
             }
+            seen_norm = seen_norm.max(h[j].abs());
+            let norm_scale = match scale {
+                Scale::Norm(s) => s,
+                Scale::Ritz => seen_norm,
+            };
             beta = dot(&w, &w).sqrt();
-            if beta <= 1e-14 * scale {
+            if beta <= 1e-14 * norm_scale.max(f64::MIN_POSITIVE) {
                 // An invariant subspace: the Ritz values of T_{j+1} are exact.
                 top = j + 1;
                 beta = 0.0;
@@ -279,6 +345,12 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
                 top = j + 1;
                 break;
             }
+            // Shift-invert converges in a few products, each a solve: test
+            // at every step rather than only when the basis is full.
+            if matches!(scale, Scale::Ritz) && j + 1 < m && smallest_ritz(&t, j + 1, beta).converged(opts.tol) {
+                top = j + 1;
+                break;
+            }
         }
         let tm = t.view((0, 0), (top, top)).into_owned();
         let eig = tm.symmetric_eigen();
@@ -286,9 +358,11 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
         order.sort_by(|&p, &q| eig.eigenvalues[p].total_cmp(&eig.eigenvalues[q]));
         let s0 = order[0];
         let estimate = (beta * eig.eigenvectors[(top - 1, s0)]).abs();
-        let done = estimate <= opts.tol * scale || beta == 0.0 || products >= opts.max_products;
-        if done {
-            // The Ritz vector and its true residual.
+        let tol = match scale {
+            Scale::Norm(s) => opts.tol * s,
+            Scale::Ritz => opts.tol * eig.eigenvalues[s0].abs(),
+        };
+        if estimate <= tol || beta == 0.0 || products >= opts.max_products {
             let mut y = vec![0.0; n];
             for i in 0..top {
                 let c = eig.eigenvectors[(i, s0)];
@@ -296,12 +370,7 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
             }
             let ny = dot(&y, &y).sqrt();
             y.iter_mut().for_each(|x| *x /= ny);
-            a.mul(&y, &mut w);
-            products += 1;
-            let theta = dot(&y, &w);
-            let residual = w.iter().zip(&y).map(|(wi, yi)| (wi - theta * yi).powi(2)).sum::<f64>().sqrt();
-            let converged = residual <= 10.0 * opts.tol * scale || beta == 0.0;
-            return EigenEstimate { value: theta, residual, converged, products };
+            return Some(Ritz { y, products, invariant: beta == 0.0 });
         }
         // Thick restart: V_k ← V_m S_k, v_k ← v_{m+1}; T_k = diag(θ), arrow β s_m.
         let kept: Vec<usize> = order[..keep].to_vec();
@@ -321,6 +390,136 @@ pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &Lan
         }
         k = keep;
     }
+}
+
+/// The smallest Ritz value `μ` of the leading `top × top` block of `t` and
+/// Lanczos's estimate `β |s_top|` of its residual.
+struct RitzEstimate {
+    value: f64,
+    residual: f64,
+}
+
+impl RitzEstimate {
+    /// `β |s_top| ≤ tol |μ|` (the test of [`Scale::Ritz`]).
+    fn converged(&self, tol: f64) -> bool {
+        self.residual <= tol * self.value.abs()
+    }
+}
+
+fn smallest_ritz(t: &DMatrix<f64>, top: usize, beta: f64) -> RitzEstimate {
+    let eig = t.view((0, 0), (top, top)).into_owned().symmetric_eigen();
+    let s0 = (0..top).min_by(|&p, &q| eig.eigenvalues[p].total_cmp(&eig.eigenvalues[q])).unwrap_or(0);
+    RitzEstimate { value: eig.eigenvalues[s0], residual: (beta * eig.eigenvectors[(top - 1, s0)]).abs() }
+}
+
+/// The Rayleigh quotient `θ = yᵀ A y` of the unit `y` and its residual
+/// `‖A y − θ y‖`, computed afresh (one product).
+fn rayleigh(a: &SparseSymmetric, y: &[f64]) -> (f64, f64) {
+    let mut w = vec![0.0; y.len()];
+    a.mul(y, &mut w);
+    let theta = dot(y, &w);
+    let residual = w.iter().zip(y).map(|(wi, yi)| (wi - theta * yi).powi(2)).sum::<f64>().sqrt();
+    (theta, residual)
+}
+
+/// The smallest eigenvalue of the symmetric `a` on the orthogonal complement
+/// of `deflate` (orthonormal vectors of length `a.len()`), by thick-restart
+/// Lanczos with full reorthogonalisation. NaN for an empty search space.
+pub fn smallest_eigenvalue(a: &SparseSymmetric, deflate: &[Vec<f64>], opts: &LanczosOptions) -> EigenEstimate {
+    let scale = a.norm_bound().max(f64::MIN_POSITIVE);
+    let Some(ritz) = lanczos(a.len(), |x, y| a.mul(x, y), Scale::Norm(scale), deflate, opts) else {
+        return EigenEstimate { value: f64::NAN, residual: f64::NAN, converged: false, products: 0 };
+    };
+    let (value, residual) = rayleigh(a, &ritz.y);
+    let converged = residual <= 10.0 * opts.tol * scale || ritz.invariant;
+    EigenEstimate { value, residual, converged, products: ritz.products + 1 }
+}
+
+/// Largest size of the Cholesky factor, in stored numbers per stored entry
+/// of the matrix, for which [`smallest_eigenvalue_shift_invert`] factorises
+/// (4.5 for the plane graph of `cargo bench -p skein-core --bench spectrum`).
+pub const FILL_LIMIT: usize = 40;
+
+/// The smallest eigenvalue of the symmetric `a` on the orthogonal complement
+/// of `deflate`, by Lanczos on the inverse `M = −(A + σ I)⁻¹` (shift-invert):
+/// the eigenvalues `λ` of `A` become `−1/(λ + σ)`, and the smallest of `A`,
+/// the hardest to separate for Lanczos on `A` itself (its gap to the next is
+/// tiny against `‖A‖`), becomes the best separated of `M`. Each product is
+/// one solve with the sparse Cholesky factor `(A + σI) = L Lᵀ` (`faer`,
+/// fill-reducing AMD ordering), computed once. The value returned is the
+/// Rayleigh quotient `yᵀ A y` of the Ritz vector and the residual
+/// `‖A y − θ y‖` is computed with `A` itself, so both certify the result as
+/// [`smallest_eigenvalue`]'s do. `EigenEstimate::products` counts the solves.
+///
+/// `σ ≥ 0` must make `A + σI` positive definite on the whole space: for a
+/// Laplacian (singular along `1`, which `deflate` removes) any small `σ > 0`
+/// does. `None` where the factor would fill in — the graph's levels are
+/// wide ([`SparseSymmetric::narrow_levels`]) or the factor would hold more
+/// than [`FILL_LIMIT`] numbers per entry of `A` — or the factorisation fails
+/// (not positive definite); NaN for an empty search space.
+pub fn smallest_eigenvalue_shift_invert(
+    a: &SparseSymmetric,
+    shift: f64,
+    deflate: &[Vec<f64>],
+    opts: &LanczosOptions,
+) -> Option<EigenEstimate> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::sparse::linalg::cholesky::factorize_symbolic_cholesky;
+    use faer::sparse::{SparseColMat, Triplet};
+    use faer::{Conj, MatMut, Par, Side};
+    let n = a.len();
+    if n.saturating_sub(deflate.len()) == 0 {
+        return Some(EigenEstimate { value: f64::NAN, residual: f64::NAN, converged: false, products: 0 });
+    }
+    if !a.narrow_levels() {
+        return None;
+    }
+    // The lower triangle (the only side the factorisation reads), shifted.
+    let mut lower = Vec::with_capacity(a.nnz() / 2 + n);
+    for i in 0..n {
+        for k in a.offsets[i]..a.offsets[i + 1] {
+            let j = a.cols[k] as usize;
+            if j <= i {
+                lower.push(Triplet::new(i, j, a.vals[k] + if i == j { shift } else { 0.0 }));
+            }
+        }
+    }
+    let m = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &lower).ok()?;
+    drop(lower);
+    let symbolic =
+        factorize_symbolic_cholesky(m.symbolic(), Side::Lower, Default::default(), Default::default()).ok()?;
+    if symbolic.len_val() > FILL_LIMIT * a.nnz() {
+        return None;
+    }
+    let mut values = vec![0.0; symbolic.len_val()];
+    let mut scratch =
+        MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())).ok()?;
+    let llt = symbolic
+        .factorize_numeric_llt(
+            &mut values,
+            m.as_ref(),
+            Side::Lower,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut scratch),
+            Default::default(),
+        )
+        .ok()?;
+    let mut scratch = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq)).ok()?;
+    let solve = |x: &[f64], y: &mut [f64]| {
+        y.copy_from_slice(x);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(y, n, 1),
+            Par::Seq,
+            MemStack::new(&mut scratch),
+        );
+        y.iter_mut().for_each(|v| *v = -*v);
+    };
+    let ritz = lanczos(n, solve, Scale::Ritz, deflate, opts)?;
+    let (value, residual) = rayleigh(a, &ritz.y);
+    let converged = residual <= 10.0 * opts.tol * a.norm_bound().max(f64::MIN_POSITIVE) || ritz.invariant;
+    Some(EigenEstimate { value, residual, converged, products: ritz.products })
 }
 
 /// The number of connected components of the active graph.

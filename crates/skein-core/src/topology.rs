@@ -19,6 +19,7 @@
 //! so the right-hand side is smooth between switches.
 
 use crate::error::ModelError;
+use crate::initial::Uniform;
 use crate::math::vector_at;
 use crate::neighbors::{CellGrid, pairs_within};
 
@@ -122,6 +123,20 @@ pub struct GraphRows<'a> {
     pub active: &'a [bool],
     /// Changes whenever `offsets` or `adjacency` do.
     pub version: u64,
+}
+
+/// The random geometric graph of `n` points drawn uniform (seeded, `x` then
+/// `y` of each point) in a square of side `sqrt(n / density)`, linked below
+/// `range`: the communication graph of a swarm in a plane, for the
+/// benchmarks and tests of the spectra (`random_geometric(10⁵, 1/1.44, 2.8,
+/// 5)` is the graph of `cargo bench -p skein-core --bench spectrum`).
+pub fn random_geometric(n: usize, density: f64, range: f64, seed: u64) -> Result<Topology, ModelError> {
+    let side = (n as f64 / density).sqrt();
+    let mut rng = Uniform::new(seed);
+    let x: Vec<f64> = (0..2 * n).map(|_| rng.unit() * side).collect();
+    let pairs = pairs_within(&mut CellGrid::<2>::new(), &x, n, range);
+    let edges: Vec<[usize; 2]> = pairs.into_iter().map(|[i, j]| [i as usize, j as usize]).collect();
+    Topology::fixed(n, &edges)
 }
 
 impl Topology {

@@ -209,6 +209,11 @@ fn bench_prints_and_writes_its_table() {
     // The terminal table stays within 100 columns; the rest is in the JSON.
     assert!(out.lines().all(|l| l.chars().count() <= 100), "{out}");
     assert_eq!(out.lines().filter(|l| l.starts_with("| ")).count(), 1 + 4, "{out}");
+    // The spectrum line, at 1000 agents by the dense solver.
+    assert!(
+        out.lines().any(|l| l.starts_with("lambda_min(La), plane graph of N = 1000: ") && l.contains(" by dense in ")),
+        "{out}"
+    );
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&fs::read_to_string(tmp.path().join("b/bench.json")).unwrap()).unwrap();
     // N = 100 and 1000, each on 1 and 2 threads; steps = agent-steps / N, at least 20.

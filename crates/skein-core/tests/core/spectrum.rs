@@ -1,13 +1,13 @@
 //! Spectra against hand-computed cases (path, cycle, star, complete graph,
-//! hypercube) and the sparse Lanczos method against the dense solver on
-//! random graphs.
+//! hypercube), and the sparse methods (Lanczos, shift-invert Lanczos)
+//! against the dense solver and each other on random and plane graphs.
 
 use std::f64::consts::PI;
 
 use skein_core::analysis::{EigenMethod, algebraic_connectivity, lambda_min_la, symmetric_eigenvalues};
 use skein_core::initial::Uniform;
-use skein_core::spectrum::{LanczosOptions, SparseSymmetric, smallest_eigenvalue};
-use skein_core::topology::Topology;
+use skein_core::spectrum::{LanczosOptions, SparseSymmetric, smallest_eigenvalue, smallest_eigenvalue_shift_invert};
+use skein_core::topology::{Topology, random_geometric};
 
 fn path(n: usize) -> Vec<[usize; 2]> {
     (0..n - 1).map(|i| [i, i + 1]).collect()
@@ -27,13 +27,13 @@ fn complete(n: usize) -> Vec<[usize; 2]> {
     (0..n).flat_map(|i| (i + 1..n).map(move |j| [i, j])).collect()
 }
 
-/// `λ_2` by the dense solver (`dense_max = usize::MAX`) and by Lanczos
-/// (`dense_max = 0`).
+/// `λ_2` by the dense solver (`dense_max = usize::MAX`) and by a sparse
+/// method (`dense_max = 0`).
 fn both_lambda_2(t: &Topology, a: f64) -> (f64, f64) {
     let dense = algebraic_connectivity(t, a, usize::MAX).unwrap();
     let sparse = algebraic_connectivity(t, a, 0).unwrap();
     assert_eq!(dense.method, EigenMethod::Dense);
-    assert_eq!(sparse.method, EigenMethod::Lanczos);
+    assert!(matches!(sparse.method, EigenMethod::Lanczos | EigenMethod::ShiftInvert), "{sparse:?}");
     assert!(sparse.converged, "{sparse:?}");
     (dense.value, sparse.value)
 }
@@ -165,4 +165,86 @@ fn dense_spectrum_of_2000_agents() {
     want.sort_by(f64::total_cmp);
     let worst = ev.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-12, "largest error {worst:e}");
+}
+
+/// A plane graph like a swarm's: density `1/1.44` per unit area, linked
+/// below 2.8 (mean degree about 17).
+fn plane_graph(n: usize, seed: u64) -> Topology {
+    random_geometric(n, 1.0 / 1.44, 2.8, seed).unwrap()
+}
+
+#[test]
+fn shift_invert_agrees_with_the_dense_solver_and_lanczos_on_plane_graphs() {
+    for (case, n) in [200, 700, 1900].into_iter().enumerate() {
+        let t = plane_graph(n, case as u64);
+        let aas = |i: usize| i.is_multiple_of(100);
+        if !t.cut_off_from(aas).is_empty() {
+            continue;
+        }
+        let la = SparseSymmetric::la(&t, 10.0, 10.0, aas);
+        assert!(la.narrow_levels(), "n = {n}");
+        let dense = lambda_min_la(&t, 10.0, 10.0, aas, usize::MAX).value;
+        let inverted = smallest_eigenvalue_shift_invert(&la, 0.0, &[], &LanczosOptions::default()).unwrap();
+        let direct = smallest_eigenvalue(&la, &[], &LanczosOptions::default());
+        assert!(inverted.converged && direct.converged, "{inverted:?} {direct:?}");
+        for (name, e) in [("shift-invert", inverted), ("lanczos", direct)] {
+            assert!((e.value - dense).abs() <= 1e-8 * dense, "n = {n}: {name} {} vs dense {dense}", e.value);
+            // A Rayleigh quotient of La: never below λ_min (to the rounding
+            // of both, ε ‖La‖).
+            assert!(e.value >= dense - 1e-12 * la.norm_bound(), "n = {n}: {name} {e:?} vs {dense}");
+        }
+        // Far fewer products, each a solve.
+        assert!(inverted.products * 5 < direct.products, "{inverted:?} {direct:?}");
+    }
+}
+
+#[test]
+fn shift_invert_agrees_with_lanczos_on_a_plane_graph_of_8000_agents() {
+    let t = plane_graph(8000, 9);
+    let aas = |i: usize| i.is_multiple_of(1000);
+    assert!(t.cut_off_from(aas).is_empty());
+    let la = SparseSymmetric::la(&t, 10.0, 10.0, aas);
+    let fast = lambda_min_la(&t, 10.0, 10.0, aas, 0);
+    let direct = smallest_eigenvalue(&la, &[], &LanczosOptions::default());
+    assert_eq!(fast.method, EigenMethod::ShiftInvert);
+    assert!(fast.converged && direct.converged, "{fast:?} {direct:?}");
+    assert!((fast.value - direct.value).abs() <= 1e-8 * direct.value, "{fast:?} {direct:?}");
+    let l2 = algebraic_connectivity(&t, 10.0, 0).unwrap();
+    let l = SparseSymmetric::laplacian(&t, 10.0);
+    let one = vec![1.0 / 8000f64.sqrt(); 8000];
+    let direct = smallest_eigenvalue(&l, &[one], &LanczosOptions::default());
+    assert_eq!(l2.method, EigenMethod::ShiftInvert);
+    assert!((l2.value - direct.value).abs() <= 1e-8 * direct.value, "{l2:?} {direct:?}");
+}
+
+#[test]
+fn lambda_2_of_a_path_of_100000_agents_by_shift_invert() {
+    // P_n: λ_2 = 2 − 2 cos(π/n) ≈ 9.87e-10 against ‖L‖ ≈ 4, out of reach of
+    // Lanczos on L (√(4/λ_2) ≈ 6·10⁴ products per digit), a few solves of
+    // the tridiagonal factor here.
+    let n = 100_000;
+    let t = Topology::fixed(n, &path(n)).unwrap();
+    let l2 = algebraic_connectivity(&t, 1.0, 0).unwrap();
+    let want = 2.0 - 2.0 * (PI / n as f64).cos();
+    assert_eq!(l2.method, EigenMethod::ShiftInvert);
+    assert!(l2.converged, "{l2:?}");
+    assert!((l2.value - want).abs() <= 1e-6 * want, "{} vs {want}", l2.value);
+}
+
+#[test]
+fn graphs_that_fill_in_keep_plain_lanczos() {
+    // The hypercube Q_13 (8192 agents): its breadth-first levels are the
+    // binomial coefficients, up to C(13, 6) = 1716 wide against
+    // 16 √8192 ≈ 1448: refused, and Lanczos finds λ_2 = 2 as before.
+    let bits = 13;
+    let n = 1usize << bits;
+    let edges: Vec<[usize; 2]> =
+        (0..n).flat_map(|i| (0..bits).map(move |b| [i, i ^ (1 << b)])).filter(|[i, j]| i < j).collect();
+    let t = Topology::fixed(n, &edges).unwrap();
+    let l = SparseSymmetric::laplacian(&t, 1.0);
+    assert!(!l.narrow_levels());
+    assert!(smallest_eigenvalue_shift_invert(&l, 1e-9, &[], &LanczosOptions::default()).is_none());
+    let l2 = algebraic_connectivity(&t, 1.0, 0).unwrap();
+    assert_eq!(l2.method, EigenMethod::Lanczos);
+    assert!(l2.converged && (l2.value - 2.0).abs() < 1e-8, "{l2:?}");
 }
