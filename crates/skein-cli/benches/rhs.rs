@@ -1,7 +1,8 @@
 //! One right-hand side of the `swarm-*` set-up at N = 10⁵ (density 1
 //! agent/m², range 2.5), by the cell grid rebuilt per evaluation and by the
-//! Verlet lists (built in the warm-up), on 1 and 2 threads: the median wall
-//! time of 15 evaluations at the same state, the two searches interleaved,
+//! Verlet lists (built in the warm-up) with the pair kernel at every SIMD
+//! width the processor runs, on 1 and 2 threads: the median wall time of 21
+//! evaluations at the same state, all variants interleaved,
 //! the process CPU time per evaluation (all threads; robust when other
 //! processes share the machine), and the nanoseconds per ordered pair
 //! within range. Run with `cargo bench -p skein-cli --bench rhs` (`-- N`
@@ -37,10 +38,12 @@ fn main() {
     let (mut model, y0) = (b.model, b.y0);
     model.resample_topology(&y0);
     let pairs = model.pairs_in_range(&y0[..n * 2]) as f64;
-    let modes = [("grid", SearchMode::Grid), ("verlet", SearchMode::Verlet)];
+    use skein_core::simd::{Level, available, best, set_level};
+    let mut modes: Vec<(String, SearchMode, Level)> = vec![(format!("grid, {}", best()), SearchMode::Grid, best())];
+    modes.extend(available().into_iter().map(|l| (format!("verlet, {l}"), SearchMode::Verlet, l)));
     println!("N = {n}, {:.1} ordered pairs within range per agent", pairs / n as f64);
     println!(
-        "| search | threads | one RHS, median wall (ms) | fastest (ms) | CPU (ms) | ns per pair (median) |\n|---|---:|---:|---:|---:|---:|"
+        "| search, SIMD | threads | one RHS, median wall (ms) | fastest (ms) | CPU (ms) | ns per pair (median) |\n|---|---:|---:|---:|---:|---:|"
     );
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
@@ -48,13 +51,25 @@ fn main() {
         let mut cpu = vec![0.0; modes.len()];
         let mut dy = vec![0.0; y0.len()];
         pool.install(|| {
-            for (_, mode) in &modes {
+            let mut first: Option<Vec<f64>> = None;
+            for (name, mode, level) in &modes {
                 model.neighbors.mode = *mode;
+                set_level(Some(*level)).expect("an available level");
                 model.rhs(0.0, &y0, &mut dy); // warm-up (and the lists' build)
+                // Every SIMD width gives the Verlet path's bits.
+                if *mode == SearchMode::Verlet {
+                    match &first {
+                        None => first = Some(dy.clone()),
+                        Some(f) => {
+                            assert!(f.iter().zip(&dy).all(|(a, b)| a.to_bits() == b.to_bits()), "{name}: other bits")
+                        }
+                    }
+                }
             }
             for _ in 0..repeats {
-                for (k, (_, mode)) in modes.iter().enumerate() {
+                for (k, (_, mode, level)) in modes.iter().enumerate() {
                     model.neighbors.mode = *mode;
+                    set_level(Some(*level)).expect("an available level");
                     let (t, c) = (Instant::now(), cpu_time());
                     model.rhs(0.0, &y0, &mut dy);
                     wall[k].push(t.elapsed().as_secs_f64());
@@ -62,7 +77,8 @@ fn main() {
                 }
             }
         });
-        for (k, (name, _)) in modes.iter().enumerate() {
+        set_level(None).expect("the default");
+        for (k, (name, _, _)) in modes.iter().enumerate() {
             let m = median(&mut wall[k]);
             let fastest = wall[k][0];
             let c = cpu[k] / repeats as f64;

@@ -50,8 +50,24 @@ struct Cli {
     /// `skein --threads N run …`: the same as `skein run --threads N …`.
     #[arg(long, hide = true, value_parser = parse_threads)]
     threads: Option<usize>,
+    /// SIMD width of the pair kernel: sse2, avx2 or avx512 (default: the
+    /// widest this processor has). Results are bit-identical for every width.
+    #[arg(long, global = true, value_parser = parse_simd)]
+    simd: Option<skein_core::simd::Level>,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--simd LEVEL`: a level this processor runs.
+fn parse_simd(s: &str) -> Result<skein_core::simd::Level, String> {
+    use skein_core::simd::{Level, available};
+    let names = || available().iter().map(|l| l.as_str()).collect::<Vec<_>>().join(", ");
+    let level =
+        Level::parse(s).ok_or_else(|| format!("expected sse2, avx2 or avx512 (this processor runs {})", names()))?;
+    if !available().contains(&level) {
+        return Err(format!("this processor has no {level} (it runs {})", names()));
+    }
+    Ok(level)
 }
 
 /// `--threads`, on the commands that run simulations.
@@ -307,6 +323,10 @@ fn result_folder(dir: &std::path::Path) -> PathBuf {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = skein_core::simd::set_level(cli.simd) {
+        eprintln!("error: --simd: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Run {
             scenario,
@@ -368,6 +388,10 @@ fn main() -> ExitCode {
             let rows = skein_cli::bench::table_on(&sizes, &counts, agent_steps, all_pairs_max)?;
             out_raw!("{}", skein_cli::bench::format_table(&rows));
             out_raw!("{}", skein_cli::bench::spectrum_line(max_n.min(100_000))?);
+            out_raw!("pair kernel: {} (--simd; this processor runs {})\n", skein_core::simd::level(), {
+                let names: Vec<_> = skein_core::simd::available().iter().map(|l| l.as_str()).collect();
+                names.join(", ")
+            });
             if let Some(dir) = json.parent() {
                 std::fs::create_dir_all(dir)
                     .map_err(|e| outdir::io_failure(e, format!("creating {}", dir.display())))?;

@@ -275,37 +275,7 @@ impl ControlLaw {
         clip: &[f64; PAIR_CHUNK],
         len: usize,
     ) -> Vector<D> {
-        let p = &self.pair;
-        // A multiple of PAIR_LANES, at most PAIR_CHUNK: the loops below then
-        // vectorise with no remainder.
-        let padded = ((len + PAIR_LANES - 1) & !(PAIR_LANES - 1)).min(PAIR_CHUNK);
-        for j in 0..PAIR_LANES - 1 {
-            // Up to three lanes past `len` (harmless within a full chunk,
-            // whose last group is complete).
-            let k = (len + j).min(padded.max(1) - 1);
-            if k >= len {
-                z2[k] = 0.0;
-                for zc in z.iter_mut() {
-                    zc[k] = 0.0;
-                }
-            }
-        }
-        let mut w = [0.0; PAIR_CHUNK];
-        for k in 0..padded {
-            w[k] = select_min(p.pair_weight(z2[k]), clip[k]);
-        }
-        let mut f = Vector::<D>::zeros();
-        for c in 0..D {
-            let mut acc = [0.0; PAIR_LANES];
-            for g in 0..padded / PAIR_LANES {
-                for l in 0..PAIR_LANES {
-                    let k = g * PAIR_LANES + l;
-                    acc[l] += z[c][k] * w[k];
-                }
-            }
-            f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-        }
-        f
+        crate::simd::dispatch(PairForces { pair: &self.pair, z, z2, clip, len })
     }
 
     /// The control input `u_i` of eq. 13 for one agent, with its shape
@@ -372,6 +342,57 @@ impl ControlLaw {
             u += obstacles.force(&own.x);
         }
         if own.limits.is_none() { u } else { own.limits.saturate(&own.v, u) }
+    }
+}
+
+/// The arguments of [`ControlLaw::pair_forces`], whose body is compiled for
+/// each SIMD width of [`crate::simd`].
+struct PairForces<'a, const D: usize> {
+    pair: &'a PairPotential,
+    z: &'a mut [[f64; PAIR_CHUNK]; D],
+    z2: &'a mut [f64; PAIR_CHUNK],
+    clip: &'a [f64; PAIR_CHUNK],
+    len: usize,
+}
+
+impl<const D: usize> pulp::WithSimd for PairForces<'_, D> {
+    type Output = Vector<D>;
+
+    /// Plain loops over the lanes, vectorised by the compiler for the target
+    /// features of `S` (the same operations in the same order at every width).
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+        let PairForces { pair: p, z, z2, clip, len } = self;
+        // A multiple of PAIR_LANES, at most PAIR_CHUNK: the loops below then
+        // vectorise with no remainder.
+        let padded = ((len + PAIR_LANES - 1) & !(PAIR_LANES - 1)).min(PAIR_CHUNK);
+        for j in 0..PAIR_LANES - 1 {
+            // Up to three lanes past `len` (harmless within a full chunk,
+            // whose last group is complete).
+            let k = (len + j).min(padded.max(1) - 1);
+            if k >= len {
+                z2[k] = 0.0;
+                for zc in z.iter_mut() {
+                    zc[k] = 0.0;
+                }
+            }
+        }
+        let mut w = [0.0; PAIR_CHUNK];
+        for k in 0..padded {
+            w[k] = select_min(p.pair_weight(z2[k]), clip[k]);
+        }
+        let mut f = Vector::<D>::zeros();
+        for c in 0..D {
+            let mut acc = [0.0; PAIR_LANES];
+            for g in 0..padded / PAIR_LANES {
+                for l in 0..PAIR_LANES {
+                    let k = g * PAIR_LANES + l;
+                    acc[l] += z[c][k] * w[k];
+                }
+            }
+            f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        }
+        f
     }
 }
 

@@ -48,6 +48,7 @@ pub mod potential;
 pub mod prelude;
 pub mod shape;
 pub mod sigma;
+pub mod simd;
 pub mod simulate;
 pub mod simulation;
 pub mod slot_graph;

@@ -111,6 +111,29 @@ fn same_seed_gives_identical_trajectories() {
 }
 
 #[test]
+fn every_simd_width_gives_the_same_bytes() {
+    // proximity-2x6 with the pair kernel at each width this processor runs.
+    let tmp = tempfile::tempdir().unwrap();
+    let levels = skein_core::simd::available();
+    let mut files = Vec::new();
+    for level in &levels {
+        let dir = level.as_str();
+        let o = skein(&["--simd", dir, "run", "--preset", "proximity-2x6", "--out", dir], tmp.path());
+        assert!(o.status.success(), "{}", text(&o));
+        files.push(fs::read(tmp.path().join(dir).join("trajectory.csv")).unwrap());
+    }
+    assert!(files.iter().all(|f| *f == files[0]), "{levels:?} differ");
+    // A width this processor lacks, or a name that is none, is refused before anything runs.
+    let lacking = skein_core::simd::Level::ALL.into_iter().find(|l| !levels.contains(l));
+    for bad in lacking.iter().map(|l| l.as_str()).chain(["avx3"]) {
+        let o = skein(&["--simd", bad, "run", "--preset", "proximity-2x6", "--out", "bad"], tmp.path());
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", text(&o));
+        assert!(text(&o).contains("--simd") && text(&o).contains("runs sse2"), "{}", text(&o));
+        assert!(!tmp.path().join("bad").exists());
+    }
+}
+
+#[test]
 fn presets_are_listed_and_printed() {
     let tmp = tempfile::tempdir().unwrap();
     let o = skein(&["presets"], tmp.path());

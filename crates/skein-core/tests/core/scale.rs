@@ -40,8 +40,8 @@ fn grid_right_hand_side_equals_all_pairs_at_2000_agents() {
 
 struct Last(Vec<f64>);
 
-impl Observer<2> for Last {
-    fn sample(&mut self, s: &Sample<'_, 2>) -> ControlFlow<()> {
+impl<const D: usize> Observer<D> for Last {
+    fn sample(&mut self, s: &Sample<'_, D>) -> ControlFlow<()> {
         self.0.clear();
         self.0.extend_from_slice(s.y);
         ControlFlow::Continue(())
@@ -69,6 +69,32 @@ fn trajectories_are_identical_for_1_2_and_4_threads() {
         let other = run(threads);
         assert!(one.iter().zip(&other).all(|(a, b)| a.to_bits() == b.to_bits()), "{threads} threads differ");
     }
+}
+
+#[test]
+fn trajectories_are_identical_at_every_simd_width() {
+    // The pair kernel compiled for SSE2, AVX2 and AVX-512 (those this
+    // processor runs) computes the same operations in the same order: the
+    // same trajectory to the last bit, in 2-D and 3-D. The level is the
+    // process's, and other tests running meanwhile see only a different speed.
+    fn run<const D: usize>(level: skein_core::simd::Level) -> Vec<f64> {
+        skein_core::simd::set_level(Some(level)).unwrap();
+        let (m, y0) = random_formation::<D>(11, 1200, 10, true, true, LeaderPotentialKind::Sigma);
+        let integ = Box::new(SemiImplicitEuler::new(y0.len(), 0.01));
+        let mut last = Last(Vec::new());
+        simulate(&m, integ, &y0, RunSettings { t_end: 0.3, output_dt: 0.3 }, &mut last).unwrap();
+        last.0
+    }
+    let levels = skein_core::simd::available();
+    assert_eq!(levels[0], skein_core::simd::Level::Sse2);
+    let (base2, base3) = (run::<2>(levels[0]), run::<3>(levels[0]));
+    assert!(base2.iter().chain(&base3).all(|v| v.is_finite()));
+    for &level in &levels[1..] {
+        assert_eq!(first_difference(&base2, &run::<2>(level)), None, "2-D, {level}");
+        assert_eq!(first_difference(&base3, &run::<3>(level)), None, "3-D, {level}");
+    }
+    skein_core::simd::set_level(None).unwrap();
+    eprintln!("compared: {levels:?}");
 }
 
 /// Bit patterns of a slice, for exact comparisons that name the first difference.

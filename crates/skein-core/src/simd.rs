@@ -1,0 +1,156 @@
+//! # Instruction sets: one binary, the widest vectors the processor has
+//!
+//! The pair kernel ([`crate::control`]) is written once, as plain loops over
+//! the lanes of a chunk, and compiled three times: for the x86-64 baseline
+//! (SSE2, two numbers per instruction), for AVX2 with FMA (four) and for
+//! AVX-512 (eight). [`dispatch`] runs the widest one the processor has, found
+//! at run time, so no build is tied to one machine (`-C target-cpu` is not
+//! needed). The compiled variants come from `pulp` (the crate `faer` is built
+//! on): its `Arch` checks the processor once and calls the kernel inside a
+//! function compiled with the matching target features, with no `unsafe`
+//! here.
+//!
+//! **The same bits at every width.** Each lane computes what the scalar code
+//! computes, operation for operation: IEEE-754 addition, multiplication,
+//! division and square root are correctly rounded at every width, Rust never
+//! contracts `a * b + c` into a fused multiply-add, and the partial sums stay
+//! [`crate::control`]'s four interleaved ones whatever the vector width. A
+//! trajectory is therefore bit-identical for every [`Level`] (tested).
+//!
+//! [`set_level`] caps the width for the whole process (to compare them, or
+//! to measure one); [`level`] says which one runs.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use pulp::{Arch, WithSimd};
+
+/// A SIMD width of the pair kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Level {
+    /// The x86-64 baseline (and every other processor): SSE2, 2 lanes of `f64`.
+    Sse2,
+    /// AVX2 and FMA (x86-64-v3): 4 lanes.
+    Avx2,
+    /// AVX-512 F/BW/CD/DQ/VL (x86-64-v4): 8 lanes.
+    Avx512,
+}
+
+impl Level {
+    /// Every level, narrowest first.
+    pub const ALL: [Level; 3] = [Level::Sse2, Level::Avx2, Level::Avx512];
+
+    /// `sse2`, `avx2` or `avx512`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Level::Sse2 => "sse2",
+            Level::Avx2 => "avx2",
+            Level::Avx512 => "avx512",
+        }
+    }
+
+    /// The level named by [`Level::as_str`].
+    pub fn parse(name: &str) -> Option<Level> {
+        Level::ALL.into_iter().find(|l| l.as_str() == name)
+    }
+
+    /// `f64` numbers per vector register.
+    pub fn lanes(self) -> usize {
+        match self {
+            Level::Sse2 => 2,
+            Level::Avx2 => 4,
+            Level::Avx512 => 8,
+        }
+    }
+}
+
+impl std::fmt::Display for Level {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The widest level this processor runs.
+pub fn best() -> Level {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if pulp::x86::V4::try_new().is_some() {
+            return Level::Avx512;
+        }
+        if pulp::x86::V3::try_new().is_some() {
+            return Level::Avx2;
+        }
+    }
+    Level::Sse2
+}
+
+/// The levels this processor runs, narrowest first.
+pub fn available() -> Vec<Level> {
+    Level::ALL.into_iter().filter(|&l| l <= best()).collect()
+}
+
+/// The cap of [`set_level`]: 0 for none, else `1 + Level as u8`.
+static CAP: AtomicU8 = AtomicU8::new(0);
+
+/// Caps the width for the whole process (`None`: the widest available).
+/// An error naming what the processor has when it lacks `level`.
+pub fn set_level(level: Option<Level>) -> Result<(), String> {
+    if let Some(l) = level
+        && l > best()
+    {
+        let have: Vec<&str> = available().iter().map(|l| l.as_str()).collect();
+        return Err(format!("this processor has no {l} (it runs {})", have.join(", ")));
+    }
+    CAP.store(level.map_or(0, |l| 1 + l as u8), Ordering::Relaxed);
+    Ok(())
+}
+
+/// The level [`dispatch`] runs now.
+pub fn level() -> Level {
+    match CAP.load(Ordering::Relaxed) {
+        0 => best(),
+        c => Level::ALL[(c - 1) as usize].min(best()),
+    }
+}
+
+/// Runs `op` compiled for [`level`].
+#[inline(always)]
+pub fn dispatch<Op: WithSimd>(op: Op) -> Op::Output {
+    #[cfg(target_arch = "x86_64")]
+    match CAP.load(Ordering::Relaxed) {
+        0 => return Arch::new().dispatch(op),
+        1 => {}
+        2 => {
+            if let Some(v3) = pulp::x86::V3::try_new() {
+                return Arch::V3(v3).dispatch(op);
+            }
+        }
+        _ => return Arch::new().dispatch(op),
+    }
+    Arch::Scalar.dispatch(op)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_the_cap() {
+        for l in Level::ALL {
+            assert_eq!(Level::parse(l.as_str()), Some(l));
+        }
+        assert_eq!(Level::parse("avx3"), None);
+        assert_eq!(available()[0], Level::Sse2);
+        assert_eq!(*available().last().unwrap(), best());
+        // The narrowest always runs; a level above the processor's is refused
+        // with what it has.
+        set_level(Some(Level::Sse2)).unwrap();
+        assert_eq!(level(), Level::Sse2);
+        set_level(None).unwrap();
+        assert_eq!(level(), best());
+        if best() < Level::Avx512 {
+            let e = set_level(Some(Level::Avx512)).unwrap_err();
+            assert!(e.contains("no avx512") && e.contains("sse2"), "{e}");
+            assert_eq!(level(), best());
+        }
+    }
+}
