@@ -132,36 +132,39 @@ impl SparseSymmetric {
             .fold(0.0, f64::max)
     }
 
-    /// Whether the breadth-first levels of the matrix's graph from row 0 stay
-    /// narrow, at most `16 √n` rows each: true of the graphs of agents in a
-    /// plane (a level is a ring about `2π ρ r` wide), whose small separators
-    /// keep a Cholesky factor sparse; false of expanders, hypercubes and
-    /// three-dimensional clouds, whose factors fill in — where even the
-    /// fill-reducing ordering costs seconds at 10⁵ rows. `O(nnz)`.
+    /// Whether the breadth-first levels of the matrix's graph stay narrow,
+    /// at most `16 √n` rows each (from the first row of each connected
+    /// component): true of the graphs of agents in a plane (a level is a ring
+    /// about `2π ρ r` wide), whose small separators keep a Cholesky factor
+    /// sparse; false of expanders, hypercubes and three-dimensional clouds,
+    /// whose factors fill in — where even the fill-reducing ordering costs
+    /// seconds at 10⁵ rows. `O(nnz)`.
     pub fn narrow_levels(&self) -> bool {
         let limit = 16.0 * (self.n as f64).sqrt();
-        let mut level = vec![u32::MAX; self.n];
-        let (mut current, mut next) = (vec![0u32], Vec::new());
-        if self.n == 0 {
-            return true;
-        }
-        level[0] = 0;
-        let mut depth = 0;
-        while !current.is_empty() {
-            if current.len() as f64 > limit {
-                return false;
+        let mut seen = vec![false; self.n];
+        let (mut current, mut next) = (Vec::new(), Vec::new());
+        for start in 0..self.n {
+            if seen[start] {
+                continue;
             }
-            depth += 1;
-            for &i in &current {
-                for &j in &self.cols[self.offsets[i as usize]..self.offsets[i as usize + 1]] {
-                    if level[j as usize] == u32::MAX {
-                        level[j as usize] = depth;
-                        next.push(j);
+            seen[start] = true;
+            current.clear();
+            current.push(start as u32);
+            while !current.is_empty() {
+                if current.len() as f64 > limit {
+                    return false;
+                }
+                for &i in &current {
+                    for &j in &self.cols[self.offsets[i as usize]..self.offsets[i as usize + 1]] {
+                        if !seen[j as usize] {
+                            seen[j as usize] = true;
+                            next.push(j);
+                        }
                     }
                 }
+                std::mem::swap(&mut current, &mut next);
+                next.clear();
             }
-            std::mem::swap(&mut current, &mut next);
-            next.clear();
         }
         true
     }

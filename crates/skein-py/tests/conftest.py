@@ -33,3 +33,15 @@ def skein(skein_bin):
         return p
 
     return run
+
+
+@pytest.fixture
+def ctrl_c():
+    """Python's own SIGINT handler (KeyboardInterrupt) for the test: a process
+    started in the background by a non-interactive shell inherits SIGINT
+    ignored, and Python then installs no handler of its own."""
+    import signal
+
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)

@@ -166,7 +166,7 @@ def test_a_thread_runs_and_reads_during_a_long_run():
     assert shapes == [(4, 2)]
 
 
-def test_ctrl_c_interrupts_a_run_and_the_simulation_goes_on():
+def test_ctrl_c_interrupts_a_run_and_the_simulation_goes_on(ctrl_c):
     sim = sk.Simulation(fig4())
     sent = []
 
@@ -191,7 +191,7 @@ def test_ctrl_c_interrupts_a_run_and_the_simulation_goes_on():
     assert np.isfinite(sim.positions).all()
 
 
-def test_ctrl_c_interrupts_step_n():
+def test_ctrl_c_interrupts_step_n(ctrl_c):
     sim = sk.Simulation(fig4())
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()

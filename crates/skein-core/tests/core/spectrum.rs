@@ -243,6 +243,11 @@ fn graphs_that_fill_in_keep_plain_lanczos() {
     let t = Topology::fixed(n, &edges).unwrap();
     let l = SparseSymmetric::laplacian(&t, 1.0);
     assert!(!l.narrow_levels());
+    // Every component is looked at: a path of 100 first, the cube after it.
+    let joined: Vec<[usize; 2]> = path(100).into_iter().chain(edges.iter().map(|&[i, j]| [i + 100, j + 100])).collect();
+    let joined = SparseSymmetric::laplacian(&Topology::fixed(n + 100, &joined).unwrap(), 1.0);
+    assert!(!joined.narrow_levels());
+    assert!(SparseSymmetric::laplacian(&Topology::fixed(100, &path(100)).unwrap(), 1.0).narrow_levels());
     assert!(smallest_eigenvalue_shift_invert(&l, 1e-9, &[], &LanczosOptions::default()).is_none());
     let l2 = algebraic_connectivity(&t, 1.0, 0).unwrap();
     assert_eq!(l2.method, EigenMethod::Lanczos);
