@@ -23,6 +23,12 @@ fn star(n: usize) -> Vec<[usize; 2]> {
     (1..n).map(|i| [0, i]).collect()
 }
 
+/// The edges of the hypercube `Q_bits`: agents that differ in one bit.
+fn hypercube(bits: usize) -> Vec<[usize; 2]> {
+    let n = 1usize << bits;
+    (0..n).flat_map(|i| (0..bits).map(move |b| [i, i ^ (1 << b)])).filter(|[i, j]| i < j).collect()
+}
+
 fn complete(n: usize) -> Vec<[usize; 2]> {
     (0..n).flat_map(|i| (i + 1..n).map(move |j| [i, j])).collect()
 }
@@ -138,8 +144,7 @@ fn hypercube_of_131072_agents() {
     // Laplacian has the eigenvalues 2k, k = 0..=17, so λ_2 = 2 (a = 1).
     let bits = 17;
     let n = 1usize << bits;
-    let edges: Vec<[usize; 2]> =
-        (0..n).flat_map(|i| (0..bits).map(move |b| [i, i ^ (1 << b)])).filter(|[i, j]| i < j).collect();
+    let edges = hypercube(bits);
     let t = Topology::fixed(n, &edges).unwrap();
     let l2 = algebraic_connectivity(&t, 1.0, 0).unwrap();
     assert_eq!(l2.method, EigenMethod::Lanczos);
@@ -175,12 +180,14 @@ fn plane_graph(n: usize, seed: u64) -> Topology {
 
 #[test]
 fn shift_invert_agrees_with_the_dense_solver_and_lanczos_on_plane_graphs() {
+    let mut compared = 0;
     for (case, n) in [200, 700, 1900].into_iter().enumerate() {
         let t = plane_graph(n, case as u64);
         let aas = |i: usize| i.is_multiple_of(100);
         if !t.cut_off_from(aas).is_empty() {
             continue;
         }
+        compared += 1;
         let la = SparseSymmetric::la(&t, 10.0, 10.0, aas);
         assert!(la.narrow_levels(), "n = {n}");
         let dense = lambda_min_la(&t, 10.0, 10.0, aas, usize::MAX).value;
@@ -196,6 +203,8 @@ fn shift_invert_agrees_with_the_dense_solver_and_lanczos_on_plane_graphs() {
         // Far fewer products, each a solve.
         assert!(inverted.products * 5 < direct.products, "{inverted:?} {direct:?}");
     }
+    // The seeds give graphs connected to their AAs: the loop never skips them all.
+    assert!(compared >= 2, "{compared} graphs compared");
 }
 
 #[test]
@@ -238,8 +247,7 @@ fn graphs_that_fill_in_keep_plain_lanczos() {
     // 16 √8192 ≈ 1448: refused, and Lanczos finds λ_2 = 2 as before.
     let bits = 13;
     let n = 1usize << bits;
-    let edges: Vec<[usize; 2]> =
-        (0..n).flat_map(|i| (0..bits).map(move |b| [i, i ^ (1 << b)])).filter(|[i, j]| i < j).collect();
+    let edges = hypercube(bits);
     let t = Topology::fixed(n, &edges).unwrap();
     let l = SparseSymmetric::laplacian(&t, 1.0);
     assert!(!l.narrow_levels());
