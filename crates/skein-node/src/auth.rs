@@ -586,6 +586,10 @@ impl<E: Endpoint> Endpoint for Sealed<E> {
             }
         }
     }
+
+    fn departures(&mut self) -> Vec<String> {
+        self.inner.departures()
+    }
 }
 
 /// `endpoint` sealed as member `name` of swarm `swarm`, with the roster

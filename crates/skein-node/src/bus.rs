@@ -24,6 +24,13 @@ pub trait Endpoint: Send {
     /// The next payload another node published, with its key; `None` when
     /// none came within `timeout`.
     fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError>;
+
+    /// The names of the nodes whose liveliness token vanished since the
+    /// last call (a process ended, a host was cut off), oldest first; a
+    /// transport without liveliness has none.
+    fn departures(&mut self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 impl Endpoint for Box<dyn Endpoint> {
@@ -33,6 +40,10 @@ impl Endpoint for Box<dyn Endpoint> {
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
         (**self).recv(timeout)
+    }
+
+    fn departures(&mut self) -> Vec<String> {
+        (**self).departures()
     }
 }
 
@@ -104,6 +115,10 @@ impl Endpoint for Replay {
             Some(m) => Ok(Some(m)),
             None => self.inner.recv(timeout),
         }
+    }
+
+    fn departures(&mut self) -> Vec<String> {
+        self.inner.departures()
     }
 }
 

@@ -1,13 +1,18 @@
 //! # Launch: every node as its own OS process
 //!
-//! [`launch`] runs a scenario in lockstep with one `skein-node agent`
-//! process per agent on this machine, connected in a full mesh of Zenoh
+//! [`launch`] runs a scenario in lockstep, or in real time with a
+//! `skein-node leader` process too ([`crate::realtime`]), with one
+//! `skein-node agent` process per agent on this machine, connected in a full mesh of Zenoh
 //! peers over loopback TCP (or QUIC with mutual TLS, [`LaunchOptions::tls`]), and the recorder in its own process (the
 //! launcher): node `k` listens on its own port and connects to every node
 //! started before it. It supervises the agents (a child that exits with an
 //! error is reported at once; every child it started is killed, by its
 //! pid, if the run fails) and writes the output folder as `skein run` does
 //! ([`crate::node::record`]).
+//!
+//! In real time the launcher is also the coordinator: once every node is
+//! up it publishes the clock's epoch, and an agent lost during the run
+//! (killed, crashed) is reported while the others fly on.
 //!
 //! Before the first round the nodes meet ([`rendezvous`]): each publishes a
 //! hello with the number of other nodes it has heard, until it has heard
@@ -29,7 +34,7 @@ use skein_scenario::validate::{ValidateOptions, validate};
 
 use crate::auth;
 use crate::bus::{Endpoint, Replay};
-use crate::node::{NodeOptions, agent_count, dim, lockstep_dt, record};
+use crate::node::{NodeOptions, agent_count, dim, lockstep_dt, record, record_realtime};
 use crate::wire::{self, FORMAT_VERSION, HelloMsg, Message};
 use crate::zenoh_bus::{ZenohEndpoint, ZenohOptions};
 
@@ -41,9 +46,44 @@ pub fn agent_name(id: usize) -> String {
 /// The recorder's node name.
 pub const RECORDER: &str = "recorder";
 
+/// The leader's node name.
+pub const LEADER: &str = "leader";
+
 /// The names of the nodes of a lockstep run of `n` agents with a recorder.
 pub fn lockstep_names(n: usize) -> Vec<String> {
     std::iter::once(RECORDER.to_string()).chain((1..=n).map(agent_name)).collect()
+}
+
+/// The names of the nodes of a real-time run of `n` agents: the recorder,
+/// the agents and the leader.
+pub fn realtime_names(n: usize) -> Vec<String> {
+    let mut names = lockstep_names(n);
+    names.push(LEADER.to_string());
+    names
+}
+
+/// Network namespaces for the nodes of a launched run: node `k` (0 the
+/// recorder, that is the launcher itself, which must run in namespace
+/// `<prefix>0`; `id` agent `id`; `n + 1` the leader) runs in namespace
+/// `<prefix>k` (`ip netns exec`) and listens on `tcp/<subnet>.(k+1):7447`.
+/// The namespaces and their links are the caller's (the fault tests make
+/// them with veth pairs on a bridge, crates/skein-node/tests/netns.rs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Netns {
+    /// The namespaces' common prefix.
+    pub prefix: String,
+    /// The first three octets of the nodes' IPv4 addresses, e.g. `10.77.0`.
+    pub subnet: String,
+}
+
+/// The real-time clock of a launched run ([`crate::realtime`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealtimeLaunch {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// Control ticks per simulated second (also the leader's and the
+    /// recorder's rate).
+    pub rate: f64,
 }
 
 /// Meets the other nodes `all` (this node is `me`) before the first round
@@ -118,6 +158,19 @@ pub struct LaunchOptions {
     /// the nodes listen on `quic/127.0.0.1:<port>` (Zenoh 1.10's `tls/`
     /// link lost lockstep messages, docs/security.md).
     pub tls: Option<PathBuf>,
+    /// `None`: lockstep; otherwise the real-time clock, with a leader node.
+    pub realtime: Option<RealtimeLaunch>,
+    /// Every node in its own network namespace (fault tests); `None`:
+    /// every node on loopback.
+    pub netns: Option<Netns>,
+    /// Real time: UDP links (a lost datagram is lost, as on a radio)
+    /// instead of TCP (which retransmits, and stalls behind a lost segment).
+    pub udp: bool,
+    /// Real time: the vehicles file, one line per agent that flies an
+    /// autopilot (`<id> mavlink:<url> px4|ardupilot [E,N,U]`,
+    /// [`crate::autopilot::parse_vehicles_file`]); the agents not listed fly
+    /// the simulated vehicle. Checked before any process starts.
+    pub vehicles: Option<PathBuf>,
 }
 
 /// Reads and validates a scenario file; the error lists every diagnostic.
@@ -163,22 +216,65 @@ impl Drop for Children {
     }
 }
 
-/// Runs `scenario_path` in lockstep, one process per agent (module docs).
+/// Runs `scenario_path` with one process per agent (module docs), in
+/// lockstep or, with [`LaunchOptions::realtime`], in real time with a
+/// leader node.
 pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Placed)> {
     let (scenario, built) = load_scenario(scenario_path)?;
-    lockstep_dt(&scenario, &built)?;
-    let n = agent_count(&built);
-    let swarm = swarm_name(&scenario);
-    let names = lockstep_names(n);
-    let ports: Vec<u16> = match opts.base_port {
-        Some(p) if p as usize + n > u16::MAX as usize => {
-            bail!("--base-port {p}: {n} agents need ports up to {}", p as usize + n)
+    match opts.realtime {
+        None => drop(lockstep_dt(&scenario, &built)?),
+        Some(rt) => {
+            crate::realtime::check_realtime(&scenario, &built)?;
+            crate::realtime::check_rate("--rate", rt.rate)?;
+            crate::realtime::check_speed(rt.speed)?;
         }
-        Some(p) => (0..=n as u16).map(|k| p + k).collect(),
-        None => (0..=n).map(|_| free_port()).collect::<Result<_>>()?,
+    }
+    let n = agent_count(&built);
+    let vehicles = match &opts.vehicles {
+        None => BTreeMap::new(),
+        Some(_) if opts.realtime.is_none() => {
+            bail!(
+                "--vehicles: autopilots fly in real time only (lockstep flies the simulated vehicle); drop --lockstep"
+            )
+        }
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("--vehicles: reading {}", p.display()))?;
+            crate::autopilot::parse_vehicles_file(&text, &p.display().to_string(), n)?
+        }
     };
-    let protocol = if opts.tls.is_some() { "quic" } else { "tcp" };
-    let endpoint = |p: u16| format!("{protocol}/127.0.0.1:{p}");
+    let swarm = swarm_name(&scenario);
+    let names = if opts.realtime.is_some() { realtime_names(n) } else { lockstep_names(n) };
+    // Node k listens on ports[k]: 0 the recorder, id agent id, n + 1 the leader.
+    let count = names.len();
+    let ports: Vec<u16> = match opts.base_port {
+        Some(p) if p as usize + count > u16::MAX as usize => {
+            bail!("--base-port {p}: {count} nodes need ports up to {}", p as usize + count)
+        }
+        Some(p) => (0..count as u16).map(|k| p + k).collect(),
+        None => (0..count).map(|_| free_port()).collect::<Result<_>>()?,
+    };
+    let protocol = match (&opts.tls, opts.udp) {
+        (Some(_), _) => "quic",
+        (None, true) => "udp",
+        (None, false) => "tcp",
+    };
+    if opts.udp && (opts.realtime.is_none() || opts.tls.is_some()) {
+        bail!("--udp: best-effort links are for real-time runs without --tls (lockstep needs every message)");
+    }
+    // Node k's endpoint: its own port on loopback, or its namespace's address.
+    let endpoint = |k: usize| match &opts.netns {
+        Some(ns) => format!("{protocol}/{}.{}:7447", ns.subnet, k + 1),
+        None => format!("{protocol}/127.0.0.1:{}", ports[k]),
+    };
+    // Node k's command: the node's executable, in its namespace if any.
+    let command = |k: usize| match &opts.netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.arg("netns").arg("exec").arg(format!("{}{k}", ns.prefix)).arg(&opts.exe);
+            c
+        }
+        None => Command::new(&opts.exe),
+    };
     if let Some(dir) = &opts.tls {
         // Every node's files are checked here, before any process starts.
         for name in &names {
@@ -186,12 +282,18 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         }
     }
 
-    let zopts = ZenohOptions { listen: vec![endpoint(ports[0])], tls: opts.tls.clone(), ..ZenohOptions::default() };
+    let zopts = ZenohOptions {
+        listen: vec![endpoint(0)],
+        tls: opts.tls.clone(),
+        drop_when_congested: opts.realtime.is_some(),
+        ..ZenohOptions::default()
+    };
     let recorder: Box<dyn Endpoint> =
         Box::new(ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?);
+    let policy = if opts.realtime.is_some() { auth::Policy::real_time() } else { auth::Policy::lockstep() };
     let (recorder, counts) = match &opts.keys {
         Some(dir) => {
-            let (e, c) = auth::seal_from_dir(recorder, dir, &swarm, RECORDER, dim(&built), auth::Policy::lockstep())?;
+            let (e, c) = auth::seal_from_dir(recorder, dir, &swarm, RECORDER, dim(&built), policy)?;
             (e, Some(c))
         }
         None => (recorder, None),
@@ -207,7 +309,7 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     let drops_file = |id: usize| std::env::temp_dir().join(format!("skein-drops-{}-{id}.json", std::process::id()));
     let mut children = Children(Vec::new());
     for id in 1..=n {
-        let mut cmd = Command::new(&opts.exe);
+        let mut cmd = command(id);
         cmd.arg("agent")
             .arg("--scenario")
             .arg(scenario_path)
@@ -216,14 +318,14 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg("--swarm")
             .arg(&swarm)
             .arg("--listen")
-            .arg(endpoint(ports[id]))
+            .arg(endpoint(id))
             .arg("--deadline-ms")
             .arg(opts.deadline.as_millis().to_string())
             .arg("--startup-ms")
             .arg(opts.startup.as_millis().to_string())
             .stdin(Stdio::null());
-        for &p in &ports[..id] {
-            cmd.arg("--connect").arg(endpoint(p));
+        for k in 0..id {
+            cmd.arg("--connect").arg(endpoint(k));
         }
         if let Some(dir) = &opts.keys {
             cmd.arg("--keys").arg(dir).arg("--drops-out").arg(drops_file(id));
@@ -231,13 +333,56 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         if let Some(dir) = &opts.tls {
             cmd.arg("--tls").arg(dir);
         }
+        if let Some(rt) = opts.realtime {
+            cmd.arg("--realtime").arg("--rate").arg(rt.rate.to_string()).arg("--speed").arg(rt.speed.to_string());
+        }
+        if let Some(line) = vehicles.get(&id) {
+            cmd.args(line.agent_args());
+        }
         let child = cmd.spawn().with_context(|| format!("starting {} for agent {id}", opts.exe.display()))?;
         children.0.push((id, child));
     }
-    let recorder = rendezvous(recorder, &swarm, RECORDER, &names, opts.startup)?;
+    if let Some(rt) = opts.realtime {
+        let mut cmd = command(n + 1);
+        cmd.arg("leader")
+            .arg("--scenario")
+            .arg(scenario_path)
+            .arg("--swarm")
+            .arg(&swarm)
+            .arg("--listen")
+            .arg(endpoint(n + 1))
+            .arg("--rate")
+            .arg(rt.rate.to_string())
+            .arg("--speed")
+            .arg(rt.speed.to_string())
+            .arg("--startup-ms")
+            .arg(opts.startup.as_millis().to_string())
+            .stdin(Stdio::null());
+        for k in 0..=n {
+            cmd.arg("--connect").arg(endpoint(k));
+        }
+        if let Some(dir) = &opts.keys {
+            cmd.arg("--keys").arg(dir);
+        }
+        if let Some(dir) = &opts.tls {
+            cmd.arg("--tls").arg(dir);
+        }
+        let child = cmd.spawn().with_context(|| format!("starting {} for the leader", opts.exe.display()))?;
+        children.0.push((0, child));
+    }
+    let mut recorder = rendezvous(recorder, &swarm, RECORDER, &names, opts.startup)?;
     let target = Target::new(opts.out.clone(), opts.force, PathBuf::from("out").join(&scenario.name));
     let node = NodeOptions { swarm: swarm.clone(), deadline: opts.deadline };
-    let result = record(&scenario, built, recorder, &node, &target, opts.quiet);
+    let result = match opts.realtime {
+        None => record(&scenario, built, recorder, &node, &target, opts.quiet),
+        Some(rt) => {
+            // Every node is up: the epoch half a second (wall) ahead.
+            let epoch = crate::realtime::publish_start(&mut *recorder, &swarm, count as u32, 0.5)?;
+            let clock = crate::realtime::Clock { epoch, speed: rt.speed };
+            let stash = std::collections::VecDeque::new();
+            record_realtime(&scenario, built, recorder, stash, clock, rt.rate, &target, opts.quiet)
+        }
+    };
     // Every agent ends with the run; one that does not within the deadline is killed.
     let until = Instant::now() + opts.deadline;
     let mut failed = Vec::new();
@@ -251,8 +396,8 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         };
         match status {
             Some(s) if s.success() => {}
-            Some(s) => failed.push(format!("agent {id} exited with {s}")),
-            None => failed.push(format!("agent {id} did not end and was killed")),
+            Some(s) => failed.push(format!("{} exited with {s}", node_label(*id))),
+            None => failed.push(format!("{} did not end and was killed", node_label(*id))),
         }
     }
     let mut placed = result?;
@@ -271,8 +416,17 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         let json = serde_json::to_string_pretty(&placed.0)?;
         std::fs::write(placed.1.path().join("summary.json"), json + "\n").context("writing summary.json")?;
     }
-    if !failed.is_empty() {
+    if !failed.is_empty() && opts.realtime.is_some() {
+        // In real time the swarm flies on without a lost node, as it would
+        // without a lost vehicle: the run is complete and says so.
+        eprintln!("skein-node: launch: lost during the run: {} (the swarm flew on)", failed.join("; "));
+    } else if !failed.is_empty() {
         bail!("{} (the output folder {} is complete)", failed.join("; "), placed.1.path().display());
     }
     Ok(placed)
+}
+
+/// How the supervisor names child `id` (0: the leader).
+fn node_label(id: usize) -> String {
+    if id == 0 { LEADER.to_string() } else { format!("agent {id}") }
 }

@@ -12,8 +12,11 @@
 //!   that computes one agent and takes the others from the network;
 //! - [`node`]: an agent's node and the recorder, which writes the output
 //!   folder with `skein run`'s own writer;
+//! - [`realtime`]: the other clock: every node on its own control timer,
+//!   the AA election over the network, the recorder's feed;
 //! - [`launch`]: every node as its own OS process on this machine;
-//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]);
+//! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]); [`autopilot`]:
+//!   a MAVLink autopilot as that vehicle, and the choice of vehicle;
 //! - [`keys`]: the swarm roster and key files; [`auth`]: authenticated
 //!   messages ([`auth::Sealed`], an [`bus::Endpoint`] that signs and checks);
 //!   [`tls`]: the swarm CA and certificates of Zenoh's mutual TLS;
@@ -22,12 +25,14 @@
 #![warn(missing_docs)]
 
 pub mod auth;
+pub mod autopilot;
 pub mod bus;
 pub mod election;
 pub mod keys;
 pub mod launch;
 pub mod lockstep;
 pub mod node;
+pub mod realtime;
 pub mod tls;
 pub mod vehicle;
 pub mod wire;

@@ -181,3 +181,39 @@ fn recorder_built<const D: usize>(
     let integrator = Box::new(LockstepRk4::new(dt, net));
     Ok((Built { model, y0, integrator, settings }, failure))
 }
+
+/// Runs the recorder of a real-time run on `endpoint` (the payloads
+/// `stash` already taken from it), on `clock`: records the swarm as heard
+/// ([`crate::realtime::Feed`], at most `1 / rate` s between states) into
+/// `target` with `skein run`'s writer. The radio is the real network, so
+/// the recorder's model has no `[comm]` emulation.
+pub fn record_realtime(
+    scenario: &Scenario,
+    built: BuiltModel,
+    endpoint: Box<dyn Endpoint>,
+    stash: std::collections::VecDeque<(String, Vec<u8>)>,
+    clock: crate::realtime::Clock,
+    rate: f64,
+    target: &Target,
+    quiet: bool,
+) -> Result<(Summary, Placed)> {
+    use skein_scenario::scenario::Built;
+    fn feed<const D: usize>(
+        b: Built<D>,
+        endpoint: Box<dyn Endpoint>,
+        stash: std::collections::VecDeque<(String, Vec<u8>)>,
+        clock: crate::realtime::Clock,
+        rate: f64,
+    ) -> Built<D> {
+        let Built { mut model, y0, settings, .. } = b;
+        model.comm = None;
+        let n = model.n();
+        let integrator = Box::new(crate::realtime::Feed::new(endpoint, stash, clock, n, D, 1.0 / rate));
+        Built { model, y0, integrator, settings }
+    }
+    let rebuilt = match built {
+        BuiltModel::D2(b) => BuiltModel::D2(feed(b, endpoint, stash, clock, rate)),
+        BuiltModel::D3(b) => BuiltModel::D3(feed(b, endpoint, stash, clock, rate)),
+    };
+    skein_cli::run::run_to(scenario, rebuilt, target, quiet)
+}

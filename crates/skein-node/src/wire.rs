@@ -190,6 +190,9 @@ pub struct ClockMsg {
     pub command: String,
     /// Number of nodes taking part (agents and recorder).
     pub nodes: u32,
+    /// Real time: the UNIX time (s) of `t = 0` (absent in lockstep).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epoch: Option<f64>,
 }
 
 /// A node announcing itself: `skein/<swarm>/node/<name>/hello`.
@@ -412,6 +415,9 @@ pub fn decode(key: &str, bytes: &[u8], dim: usize) -> Result<Message, WireError>
             let m: ClockMsg = from_cbor(key, bytes)?;
             if !matches!(m.command.as_str(), "start" | "stop") {
                 return Err(field("command", format!("{:?}, expected start or stop", m.command)));
+            }
+            if let Some(e) = m.epoch {
+                number(key, "epoch", e, 1.0e11)?;
             }
             Message::Clock(m)
         }

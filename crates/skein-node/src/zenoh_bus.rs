@@ -21,18 +21,20 @@
 //! CA, over QUIC or TCP ([`crate::tls`]).
 //!
 //! Each node also declares a liveliness token `skein/<swarm>/alive/<name>`,
-//! which the others see vanish when it dies (within the lease).
+//! which the others see vanish when it dies (within the lease):
+//! [`Endpoint::departures`] names them.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use zenoh::Wait;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::sample::{Locality, Sample};
+use zenoh::sample::{Locality, Sample, SampleKind};
 
 use crate::auth::RateLimitedLog;
 use crate::bus::{Endpoint, TransportError};
@@ -66,6 +68,10 @@ pub struct ZenohOptions {
     /// Mutual TLS: the TLS folder of `skein-node keys gen --tls`
     /// ([`crate::tls`]); every endpoint must then be `quic/…` or `tls/…`.
     pub tls: Option<PathBuf>,
+    /// Real time: a publication that would wait for a congested or cut-off
+    /// link is dropped instead (as a radio drops it); lockstep blocks (its
+    /// rounds need every message).
+    pub drop_when_congested: bool,
 }
 
 impl Default for ZenohOptions {
@@ -78,6 +84,7 @@ impl Default for ZenohOptions {
             gossip: false,
             connect_timeout_ms: 30_000,
             tls: None,
+            drop_when_congested: false,
         }
     }
 }
@@ -141,8 +148,11 @@ pub struct ZenohEndpoint {
     session: zenoh::Session,
     _subscriber: Subscriber<()>,
     _token: LivelinessToken,
+    _presence: Subscriber<()>,
+    departed: Arc<Mutex<Vec<String>>>,
     inbox: Receiver<(String, Vec<u8>)>,
     publishers: HashMap<String, Publisher<'static>>,
+    congestion: CongestionControl,
 }
 
 impl ZenohEndpoint {
@@ -176,7 +186,35 @@ impl ZenohEndpoint {
             .declare_token(format!("skein/{swarm}/alive/{name}"))
             .wait()
             .map_err(|e| err("declaring the liveliness token", e))?;
-        Ok(Self { session, _subscriber: subscriber, _token: token, inbox, publishers: HashMap::new() })
+        // Tokens that vanish (a Delete sample) name the nodes gone.
+        let departed = Arc::new(Mutex::new(Vec::new()));
+        let sink = departed.clone();
+        let alive = format!("skein/{swarm}/alive/");
+        let presence = session
+            .liveliness()
+            .declare_subscriber(format!("{alive}*"))
+            .callback(move |s: Sample| {
+                if s.kind() == SampleKind::Delete
+                    && let Some(name) = s.key_expr().as_str().strip_prefix(&alive)
+                {
+                    let mut d = sink.lock().unwrap_or_else(|e| e.into_inner());
+                    if d.len() < 4096 {
+                        d.push(name.to_string());
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| err("declaring the liveliness subscriber", e))?;
+        Ok(Self {
+            session,
+            _subscriber: subscriber,
+            _token: token,
+            _presence: presence,
+            departed,
+            inbox,
+            publishers: HashMap::new(),
+            congestion: if opts.drop_when_congested { CongestionControl::Drop } else { CongestionControl::Block },
+        })
     }
 
     /// The session (for liveliness queries and subscriptions of its own).
@@ -191,7 +229,7 @@ impl Endpoint for ZenohEndpoint {
             let p = self
                 .session
                 .declare_publisher(key.to_string())
-                .congestion_control(CongestionControl::Block)
+                .congestion_control(self.congestion)
                 .express(true)
                 .allowed_destination(Locality::Remote)
                 .wait()
@@ -208,5 +246,9 @@ impl Endpoint for ZenohEndpoint {
             Err(RecvTimeoutError::Timeout) => Ok(None),
             Err(RecvTimeoutError::Disconnected) => Err(TransportError("the zenoh subscriber has closed".into())),
         }
+    }
+
+    fn departures(&mut self) -> Vec<String> {
+        std::mem::take(&mut *self.departed.lock().unwrap_or_else(|e| e.into_inner()))
     }
 }

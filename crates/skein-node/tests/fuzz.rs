@@ -139,7 +139,9 @@ fn case(seed: u64, kind: usize, x: Vec<f64>, v: Vec<f64>, st: u8, step: u64) -> 
     let msg = match kind {
         0 => state(2, x.clone(), v.clone(), st, step),
         1 => Message::Leader(LeaderMsg { version: FORMAT_VERSION, seq: step, step, t: 1.0, x: x.clone(), v, u: x }),
-        2 => Message::Clock(ClockMsg { version: FORMAT_VERSION, command: "start".into(), nodes: 4 }),
+        2 => {
+            Message::Clock(ClockMsg { version: FORMAT_VERSION, command: "start".into(), nodes: 4, epoch: Some(1.8e9) })
+        }
         _ => Message::Hello(HelloMsg { version: FORMAT_VERSION, name: "leader".into(), heard: 3 }),
     };
     let key = wire::key_of("fz", &msg);

@@ -82,8 +82,20 @@ fn an_adaptive_integrator_is_refused() {
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("sim.integrator") && stderr.contains("rk4"), "{stderr}");
-    let out =
-        Command::new(env!("CARGO_BIN_EXE_skein-node")).arg("launch").arg(scenario("paper-fig4-rk4")).output().unwrap();
+    // Real time takes any integrator, but not an impossible rate or speed.
+    for (flag, value) in [("--rate", "0"), ("--speed", "nan"), ("--speed", "-1")] {
+        let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
+            .args(["launch", &format!("{flag}={value}")])
+            .arg(scenario("paper-fig4-rk4"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(flag) && stderr.contains("expected a number"), "{stderr}");
+    }
+    // Nor a proximity graph (it switches on every agent's exact position).
+    let proximity = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skein-scenario/presets/proximity-2x6.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_skein-node")).arg("launch").arg(&proximity).output().unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("pass --lockstep"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("topology.mode"));
 }

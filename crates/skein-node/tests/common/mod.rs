@@ -57,3 +57,39 @@ pub fn launch<S: AsRef<std::ffi::OsStr>>(path: &Path, out: &Path, extra: impl In
         .output()
         .unwrap()
 }
+
+/// One agent's row of a 2-D `trajectory.csv`: `(id, x, y, vx, vy)`.
+pub type Row = (usize, f64, f64, f64, f64);
+
+/// The last sample of a folder's `trajectory.csv` (2-D): its time and each
+/// agent's row (the leader's, id 0, left out).
+pub fn last_sample(out: &Path) -> (f64, Vec<Row>) {
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let last_t = text.lines().last().unwrap().split(',').next().unwrap().to_string();
+    let rows = text
+        .lines()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[0] == last_t && f[1] != "0")
+        .map(|f| {
+            let n = |k: usize| f[k].parse::<f64>().unwrap();
+            (f[1].parse().unwrap(), n(3), n(4), n(5), n(6))
+        })
+        .collect();
+    (last_t.parse().unwrap(), rows)
+}
+
+/// Checks that agent `aa` of a hierarchy-12 run ends within 0.3 m of
+/// alliance 1's anchor `x_l + c_1 = (t, 0) + (-3, 0)` and that agents 2..=4
+/// end at the leader's velocity (1, 0), from `trajectory.csv`.
+pub fn alliance_1_recovered(out: &Path, aa: usize) {
+    let (t, rows) = last_sample(out);
+    for (id, x, y, vx, vy) in rows {
+        if id == aa {
+            let err = ((x - (t - 3.0)).powi(2) + y * y).sqrt();
+            assert!(err < 0.3, "the new AA {aa} is {err} m from its anchor at t = {t}");
+        }
+        if (2..=4).contains(&id) {
+            assert!(((vx - 1.0).powi(2) + vy * vy).sqrt() < 1e-2, "agent {id}: velocity ({vx}, {vy}) at t = {t}");
+        }
+    }
+}
