@@ -10,6 +10,10 @@
 //! pid, if the run fails) and writes the output folder as `skein run` does
 //! ([`crate::node::record`]).
 //!
+//! With [`LaunchOptions::routers`] the nodes are instead the clients of a
+//! Zenoh router per alliance (`skein-node router`), the routers connected
+//! to each other: the second topology that works (docs/deployment.md).
+//!
 //! In real time the launcher is also the coordinator: once every node is
 //! up it publishes the clock's epoch, and an agent lost during the run
 //! (killed, crashed) is reported while the others fly on.
@@ -166,6 +170,10 @@ pub struct LaunchOptions {
     /// Real time: UDP links (a lost datagram is lost, as on a radio)
     /// instead of TCP (which retransmits, and stalls behind a lost segment).
     pub udp: bool,
+    /// A Zenoh router per alliance instead of a full mesh of peers: the
+    /// alliance's agents are its clients, the routers connect to each
+    /// other, the recorder and the leader are clients of the first.
+    pub routers: bool,
     /// Real time: the vehicles file, one line per agent that flies an
     /// autopilot (`<id> mavlink:<url> px4|ardupilot [E,N,U]`,
     /// [`crate::autopilot::parse_vehicles_file`]); the agents not listed fly
@@ -282,11 +290,44 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         }
     }
 
-    let zopts = ZenohOptions {
-        listen: vec![endpoint(0)],
-        tls: opts.tls.clone(),
-        drop_when_congested: opts.realtime.is_some(),
-        ..ZenohOptions::default()
+    if opts.routers && (opts.netns.is_some() || opts.tls.is_some()) {
+        bail!("--routers: the routers run on loopback without TLS (drop --netns and --tls)");
+    }
+    // The routers (one per alliance) first: a client cannot open before
+    // its router is up.
+    let alliance_of = alliances_of(&built);
+    let mut routers = Children(Vec::new());
+    let router_ports: Vec<u16> = if opts.routers {
+        let count = alliance_of.iter().max().map_or(0, |a| a + 1);
+        (0..count).map(|_| free_port()).collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    let router_ep = |a: usize| format!("tcp/127.0.0.1:{}", router_ports[a]);
+    for a in 0..router_ports.len() {
+        let mut cmd = Command::new(&opts.exe);
+        cmd.arg("router").arg("--listen").arg(router_ep(a)).stdin(Stdio::null());
+        for b in 0..a {
+            cmd.arg("--connect").arg(router_ep(b));
+        }
+        let child = cmd.spawn().with_context(|| format!("starting the router of alliance {}", a + 1))?;
+        routers.0.push((a + 1, child));
+        wait_for_port(router_ports[a], opts.startup)
+            .with_context(|| format!("the router of alliance {} never listened", a + 1))?;
+    }
+    let zopts = match router_ports.first() {
+        Some(_) => ZenohOptions {
+            mode: "client".into(),
+            connect: vec![router_ep(0)],
+            drop_when_congested: opts.realtime.is_some(),
+            ..ZenohOptions::default()
+        },
+        None => ZenohOptions {
+            listen: vec![endpoint(0)],
+            tls: opts.tls.clone(),
+            drop_when_congested: opts.realtime.is_some(),
+            ..ZenohOptions::default()
+        },
     };
     let recorder: Box<dyn Endpoint> =
         Box::new(ZenohEndpoint::open(&zopts, &swarm, RECORDER).map_err(|e| anyhow!("recorder: {e}"))?);
@@ -317,15 +358,18 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg(id.to_string())
             .arg("--swarm")
             .arg(&swarm)
-            .arg("--listen")
-            .arg(endpoint(id))
             .arg("--deadline-ms")
             .arg(opts.deadline.as_millis().to_string())
             .arg("--startup-ms")
             .arg(opts.startup.as_millis().to_string())
             .stdin(Stdio::null());
-        for k in 0..id {
-            cmd.arg("--connect").arg(endpoint(k));
+        if router_ports.is_empty() {
+            cmd.arg("--listen").arg(endpoint(id));
+            for k in 0..id {
+                cmd.arg("--connect").arg(endpoint(k));
+            }
+        } else {
+            cmd.args(["--mode", "client", "--connect"]).arg(router_ep(alliance_of[id - 1]));
         }
         if let Some(dir) = &opts.keys {
             cmd.arg("--keys").arg(dir).arg("--drops-out").arg(drops_file(id));
@@ -349,8 +393,6 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg(scenario_path)
             .arg("--swarm")
             .arg(&swarm)
-            .arg("--listen")
-            .arg(endpoint(n + 1))
             .arg("--rate")
             .arg(rt.rate.to_string())
             .arg("--speed")
@@ -358,8 +400,13 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg("--startup-ms")
             .arg(opts.startup.as_millis().to_string())
             .stdin(Stdio::null());
-        for k in 0..=n {
-            cmd.arg("--connect").arg(endpoint(k));
+        if router_ports.is_empty() {
+            cmd.arg("--listen").arg(endpoint(n + 1));
+            for k in 0..=n {
+                cmd.arg("--connect").arg(endpoint(k));
+            }
+        } else {
+            cmd.args(["--mode", "client", "--connect"]).arg(router_ep(0));
         }
         if let Some(dir) = &opts.keys {
             cmd.arg("--keys").arg(dir);
@@ -429,4 +476,28 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
 /// How the supervisor names child `id` (0: the leader).
 fn node_label(id: usize) -> String {
     if id == 0 { LEADER.to_string() } else { format!("agent {id}") }
+}
+
+/// Each agent's 0-based alliance.
+fn alliances_of(built: &BuiltModel) -> Vec<usize> {
+    fn of<const D: usize>(m: &skein_core::Model<D>) -> Vec<usize> {
+        (0..m.n()).map(|i| m.structure.alliance_of(i)).collect()
+    }
+    match built {
+        BuiltModel::D2(b) => of(&b.model),
+        BuiltModel::D3(b) => of(&b.model),
+    }
+}
+
+/// Waits until something listens on TCP port `port` of loopback.
+fn wait_for_port(port: u16, timeout: Duration) -> Result<()> {
+    let until = Instant::now() + timeout;
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    while std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(200)).is_err() {
+        if Instant::now() > until {
+            bail!("nothing listens on 127.0.0.1:{port} after {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
 }

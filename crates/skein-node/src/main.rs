@@ -1,6 +1,7 @@
 //! The `skein-node` command: `agent` (one agent's node, flying the
 //! simulated vehicle or an autopilot), `leader` (the virtual leader's
-//! publisher) and `launch` (a whole run, one process per agent). Everything it does is in the `skein_node` library.
+//! publisher), `router` (a Zenoh router) and `launch` (a whole run, one
+//! process per agent). Everything it does is in the `skein_node` library.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -183,6 +184,23 @@ enum Cmd {
         /// as on a radio) instead of TCP.
         #[arg(long)]
         udp: bool,
+        /// A Zenoh router per alliance, its agents its clients, the routers
+        /// connected to each other (instead of a full mesh of peers).
+        #[arg(long)]
+        routers: bool,
+    },
+    /// Run a Zenoh router (its clients' messages routed to each other and
+    /// to the routers it connects to) until SIGTERM or SIGINT.
+    Router {
+        /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
+        #[arg(long, required = true)]
+        listen: Vec<String>,
+        /// Another router to connect to (repeatable).
+        #[arg(long)]
+        connect: Vec<String>,
+        /// Link lease in ms.
+        #[arg(long, default_value_t = DEFAULT_LEASE_MS)]
+        lease_ms: u64,
     },
 }
 
@@ -413,6 +431,18 @@ fn run(cli: Cli) -> Result<()> {
                 BuiltModel::D3(b) => publish_leader(&mut *endpoint, &swarm, &b.model, b.settings.t_end, rate, clock),
             }
         }
+        Cmd::Router { listen, connect, lease_ms } => {
+            let opts = ZenohOptions { listen, connect, lease_ms, ..ZenohOptions::default() };
+            let _session = skein_node::zenoh_bus::open_router(&opts).map_err(|e| anyhow!("router: {e}"))?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+                signal_hook::flag::register(sig, stop.clone()).map_err(|e| anyhow!("router: {e}"))?;
+            }
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Ok(())
+        }
         Cmd::Launch {
             scenario,
             lockstep,
@@ -429,6 +459,7 @@ fn run(cli: Cli) -> Result<()> {
             netns,
             netns_subnet,
             udp,
+            routers,
         } => {
             let netns = match (netns, netns_subnet) {
                 (Some(prefix), Some(subnet)) => {
@@ -461,6 +492,7 @@ fn run(cli: Cli) -> Result<()> {
                 vehicles,
                 netns,
                 udp,
+                routers,
             };
             let (summary, placed) = launch(&scenario, &opts)?;
             println!("{}", skein_cli::run::describe(&summary, placed.path()));

@@ -53,7 +53,8 @@ pub const INBOX_CAPACITY: usize = 16_384;
 /// How a node joins the Zenoh network.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ZenohOptions {
-    /// `peer` (default) or `client` (of a router).
+    /// `peer` (default), `client` (of a router) or `router`
+    /// ([`open_router`]).
     pub mode: String,
     /// Endpoints to listen on (`tcp/127.0.0.1:7447`).
     pub listen: Vec<String>,
@@ -93,8 +94,8 @@ impl ZenohOptions {
     /// The Zenoh configuration of these options for node `name` (whose
     /// certificate a TLS folder holds).
     pub fn config(&self, name: &str) -> Result<zenoh::Config, TransportError> {
-        if !matches!(self.mode.as_str(), "peer" | "client") {
-            return Err(TransportError(format!("mode {:?}: expected peer or client", self.mode)));
+        if !matches!(self.mode.as_str(), "peer" | "client" | "router") {
+            return Err(TransportError(format!("mode {:?}: expected peer, client or router", self.mode)));
         }
         let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
         let mut settings = vec![
@@ -251,4 +252,13 @@ impl Endpoint for ZenohEndpoint {
     fn departures(&mut self) -> Vec<String> {
         std::mem::take(&mut *self.departed.lock().unwrap_or_else(|e| e.into_inner()))
     }
+}
+
+/// A Zenoh router with `opts` (its mode forced to `router`): it routes
+/// between its clients and, through the routers it connects to, between
+/// theirs (docs/deployment.md §Network set-up). It runs until the session
+/// is dropped.
+pub fn open_router(opts: &ZenohOptions) -> Result<zenoh::Session, TransportError> {
+    let opts = ZenohOptions { mode: "router".into(), ..opts.clone() };
+    zenoh::open(opts.config("router")?).wait().map_err(|e| TransportError(format!("opening the zenoh router: {e}")))
 }

@@ -20,6 +20,11 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// Launches scenario `name` (cut to `t_end` if given) and compares its
 /// folder with `skein run`'s.
 fn launched_equals_skein_run(name: &str, t_end: Option<f64>) {
+    launched_with_equals_skein_run(name, t_end, &[]);
+}
+
+/// [`launched_equals_skein_run`] with `extra` arguments to `launch`.
+fn launched_with_equals_skein_run(name: &str, t_end: Option<f64>, extra: &[&str]) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let path = match t_end {
@@ -38,7 +43,9 @@ fn launched_equals_skein_run(name: &str, t_end: Option<f64>) {
     skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
 
     let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
-        .args(["launch", "--lockstep", "--quiet", "--out"])
+        .args(["launch", "--lockstep", "--quiet"])
+        .args(extra)
+        .arg("--out")
         .arg(&net)
         .arg(&path)
         .output()
@@ -71,6 +78,15 @@ fn paper_fig4_over_processes_radio() {
 #[test]
 fn hierarchy_12_over_processes_radio() {
     launched_equals_skein_run("hierarchy-12-rk4-radio", Some(8.0));
+}
+
+/// The second topology that works: a Zenoh router per alliance, the
+/// alliance's agents its clients, the routers connected to each other, the
+/// recorder a client of the first. Every message between alliances crosses
+/// two routers, and the run is still `skein run`'s to the byte.
+#[test]
+fn hierarchy_12_through_a_router_per_alliance() {
+    launched_with_equals_skein_run("hierarchy-12-rk4-radio", Some(4.0), &["--routers"]);
 }
 
 /// A scenario lockstep cannot run is refused before any process starts.
