@@ -39,7 +39,9 @@
 //! usable message at all (every neighbour gone and, for an AA, the leader
 //! too) holds its vehicle in place and says so, until a message comes.
 //! SIGTERM (or SIGINT) makes a node publish its leaving message, hold its
-//! vehicle and end.
+//! vehicle and end; so does the agent's own failure scheduled in the
+//! scenario (`[[events]] fail`), which the others then handle as any lost
+//! node. Formation changes of `[[events]]` apply at their times.
 //!
 //! **Deadlines.** A tick computed later than one tick period (wall) after
 //! its time has missed its deadline; [`AgentReport`] counts them and gives
@@ -53,6 +55,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Result, anyhow, bail};
 use skein_core::comm::{DEFAULT_STALENESS, Hold, Tier};
 use skein_core::control::{AgentInputs, LeaderMessage, SensedAgent};
+use skein_core::events::Action;
 use skein_core::integrate::{IntegrateError, Integrator, OdeSystem, Stats};
 use skein_core::leader::LeaderState;
 use skein_core::math::Vector;
@@ -399,6 +402,8 @@ pub fn agent_dim<const D: usize>(
         endpoint.publish(&wire::key_of(&opts.swarm, &msg), wire::encode(&msg)).map_err(|e| anyhow!("{e}"))
     };
 
+    let mut events: VecDeque<skein_core::events::Event<D>> = model.events.iter().cloned().collect();
+    events.make_contiguous().sort_by(|a, b| a.t.total_cmp(&b.t));
     let last = (t_end * opts.rate).round() as u64;
     for k in 0..=last {
         let t = (k as f64 * dt).min(t_end);
@@ -482,13 +487,30 @@ pub fn agent_dim<const D: usize>(
                 }
             }
         }
-        if stop.load(Ordering::Relaxed) {
+        // The scenario's events that are due: this agent's own failure
+        // ends its node (the others see it leave); a formation change
+        // applies to this node's model; another agent's failure is that
+        // agent's node's to act out.
+        let mut fails = false;
+        while events.front().is_some_and(|e| e.t <= t) {
+            let e = events.pop_front().expect("checked");
+            match e.action {
+                Action::Fail(i) if i == agent => fails = true,
+                Action::Fail(_) => {}
+                ref action => {
+                    let mut y = [xs.as_slice(), vs.as_slice()].concat();
+                    model.apply(t, action, &mut y, &mut Vec::new()).map_err(|e| anyhow!("agent-{me}: {e}"))?;
+                }
+            }
+        }
+        if stop.load(Ordering::Relaxed) || fails {
             // The last message says where the vehicle holds.
             vehicle.hold(t).map_err(|e| anyhow!("agent-{me}: {e}"))?;
             let state = vehicle.state(t).map_err(|e| anyhow!("agent-{me}: {e}"))?;
             let (x, v) = (Vector::<D>::from(state.position), Vector::<D>::from(state.velocity));
             publish(&mut endpoint, &model, k, stage::LEAVING, t, &x, &v)?;
-            log(format!("leaving at t = {t:.3} on a signal; the vehicle holds"));
+            let why = if fails { "its scheduled failure ([[events]] fail)" } else { "a signal" };
+            log(format!("leaving at t = {t:.3} on {why}; the vehicle holds"));
             report.left = true;
             report.t_end = t;
             return finish(report, late);

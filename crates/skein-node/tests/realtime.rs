@@ -237,3 +237,35 @@ fn sigterm_makes_a_node_leave_and_hold() {
         assert!(r.3.abs() < 1e-9, "agent 3 has velocity after leaving: {r:?}");
     }
 }
+
+/// The failover preset's `[[events]] fail = [1]` at 15 s: agent 1's node
+/// leaves at that time, and agents 2, 3 and 4 elect one new AA among
+/// themselves within a few ticks (the simulator elects at the instant).
+#[test]
+fn a_scheduled_failure_is_acted_out_by_its_node() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skein-scenario/presets/failover.toml");
+    let out = Command::new(EXE)
+        .args(["launch", "--quiet", "--speed", "5", "--out"])
+        .arg(dir.path().join("net"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{log}");
+    let left = log.lines().find(|l| l.contains("agent-1: leaving at")).expect(&log);
+    assert!(left.contains("t = 15.000") && left.contains("scheduled failure"), "{left}");
+    let mut follows = std::collections::BTreeMap::new();
+    for l in log.lines().filter(|l| l.contains(": alliance 1: AA ")) {
+        let who: usize = l.split("agent-").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
+        let to: usize = l.rsplit("-> ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
+        let t = time_in(l);
+        assert!((15.0..15.5).contains(&t) || follows.contains_key(&who), "election at t = {t}: {l}");
+        follows.insert(who, to);
+    }
+    assert_eq!(follows.keys().copied().collect::<Vec<_>>(), vec![2, 3, 4], "{log}");
+    let aa = follows[&2];
+    assert!(follows.values().all(|&a| a == aa) && aa != 1, "{follows:?}");
+    eprintln!("failover in real time: agent {aa} elected ({left})");
+}
