@@ -211,7 +211,7 @@ pub struct AgentReport {
     pub late_ms: [f64; 3],
     /// States published.
     pub published: u64,
-    /// Payloads received, and those the decoder rejected.
+    /// Payloads received.
     pub received: u64,
     /// Payloads rejected by the decoder.
     pub rejected: u64,
@@ -371,9 +371,21 @@ pub fn agent_dim<const D: usize>(
     let mut seq = 0u64;
     let mut next_beacon = 0.0;
     let mut holding = false;
-    let (mut xs, mut vs) = (vec![0.0; n * D], vec![0.0; n * D]);
+    // The view `[x; v]` of every agent, which are fresh, and the election's
+    // candidates: buffers kept across ticks.
+    let mut y = vec![0.0; 2 * n * D];
+    let mut fresh = vec![false; n];
+    let mut view: Vec<Candidate> = Vec::with_capacity(members.len());
     let mut sensed: Vec<SensedAgent<D>> = Vec::with_capacity(n);
     let mut neighbors = Vec::with_capacity(n);
+    // Agent `j` is gone (left, token vanished, stale): dropped at once.
+    let forget = |j: usize, held: &mut [Option<Heard<D>>], gone: &mut [bool], election: &mut Election| {
+        held[j] = None;
+        if !gone[j] {
+            gone[j] = true;
+            election.gone(j);
+        }
+    };
     let log = |what: String| say(&format!("skein-node: agent-{me}: {what}"));
 
     let mut publish = |endpoint: &mut Box<dyn Endpoint>,
@@ -424,9 +436,7 @@ pub fn agent_dim<const D: usize>(
                         Ok(Message::State(m)) if (m.id as usize) <= n && m.id as usize != me => {
                             let j = m.id as usize - 1;
                             if m.stage == stage::LEAVING {
-                                held[j] = None;
-                                gone[j] = true;
-                                election.gone(j);
+                                forget(j, &mut held, &mut gone, &mut election);
                                 log(format!("agent {} left at t = {now:.3}", m.id));
                             } else if m.stage == stage::BEACON && held[j].is_none_or(|h| m.t > h.sent) {
                                 held[j] = Some(Heard {
@@ -472,9 +482,7 @@ pub fn agent_dim<const D: usize>(
                     && (1..=n).contains(&j)
                     && j != me
                 {
-                    held[j - 1] = None;
-                    gone[j - 1] = true;
-                    election.gone(j - 1);
+                    forget(j - 1, &mut held, &mut gone, &mut election);
                     log(format!("agent-{j}'s liveliness token is gone at t = {:.3}", clock.now()));
                 }
             }
@@ -498,7 +506,6 @@ pub fn agent_dim<const D: usize>(
                 Action::Fail(i) if i == agent => fails = true,
                 Action::Fail(_) => {}
                 ref action => {
-                    let mut y = [xs.as_slice(), vs.as_slice()].concat();
                     model.apply(t, action, &mut y, &mut Vec::new()).map_err(|e| anyhow!("agent-{me}: {e}"))?;
                 }
             }
@@ -519,41 +526,31 @@ pub fn agent_dim<const D: usize>(
         let (x_i, v_i) = (Vector::<D>::from(state.position), Vector::<D>::from(state.velocity));
 
         // The view: own state true, the others' as held, the stale dropped.
-        let mut fresh = vec![false; n];
         for j in 0..n {
-            let (x, v) = if j == agent {
-                fresh[j] = true;
-                (x_i, v_i)
-            } else if let Some(h) = held[j] {
-                let tier = model.tier_between(agent, j);
-                if t - h.sent < staleness(tier) {
-                    fresh[j] = true;
-                    (h.x_at(hold, t), h.v)
-                } else {
-                    held[j] = None;
-                    if !gone[j] {
-                        gone[j] = true;
-                        election.gone(j);
-                    }
-                    (Vector::<D>::zeros(), Vector::<D>::zeros())
-                }
-            } else {
-                (Vector::<D>::zeros(), Vector::<D>::zeros())
+            if j != agent
+                && let Some(h) = held[j]
+                && t - h.sent >= staleness(model.tier_between(agent, j))
+            {
+                forget(j, &mut held, &mut gone, &mut election);
+            }
+            let (x, v) = match held[j] {
+                _ if j == agent => (x_i, v_i),
+                Some(h) => (h.x_at(hold, t), h.v),
+                None => (Vector::<D>::zeros(), Vector::<D>::zeros()),
             };
-            xs[j * D..(j + 1) * D].copy_from_slice(x.as_slice());
-            vs[j * D..(j + 1) * D].copy_from_slice(v.as_slice());
+            fresh[j] = j == agent || held[j].is_some();
+            y[j * D..(j + 1) * D].copy_from_slice(x.as_slice());
+            y[(n + j) * D..(n + j + 1) * D].copy_from_slice(v.as_slice());
         }
+        let (xs, vs) = y.split_at(n * D);
 
         // The election: the members this node holds alive, by the rule.
         let l_plan = model.leader.state(t);
         let anchor = l_plan.x + model.structure.alliances()[a].offset;
-        let view: Vec<Candidate> = members
-            .iter()
-            .filter(|&&j| fresh[j])
-            .map(|&j| {
-                candidate(j, &Vector::<D>::from_column_slice(&xs[j * D..(j + 1) * D]), &anchor, degree_of(&model, j))
-            })
-            .collect();
+        view.clear();
+        view.extend(members.iter().filter(|&&j| fresh[j]).map(|&j| {
+            candidate(j, &Vector::<D>::from_column_slice(&xs[j * D..(j + 1) * D]), &anchor, degree_of(&model, j))
+        }));
         let decision = election.tick(t, &view);
         for m in &decision.announce {
             let msg = Message::Aa(m.clone());
@@ -585,7 +582,7 @@ pub fn agent_dim<const D: usize>(
                 .topology
                 .neighbors(agent)
                 .filter(|&j| fresh[j])
-                .map(|j| model.neighbor_message(agent, j, &xs, &vs, frame)),
+                .map(|j| model.neighbor_message(agent, j, xs, vs, frame)),
         );
         let leader_input = match leader {
             Some(h) if model.structure.is_aa(agent) && t - h.sent < staleness(Tier::Leader) => {
@@ -607,9 +604,6 @@ pub fn agent_dim<const D: usize>(
                 log(format!("t = {t:.3}: messages again: the controller flies"));
                 holding = false;
             }
-            let mut y = Vec::with_capacity(2 * n * D);
-            y.extend_from_slice(&xs);
-            y.extend_from_slice(&vs);
             let own = model.agent_state(agent, t, &y);
             let inputs = AgentInputs { own, sensed: &sensed, neighbors: &neighbors, leader: leader_input };
             let u = model.agent_control(agent, t, &inputs);

@@ -267,19 +267,7 @@ fn killing_an_aa_in_its_namespace_elects_one_new_aa() {
         sh(&["kill", "-KILL", pid]).unwrap();
     }
     let lines = finish(child);
-    let log = lines.join("\n");
-    let mut follows = std::collections::BTreeMap::new();
-    let mut first = f64::INFINITY;
-    for l in lines.iter().filter(|l| l.contains(": alliance 1: AA ")) {
-        let who: usize = l.split("agent-").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
-        let to: usize = l.rsplit("-> ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
-        let t: f64 = l.rsplit("t = ").next().unwrap().trim().parse().unwrap();
-        first = first.min(t);
-        follows.insert(who, to);
-    }
-    assert_eq!(follows.len(), 3, "agents 2, 3 and 4 each report the new AA:\n{log}");
-    let aa = follows[&2];
-    assert!(follows.values().all(|&a| a == aa), "{follows:?}");
+    let (aa, first) = common::new_aa_of_alliance_1(&lines);
     let gone: f64 = lines
         .iter()
         .filter(|l| l.contains("agent-1's liveliness token is gone"))

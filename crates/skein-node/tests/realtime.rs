@@ -163,12 +163,6 @@ fn launch_and_signal(path: &Path, out: &Path, speed: f64, id: usize, signal: &st
     lines
 }
 
-/// The time `t = …` in a log line.
-fn time_in(line: &str) -> f64 {
-    let at = line.find("t = ").unwrap_or_else(|| panic!("no time in {line}")) + 4;
-    line[at..].split(|c: char| !(c.is_ascii_digit() || c == '.')).next().unwrap().parse().unwrap()
-}
-
 #[test]
 fn killing_an_aa_elects_one_new_aa_and_its_alliance_recovers() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -179,31 +173,12 @@ fn killing_an_aa_elects_one_new_aa_and_its_alliance_recovers() {
     let lines = launch_and_signal(&path, &out, 4.0, 1, "-KILL", Duration::from_secs(3));
     let log = lines.join("\n");
     // Every survivor of alliance 1 (agents 2, 3, 4) follows the same new AA.
-    let changes: Vec<&String> = lines.iter().filter(|l| l.contains("alliance 1: AA 1 -> ")).collect();
-    let new_aa: Vec<usize> = changes
-        .iter()
-        .map(|l| l.split("AA 1 -> ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
-        .collect();
-    assert!(!new_aa.is_empty(), "no election:\n{log}");
-    let mut last_of = std::collections::BTreeMap::new();
-    for l in lines.iter().filter(|l| l.contains(": alliance 1: AA ")) {
-        let who: usize = l.split("agent-").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
-        let to: usize = l.rsplit("-> ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
-        last_of.insert(who, to);
-    }
-    let aa = *last_of.values().next().unwrap();
-    assert!(last_of.values().all(|&a| a == aa), "the survivors disagree on the AA: {last_of:?}\n{log}");
-    assert!((2..=4).contains(&aa));
+    let (aa, elected) = common::new_aa_of_alliance_1(&lines);
     let gone = lines.iter().find(|l| l.contains("agent-1's liveliness token is gone")).expect(&log);
-    let elected = changes.iter().map(|l| time_in(l)).fold(f64::INFINITY, f64::min);
-    eprintln!("AA 1 killed, seen gone at t = {:.3}, agent {aa} elected at t = {elected:.3}", time_in_or_zero(gone));
+    eprintln!("AA 1 killed, seen gone at t = {:.3}, agent {aa} elected at t = {elected:.3}", common::time_in(gone));
     assert!(lines.iter().any(|l| l.contains("lost during the run: agent 1")), "{log}");
 
     common::alliance_1_recovered(&out, aa);
-}
-
-fn time_in_or_zero(line: &str) -> f64 {
-    if line.contains("t = ") { time_in(line) } else { 0.0 }
 }
 
 #[test]
@@ -215,7 +190,7 @@ fn sigterm_makes_a_node_leave_and_hold() {
     let lines = launch_and_signal(&path, &out, 4.0, 3, "-TERM", Duration::from_secs(2));
     let log = lines.join("\n");
     let left = lines.iter().find(|l| l.contains("agent-3: leaving at")).expect(&log);
-    let t_left = time_in(left);
+    let t_left = common::time_in(left);
     // Every other node heard the leaving message.
     for id in [1, 2, 4] {
         assert!(lines.iter().any(|l| l.contains(&format!("agent-{id}: agent 3 left"))), "agent {id}:\n{log}");
@@ -256,16 +231,8 @@ fn a_scheduled_failure_is_acted_out_by_its_node() {
     assert!(out.status.success(), "{log}");
     let left = log.lines().find(|l| l.contains("agent-1: leaving at")).expect(&log);
     assert!(left.contains("t = 15.000") && left.contains("scheduled failure"), "{left}");
-    let mut follows = std::collections::BTreeMap::new();
-    for l in log.lines().filter(|l| l.contains(": alliance 1: AA ")) {
-        let who: usize = l.split("agent-").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
-        let to: usize = l.rsplit("-> ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
-        let t = time_in(l);
-        assert!((15.0..15.5).contains(&t) || follows.contains_key(&who), "election at t = {t}: {l}");
-        follows.insert(who, to);
-    }
-    assert_eq!(follows.keys().copied().collect::<Vec<_>>(), vec![2, 3, 4], "{log}");
-    let aa = follows[&2];
-    assert!(follows.values().all(|&a| a == aa) && aa != 1, "{follows:?}");
+    let lines: Vec<&str> = log.lines().collect();
+    let (aa, elected) = common::new_aa_of_alliance_1(&lines);
+    assert!((15.0..15.5).contains(&elected), "first election at t = {elected}");
     eprintln!("failover in real time: agent {aa} elected ({left})");
 }

@@ -93,3 +93,29 @@ pub fn alliance_1_recovered(out: &Path, aa: usize) {
         }
     }
 }
+
+/// The time `t = …` of a node's log line.
+pub fn time_in(line: &str) -> f64 {
+    let at = line.find("t = ").unwrap_or_else(|| panic!("no time in {line}")) + 4;
+    line[at..].split(|c: char| !(c.is_ascii_digit() || c == '.')).next().unwrap().parse().unwrap()
+}
+
+/// Alliance 1's new AA from the nodes' log lines
+/// (`agent-K: alliance 1: AA a -> b at t = T`): checks that agents 2, 3
+/// and 4 each report a change and all end following one AA other than 1;
+/// returns it and the time of the first change.
+pub fn new_aa_of_alliance_1<S: AsRef<str>>(lines: &[S]) -> (usize, f64) {
+    let mut follows = std::collections::BTreeMap::new();
+    let mut first = f64::INFINITY;
+    for l in lines.iter().map(|l| l.as_ref()).filter(|l| l.contains(": alliance 1: AA ")) {
+        let who: usize = l.split("agent-").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
+        let to: usize = l.rsplit("-> ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
+        first = first.min(time_in(l));
+        follows.insert(who, to);
+    }
+    let log = || lines.iter().map(|l| l.as_ref()).collect::<Vec<_>>().join("\n");
+    assert_eq!(follows.keys().copied().collect::<Vec<_>>(), vec![2, 3, 4], "{}", log());
+    let aa = follows[&2];
+    assert!(aa != 1 && follows.values().all(|&a| a == aa), "the survivors disagree: {follows:?}\n{}", log());
+    (aa, first)
+}
