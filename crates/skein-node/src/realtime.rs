@@ -626,10 +626,12 @@ pub fn agent_dim<const D: usize>(
         report.ticks += 1;
         report.t_end = t;
     }
-    vehicle.hold(t_end).map_err(|e| anyhow!("agent-{me}: {e}"))?;
+    // The run ends in flight: the leaving message carries the state at
+    // `t_end` (the recorder's last sample), and the vehicle holds after it.
     let state = vehicle.state(t_end).map_err(|e| anyhow!("agent-{me}: {e}"))?;
     let (x, v) = (Vector::<D>::from(state.position), Vector::<D>::from(state.velocity));
     publish(&mut endpoint, &model, last + 1, stage::LEAVING, t_end, &x, &v)?;
+    vehicle.hold(t_end).map_err(|e| anyhow!("agent-{me}: {e}"))?;
     finish(report, late)
 }
 
