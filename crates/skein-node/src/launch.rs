@@ -13,6 +13,9 @@
 //! With [`LaunchOptions::routers`] the nodes are instead the clients of a
 //! Zenoh router per alliance (`skein-node router`), the routers connected
 //! to each other: the second topology that works (docs/deployment.md).
+//! A scenario whose `[network]` lists the agents places every node
+//! itself ([`crate::placement`]): the launcher starts its routers, and
+//! each node reads its own links from the file.
 //!
 //! In real time the launcher is also the coordinator: once every node is
 //! up it publishes the clock's epoch, and an agent lost during the run
@@ -39,6 +42,7 @@ use skein_scenario::validate::{ValidateOptions, validate};
 use crate::auth;
 use crate::bus::{Endpoint, Replay};
 use crate::node::{NodeOptions, agent_count, dim, lockstep_dt, record, record_realtime};
+use crate::placement::{LinkArgs, Role, placed_by_scenario, zenoh_options};
 use crate::wire::{self, FORMAT_VERSION, HelloMsg, Message};
 use crate::zenoh_bus::{ZenohEndpoint, ZenohOptions};
 
@@ -198,9 +202,13 @@ fn free_port() -> Result<u16> {
     Ok(l.local_addr()?.port())
 }
 
-/// The swarm name of a scenario: its name with every character outside
-/// `[A-Za-z0-9_-]` replaced by `_`, cut to the name limit.
+/// The swarm name of a scenario: `[network] swarm`, else its name with
+/// every character outside `[A-Za-z0-9_-]` replaced by `_`, cut to the
+/// name limit.
 pub fn swarm_name(scenario: &Scenario) -> String {
+    if let Some(name) = scenario.network.as_ref().and_then(|n| n.swarm.clone()) {
+        return name;
+    }
     let s: String = scenario
         .name
         .chars()
@@ -293,6 +301,10 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     if opts.routers && (opts.netns.is_some() || opts.tls.is_some()) {
         bail!("--routers: the routers run on loopback without TLS (drop --netns and --tls)");
     }
+    let by_scenario = placed_by_scenario(&scenario);
+    if by_scenario {
+        check_placement(&scenario, n, opts)?;
+    }
     // The routers (one per alliance) first: a client cannot open before
     // its router is up.
     let alliance_of = alliances_of(&built);
@@ -304,6 +316,21 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
         Vec::new()
     };
     let router_ep = |a: usize| format!("tcp/127.0.0.1:{}", router_ports[a]);
+    if by_scenario {
+        // The scenario's routers, each placed by its own entry.
+        let listed = scenario.network.as_ref().map_or(&[][..], |net| &net.routers[..]);
+        for (k, r) in listed.iter().enumerate() {
+            let mut cmd = Command::new(&opts.exe);
+            cmd.arg("router").arg("--scenario").arg(scenario_path).arg("--name").arg(&r.name).stdin(Stdio::null());
+            let child = cmd.spawn().with_context(|| format!("starting router {}", r.name))?;
+            routers.0.push((k + 1, child));
+            for e in &r.listen {
+                if let Some(port) = loopback_tcp_port(e) {
+                    wait_for_port(port, opts.startup).with_context(|| format!("router {} never listened", r.name))?;
+                }
+            }
+        }
+    }
     for a in 0..router_ports.len() {
         let mut cmd = Command::new(&opts.exe);
         cmd.arg("router").arg("--listen").arg(router_ep(a)).stdin(Stdio::null());
@@ -316,6 +343,11 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .with_context(|| format!("the router of alliance {} never listened", a + 1))?;
     }
     let zopts = match router_ports.first() {
+        _ if by_scenario => ZenohOptions {
+            tls: opts.tls.clone(),
+            drop_when_congested: opts.realtime.is_some(),
+            ..zenoh_options(&scenario, Role::Recorder, &LinkArgs::default())?
+        },
         Some(_) => ZenohOptions {
             mode: "client".into(),
             connect: vec![router_ep(0)],
@@ -363,7 +395,9 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg("--startup-ms")
             .arg(opts.startup.as_millis().to_string())
             .stdin(Stdio::null());
-        if router_ports.is_empty() {
+        if by_scenario {
+            // The agent reads its links from the scenario.
+        } else if router_ports.is_empty() {
             cmd.arg("--listen").arg(endpoint(id));
             for k in 0..id {
                 cmd.arg("--connect").arg(endpoint(k));
@@ -400,7 +434,9 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             .arg("--startup-ms")
             .arg(opts.startup.as_millis().to_string())
             .stdin(Stdio::null());
-        if router_ports.is_empty() {
+        if by_scenario {
+            // The leader reads its links from the scenario.
+        } else if router_ports.is_empty() {
             cmd.arg("--listen").arg(endpoint(n + 1));
             for k in 0..=n {
                 cmd.arg("--connect").arg(endpoint(k));
@@ -487,6 +523,42 @@ fn alliances_of(built: &BuiltModel) -> Vec<usize> {
         BuiltModel::D2(b) => of(&b.model),
         BuiltModel::D3(b) => of(&b.model),
     }
+}
+
+/// Checks that the scenario's `[network]` places every node `launch`
+/// starts, and that no option places them too.
+fn check_placement(scenario: &Scenario, n: usize, opts: &LaunchOptions) -> Result<()> {
+    let origin = &scenario.origin;
+    let clash = [
+        ("--base-port", opts.base_port.is_some()),
+        ("--routers", opts.routers),
+        ("--netns", opts.netns.is_some()),
+        ("--udp", opts.udp),
+    ];
+    if let Some((flag, _)) = clash.iter().find(|(_, on)| *on) {
+        bail!("{flag}: the [network] section of {origin} places every node (drop {flag}, or the section's agents)");
+    }
+    let Some(net) = &scenario.network else { return Ok(()) };
+    let mut missing: Vec<String> =
+        (1..=n).filter(|&id| net.agent(id).is_none()).map(|id| Role::Agent(id).entry()).collect();
+    if opts.realtime.is_some() && net.leader.is_none() {
+        missing.push(Role::Leader.entry());
+    }
+    if net.recorder.is_none() {
+        missing.push(Role::Recorder.entry());
+    }
+    if !missing.is_empty() {
+        bail!("{origin}: [network] places some nodes, and launch starts them all: add {}", missing.join(", "));
+    }
+    Ok(())
+}
+
+/// The port of a `tcp/127.0.0.1:<port>` or `tcp/localhost:<port>` endpoint.
+fn loopback_tcp_port(endpoint: &str) -> Option<u16> {
+    let rest = endpoint.strip_prefix("tcp/")?;
+    let address = rest.split(['?', '#']).next()?;
+    let (host, port) = address.rsplit_once(':')?;
+    matches!(host, "127.0.0.1" | "localhost").then(|| port.parse().ok()).flatten()
 }
 
 /// Waits until something listens on TCP port `port` of loopback.

@@ -15,6 +15,8 @@
 //! - [`realtime`]: the other clock: every node on its own control timer,
 //!   the AA election over the network, the recorder's feed;
 //! - [`launch`]: every node as its own OS process on this machine;
+//!   [`placement`]: each node's links, from its command line or the
+//!   scenario's `[network]`;
 //! - [`vehicle`]: what a node flies ([`vehicle::Vehicle`]); [`autopilot`]:
 //!   a MAVLink autopilot as that vehicle, and the choice of vehicle;
 //! - [`keys`]: the swarm roster and key files; [`auth`]: authenticated
@@ -32,6 +34,7 @@ pub mod keys;
 pub mod launch;
 pub mod lockstep;
 pub mod node;
+pub mod placement;
 pub mod realtime;
 pub mod tls;
 pub mod vehicle;

@@ -16,9 +16,11 @@ use skein_node::launch::{
     rendezvous, swarm_name,
 };
 use skein_node::node::{NodeOptions, agent_count, dim, run_agent};
+use skein_node::placement::{self, LinkArgs, Role};
 use skein_node::wire::{self, FORMAT_VERSION, LeaderMsg, Message};
 use skein_node::zenoh_bus::{DEFAULT_LEASE_MS, ZenohEndpoint, ZenohOptions};
 use skein_node::{auth, keys, realtime, tls};
+use skein_scenario::Scenario;
 use skein_scenario::scenario::BuiltModel;
 
 #[derive(Parser)]
@@ -28,24 +30,27 @@ struct Cli {
     command: Cmd,
 }
 
-/// How a node joins the network.
+/// How a node joins the network (what it leaves out comes from the
+/// scenario's `[network]`, docs/network.md).
 #[derive(Args, Clone)]
 struct Net {
-    /// The swarm's name in key expressions (default: the scenario's name).
+    /// The swarm's name in key expressions (default: `[network] swarm`, else the scenario's name).
     #[arg(long)]
     swarm: Option<String>,
-    /// Zenoh mode: peer, or client of a router.
-    #[arg(long, default_value = "peer")]
-    mode: String,
-    /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
+    /// Zenoh mode: peer, or client of a router (default: the node's `[network]` entry, else peer).
+    #[arg(long)]
+    mode: Option<String>,
+    /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447; with
+    /// --connect it replaces the node's `[network]` entry.
     #[arg(long)]
     listen: Vec<String>,
     /// An endpoint to connect to (repeatable), e.g. tcp/10.0.0.2:7447.
     #[arg(long)]
     connect: Vec<String>,
-    /// Link lease in ms (a partitioned node is seen gone within it).
-    #[arg(long, default_value_t = DEFAULT_LEASE_MS)]
-    lease_ms: u64,
+    /// Link lease in ms (a partitioned node is seen gone within it; default:
+    /// `[network] lease_ms`, else 2000).
+    #[arg(long)]
+    lease_ms: Option<u64>,
     /// Gossip scouting: peers find each other through those they reach.
     #[arg(long)]
     gossip: bool,
@@ -56,18 +61,18 @@ struct Net {
 }
 
 impl Net {
-    /// The Zenoh options; in real time a congested link drops (`realtime`).
-    fn zenoh(&self, realtime: bool) -> ZenohOptions {
-        ZenohOptions {
-            drop_when_congested: realtime,
+    /// The Zenoh options of node `role` of `scenario`; in real time a
+    /// congested link drops (`realtime`).
+    fn zenoh(&self, scenario: &Scenario, role: Role, realtime: bool) -> Result<ZenohOptions> {
+        let args = LinkArgs {
             mode: self.mode.clone(),
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             lease_ms: self.lease_ms,
             gossip: self.gossip,
-            tls: self.tls.clone(),
-            ..ZenohOptions::default()
-        }
+        };
+        let opts = placement::zenoh_options(scenario, role, &args)?;
+        Ok(ZenohOptions { drop_when_congested: realtime, tls: self.tls.clone(), ..opts })
     }
 }
 
@@ -192,15 +197,22 @@ enum Cmd {
     /// Run a Zenoh router (its clients' messages routed to each other and
     /// to the routers it connects to) until SIGTERM or SIGINT.
     Router {
-        /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
-        #[arg(long, required = true)]
+        /// The scenario whose `[[network.routers]]` entry --name places it.
+        #[arg(long, requires = "name")]
+        scenario: Option<PathBuf>,
+        /// The router's name in the scenario's `[[network.routers]]`.
+        #[arg(long, requires = "scenario")]
+        name: Option<String>,
+        /// An endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447;
+        /// it replaces the scenario's entry.
+        #[arg(long, required_unless_present = "scenario")]
         listen: Vec<String>,
         /// Another router to connect to (repeatable).
         #[arg(long)]
         connect: Vec<String>,
-        /// Link lease in ms.
-        #[arg(long, default_value_t = DEFAULT_LEASE_MS)]
-        lease_ms: u64,
+        /// Link lease in ms (default: `[network] lease_ms`, else 2000).
+        #[arg(long)]
+        lease_ms: Option<u64>,
     },
 }
 
@@ -367,13 +379,13 @@ fn run(cli: Cli) -> Result<()> {
             let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
             wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
             let me = agent_name(id);
+            let zopts = net.zenoh(&scenario, Role::Agent(id), rt.realtime)?;
             let sealed = |e: Box<dyn Endpoint>| match &keys {
                 Some(dir) => auth::seal_from_dir(e, dir, &swarm, &me, dim(&built), policy).map(|(e, c)| (e, Some(c))),
                 None => Ok((e, None)),
             };
-            let (endpoint, counts) = sealed(Box::new(
-                ZenohEndpoint::open(&net.zenoh(rt.realtime), &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?,
-            ))?;
+            let (endpoint, counts) =
+                sealed(Box::new(ZenohEndpoint::open(&zopts, &swarm, &me).map_err(|e| anyhow!("{me}: {e}"))?))?;
             let startup = Duration::from_millis(startup_ms);
             if rt.realtime {
                 // Connected and airborne before the node meets the others, so the
@@ -391,7 +403,7 @@ fn run(cli: Cli) -> Result<()> {
                         clock.now()
                     );
                 }
-                let opts = realtime::RealtimeOptions { swarm, rate: rt.rate, lease: net.lease_ms as f64 / 1e3 };
+                let opts = realtime::RealtimeOptions { swarm, rate: rt.rate, lease: zopts.lease_ms as f64 / 1e3 };
                 let report = realtime::run_agent(built, id - 1, ready, endpoint, clock, &opts)?;
                 realtime::say(&format!("skein-node: {me}: ended at t = {}: {}", report.t_end, report.line()));
             } else {
@@ -415,8 +427,9 @@ fn run(cli: Cli) -> Result<()> {
             let (scenario, built) = load_scenario(&path)?;
             let swarm = net.swarm.clone().unwrap_or_else(|| swarm_name(&scenario));
             wire::check_name("--swarm", &swarm).map_err(|e| anyhow!(e))?;
+            let zopts = net.zenoh(&scenario, Role::Leader, true)?;
             let endpoint: Box<dyn Endpoint> =
-                Box::new(ZenohEndpoint::open(&net.zenoh(true), &swarm, LEADER).map_err(|e| anyhow!("leader: {e}"))?);
+                Box::new(ZenohEndpoint::open(&zopts, &swarm, LEADER).map_err(|e| anyhow!("leader: {e}"))?);
             let endpoint = match &keys {
                 Some(dir) => {
                     auth::seal_from_dir(endpoint, dir, &swarm, LEADER, dim(&built), auth::Policy::real_time())?.0
@@ -431,8 +444,21 @@ fn run(cli: Cli) -> Result<()> {
                 BuiltModel::D3(b) => publish_leader(&mut *endpoint, &swarm, &b.model, b.settings.t_end, rate, clock),
             }
         }
-        Cmd::Router { listen, connect, lease_ms } => {
-            let opts = ZenohOptions { listen, connect, lease_ms, ..ZenohOptions::default() };
+        Cmd::Router { scenario, name, listen, connect, lease_ms } => {
+            let opts = match (&scenario, &name) {
+                (Some(path), Some(name)) => {
+                    let (scenario, _) = load_scenario(path)?;
+                    let args = LinkArgs { listen, connect, lease_ms, ..LinkArgs::default() };
+                    placement::zenoh_options(&scenario, Role::Router(name), &args)?
+                }
+                _ => ZenohOptions {
+                    mode: "router".into(),
+                    listen,
+                    connect,
+                    lease_ms: lease_ms.unwrap_or(DEFAULT_LEASE_MS),
+                    ..ZenohOptions::default()
+                },
+            };
             let _session = skein_node::zenoh_bus::open_router(&opts).map_err(|e| anyhow!("router: {e}"))?;
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {

@@ -89,6 +89,101 @@ fn hierarchy_12_through_a_router_per_alliance() {
     launched_with_equals_skein_run("hierarchy-12-rk4-radio", Some(4.0), &["--routers"]);
 }
 
+/// paper-fig4-rk4 cut to 10 s with `network` appended, in `dir`.
+fn fig4_with_network(dir: &Path, network: &str) -> PathBuf {
+    let text = std::fs::read_to_string(scenario("paper-fig4-rk4")).unwrap();
+    let cut = text.replace("t_end = 50.0", "t_end = 10.0");
+    let p = dir.join("paper-fig4-network.toml");
+    std::fs::write(&p, format!("{cut}\n{network}")).unwrap();
+    p
+}
+
+/// Launches `path` in lockstep, each node placed by the scenario's
+/// `[network]`, and compares the folder with `skein run`'s.
+fn placed_by_network_equals_skein_run(path: &Path, dir: &Path) {
+    let (sim, net) = (dir.join("sim"), dir.join("net"));
+    let (s, built) = load_scenario(path).unwrap();
+    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
+        .args(["launch", "--lockstep", "--quiet", "--out"])
+        .arg(&net)
+        .arg(path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "launch failed: {stderr}");
+    for f in ["trajectory.csv", "metrics.csv"] {
+        let (a, b) = (std::fs::read(sim.join(f)).unwrap(), std::fs::read(net.join(f)).unwrap());
+        assert!(a.len() > 10_000, "{f}: {} bytes", a.len());
+        assert!(a == b, "{f} differs between skein run and launch");
+    }
+}
+
+/// A full mesh of peers placed by `[network]` on fixed loopback ports
+/// (below the ephemeral range, so that no free port the other tests pick
+/// collides): each node listens on its own port and connects to the nodes
+/// before it. The agents read their links from the file (launch passes
+/// none), and the run is `skein run`'s to the byte.
+#[test]
+fn a_full_mesh_placed_by_the_scenario() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let mut network = String::from(
+        "[network]\nswarm = \"mesh-test\"\nlease_ms = 2000\n[network.recorder]\nlisten = [\"tcp/127.0.0.1:17410\"]\n",
+    );
+    for id in 1..=4 {
+        let earlier: Vec<String> = (0..id).map(|k| format!("\"tcp/127.0.0.1:{}\"", 17410 + k)).collect();
+        network.push_str(&format!(
+            "[[network.agents]]\nid = {id}\nlisten = [\"tcp/127.0.0.1:{}\"]\nconnect = [{}]\n",
+            17410 + id,
+            earlier.join(", ")
+        ));
+    }
+    placed_by_network_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path());
+}
+
+/// Two routers placed by `[network]`, connected to each other; agents 1–2
+/// and the recorder are clients of the first, agents 3–4 of the second:
+/// every message between the halves crosses both routers.
+#[test]
+fn routers_placed_by_the_scenario() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = ("tcp/127.0.0.1:17421", "tcp/127.0.0.1:17422");
+    let mut network = format!(
+        "[network]\n[[network.routers]]\nname = \"west\"\nlisten = [\"{a}\"]\n\
+         [[network.routers]]\nname = \"east\"\nlisten = [\"{b}\"]\nconnect = [\"{a}\"]\n\
+         [network.recorder]\nmode = \"client\"\nconnect = [\"{a}\"]\n"
+    );
+    for id in 1..=4 {
+        let router = if id <= 2 { a } else { b };
+        network.push_str(&format!("[[network.agents]]\nid = {id}\nmode = \"client\"\nconnect = [\"{router}\"]\n"));
+    }
+    placed_by_network_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path());
+}
+
+/// A `[network]` that places some nodes only, or an option that places
+/// them too, is refused before any process starts; so is an agent with no
+/// endpoint from either.
+#[test]
+fn a_partial_placement_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let network = "[network]\n[network.recorder]\nlisten = [\"tcp/127.0.0.1:17430\"]\n\
+                   [[network.agents]]\nid = 1\nlisten = [\"tcp/127.0.0.1:17431\"]\n";
+    let path = fig4_with_network(dir.path(), network);
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_skein-node")).args(args).arg(&path).output().unwrap();
+        assert!(!out.status.success(), "{args:?} succeeded");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let e = run(&["launch", "--lockstep"]);
+    assert!(e.contains("add [[network.agents]] id = 2, [[network.agents]] id = 3, [[network.agents]] id = 4"), "{e}");
+    let e = run(&["launch", "--lockstep", "--routers"]);
+    assert!(e.contains("--routers: the [network] section of") && e.contains("places every node"), "{e}");
+    let e = run(&["agent", "--id", "3", "--scenario"]);
+    assert!(e.contains("agent 3: no endpoint") && e.contains("[[network.agents]] id = 3"), "{e}");
+}
+
 /// A scenario lockstep cannot run is refused before any process starts.
 #[test]
 fn an_adaptive_integrator_is_refused() {

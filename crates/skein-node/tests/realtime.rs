@@ -112,6 +112,30 @@ fn paper_fig4_in_real_time_ends_where_the_simulator_does() {
     converge_alike(&net, &sim);
 }
 
+/// The same flight with every node placed by the scenario's `[network]`:
+/// UDP links (as on a radio) in a full mesh of peers on fixed loopback
+/// ports below the ephemeral range, the leader's node among them.
+#[test]
+fn paper_fig4_in_real_time_over_a_udp_mesh_placed_by_the_scenario() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let port = |k: usize| format!("\"udp/127.0.0.1:{}\"", 17440 + k);
+    let node = |k: usize| {
+        let earlier: Vec<String> = (0..k).map(port).collect();
+        format!("listen = [{}]\nconnect = [{}]\n", port(k), earlier.join(", "))
+    };
+    let mut network = format!("[network]\nlease_ms = 1000\n[network.recorder]\n{}", node(0));
+    for id in 1..=4 {
+        network.push_str(&format!("[[network.agents]]\nid = {id}\n{}", node(id)));
+    }
+    network.push_str(&format!("[network.leader]\n{}", node(5)));
+    let text = std::fs::read_to_string(scenario("paper-fig4-realtime")).unwrap();
+    let path = dir.path().join("paper-fig4-udp-mesh.toml");
+    std::fs::write(&path, format!("{text}\n{network}")).unwrap();
+    let (net, sim) = real_time_and_simulator(&path, dir.path(), 5.0);
+    converge_alike(&net, &sim);
+}
+
 #[test]
 fn hierarchy_12_in_real_time_ends_where_the_simulator_does() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

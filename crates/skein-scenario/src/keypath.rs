@@ -71,6 +71,7 @@ pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
     const INT: Kind = Kind::Int;
     const VECTOR: Kind = Kind::Vector;
     const IDS: Kind = Kind::Ids;
+    const TEXT: Kind = Kind::Text;
     let node = |kind: &'static Kind| match kind {
         Kind::Table(f) => Node::Table(f),
         Kind::Tables(f) => Node::Tables(f),
@@ -95,6 +96,7 @@ pub fn check_key_path(path: &[PathSegment]) -> Result<(), String> {
             (Node::Leaf(Kind::Box), PathSegment::Index(_)) => Node::Leaf(&VECTOR),
             (Node::Leaf(Kind::Ids), PathSegment::Index(_)) => Node::Leaf(&INT),
             (Node::Leaf(Kind::Edges), PathSegment::Index(_)) => Node::Leaf(&IDS),
+            (Node::Leaf(Kind::Texts), PathSegment::Index(_)) => Node::Leaf(&TEXT),
             (at, seg) => {
                 let holds = match at {
                     Node::Table(_) => "a table".to_string(),

@@ -15,7 +15,9 @@
 //! - [`syntax`]: one message per TOML syntax error, at the line of the mistake;
 //! - [`keypath`]: the key-path grammar of `skein sweep --param` and setting
 //!   a value at a key path;
-//! - [`presets`]: the built-in scenarios.
+//! - [`presets`]: the built-in scenarios;
+//! - [`network`]: the `[network]` section, where each node of a
+//!   distributed run listens and connects (read by `skein-node` only).
 //!
 //! ## One declaration per key
 //!
@@ -45,6 +47,7 @@
 pub mod analysis;
 pub mod error;
 pub mod keypath;
+pub mod network;
 pub mod presets;
 pub mod scenario;
 pub mod schema;

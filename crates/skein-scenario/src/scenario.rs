@@ -111,6 +111,10 @@ pub struct Scenario {
     /// What flies the formation (default: point masses).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vehicle: Option<crate::vehicle::VehicleSection>,
+    /// Where each node of a distributed run listens and connects (read by
+    /// `skein-node` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<crate::network::NetworkSection>,
 }
 
 /// `[formation]`: how shapes and take-overs behave.
@@ -1715,6 +1719,9 @@ impl Scenario {
         }
         if self.output.row_group_rows == 0 {
             out.push(KeyProblem::new("output.row_group_rows", "found 0, expected a whole number ≥ 1"));
+        }
+        if let Some(net) = &self.network {
+            out.extend(net.problems(self.agent_count()));
         }
         out
     }

@@ -93,6 +93,8 @@ pub enum Kind {
     Ids,
     /// `[[i, j], …]`.
     Edges,
+    /// An array of strings.
+    Texts,
     /// A table.
     Table(&'static [Field]),
     /// An array of tables.
@@ -119,6 +121,7 @@ impl Kind {
             Kind::Windows => "an array of windows [[t0, t1], …]".into(),
             Kind::Ids => "an array of agent ids".into(),
             Kind::Edges => "an array of edges [[i, j], …]".into(),
+            Kind::Texts => "an array of strings".into(),
             Kind::Table(_) => "a table".into(),
             Kind::Tables(_) => "an array of tables".into(),
         }
@@ -476,6 +479,12 @@ pub const SCENARIO: &[Field] = &[
         "point masses",
         "What flies the formation: point masses or quadrotors (docs/vehicles.md).",
     ),
+    opt(
+        "network",
+        Kind::Table(crate::network::NETWORK),
+        "command-line endpoints",
+        "Where each node of skein-node listens and connects (docs/network.md); skein run ignores it.",
+    ),
 ];
 
 /// The closest of `options` to `word` by edit distance (Damerau–Levenshtein),
@@ -615,6 +624,7 @@ mod tests {
             Kind::Windows => V::Array(vec![V::Array(vec![V::Float(1.0), V::Float(2.0)])]),
             Kind::Ids => V::Array(vec![V::Integer(1)]),
             Kind::Edges => V::Array(vec![V::Array(vec![V::Integer(1), V::Integer(2)])]),
+            Kind::Texts => V::Array(vec![V::String("tcp/127.0.0.1:7447".into())]),
             Kind::Table(f) => V::Table(required(f)),
             Kind::Tables(f) => V::Array(vec![V::Table(required(f))]),
         }
@@ -677,6 +687,11 @@ mod tests {
         agree::<LinkSection>("comm.leader", COMM_LINK);
         agree::<crate::tune::TuneSection>("tune", crate::tune::TUNE);
         agree::<crate::vehicle::VehicleSection>("vehicle", crate::vehicle::VEHICLE);
+        agree::<crate::network::NetworkSection>("network", crate::network::NETWORK);
+        agree::<crate::network::NodeLinks>("network.leader", crate::network::NODE);
+        agree::<crate::network::NodeLinks>("network.recorder", crate::network::NODE);
+        agree::<crate::network::AgentLinks>("network.agents", crate::network::AGENT);
+        agree::<crate::network::RouterLinks>("network.routers", crate::network::ROUTER);
     }
 
     /// Sets a sample value at `path` (`alliances[].shape`) below `table`
@@ -736,6 +751,11 @@ mod tests {
             "comm.inter",
             "tune",
             "vehicle",
+            "network",
+            "network.leader",
+            "network.recorder",
+            "network.agents[]",
+            "network.routers[]",
         ];
         let tables: Vec<String> = keys()
             .into_iter()

@@ -592,6 +592,7 @@ impl Ctx<'_> {
                 }
             }
             Kind::Ids => self.check_items(key, v, kind, dim, &Kind::Int),
+            Kind::Texts => self.check_items(key, v, kind, dim, &Kind::Text),
             Kind::Edges => {
                 let DeValue::Array(a) = v else { return self.type_error(key, v, kind, dim) };
                 for (k, item) in a.iter().enumerate() {
