@@ -16,7 +16,9 @@
 //! - change the **spacing** `d_a` (the pair potential's `r_1`), an
 //!   alliance's **shape** or **anchor offset** `c_a`;
 //! - change the **leader's motion** from the event time on, continuing from
-//!   its position there.
+//!   its position there;
+//! - **appoint** an AA elected outside the model: the recorder of a
+//!   distributed run reports the AA the nodes elected ([`Reported`]).
 
 use crate::leader::Mission;
 use crate::math::Vector;
@@ -50,6 +52,31 @@ pub enum Action<const D: usize> {
     Leader(Mission<D>),
     /// Alliance `0` elects a new AA (scheduled by a failure).
     Elect(usize),
+    /// Agent `0` becomes its alliance's AA, elected outside the model (by
+    /// the nodes of a distributed run; [`Reported`]).
+    Appoint(usize),
+}
+
+/// What an integrator that follows the outside world saw happen during
+/// its last step (the recorder of a distributed run: a node that left,
+/// the AA its alliance elected over the network); the driver applies it at
+/// the step's end as an event ([`crate::integrate::Integrator::take_reported`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reported {
+    /// Agent `0` (0-based) is gone.
+    Fail(usize),
+    /// Agent `0` (0-based) leads its alliance.
+    Appoint(usize),
+}
+
+impl Reported {
+    /// The event's action.
+    pub fn action<const D: usize>(self) -> Action<D> {
+        match self {
+            Reported::Fail(i) => Action::Fail(i),
+            Reported::Appoint(i) => Action::Appoint(i),
+        }
+    }
 }
 
 /// An action at a time.

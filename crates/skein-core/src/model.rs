@@ -775,6 +775,19 @@ impl<const D: usize> Model<D> {
                 let old = self.structure.alliances()[*a].aa;
                 self.elect(t, *a, old, y, records);
             }
+            Action::Appoint(i) => {
+                let i = *i;
+                if i >= n {
+                    return Err(ModelError::UnknownAgent { context: "an appointed AA".into(), id: i + 1, n });
+                }
+                let a = self.structure.alliance_of(i);
+                let old = self.structure.alliances()[a].aa;
+                let led_by_i = self.structure.is_led(a) && old == i;
+                if !self.structure.is_failed(i) && !led_by_i {
+                    self.structure.set_aa(i);
+                    records.push(Record::Takeover { t, alliance: a, old, new: Some(i) });
+                }
+            }
             Action::Spacing(d_a) => {
                 self.law.pair = self.law.pair.with_spacing(*d_a)?;
                 records.push(Record::Change { t });

@@ -67,7 +67,7 @@
 use std::ops::ControlFlow;
 
 use crate::comm::{Comm, CommSample};
-use crate::events::{Record, Schedule};
+use crate::events::{Event, Record, Reported, Schedule};
 use crate::integrate::Fleet;
 use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
@@ -316,6 +316,8 @@ pub struct Simulation<const D: usize> {
     crossed: Vec<usize>,
     roots: Vec<f64>,
     buf: Vec<f64>,
+    /// What the integrator reported in the last step ([`Reported`]).
+    reported: Vec<Reported>,
 }
 
 impl<const D: usize> std::fmt::Debug for Simulation<D> {
@@ -378,6 +380,7 @@ impl<const D: usize> Simulation<D> {
             crossed: Vec::new(),
             roots: Vec::new(),
             buf: vec![0.0; y0.len()],
+            reported: Vec::new(),
         };
         sim.model.resample_topology(y0);
         sim.reset(0.0, y0);
@@ -526,10 +529,16 @@ impl<const D: usize> Simulation<D> {
         let t = self.integrator.t();
         let before = self.collisions.len();
         check_collisions(&self.model, &mut self.scratch, t, self.integrator.y(), &mut self.collisions);
+        // What an integrator that follows the outside world saw: events now.
+        self.reported.clear();
+        self.integrator.take_reported(&mut self.reported);
+        for r in &self.reported {
+            self.schedule.push(Event { t, action: r.action() });
+        }
         let proximity = self.proximity;
         self.pending = Pending {
             crossing: crossing.is_some(),
-            event: t == t_event,
+            event: t == t_event || !self.reported.is_empty(),
             dwell: proximity && t == t_dwell,
             // On a breakpoint of the leader's motion u_l jumps: restart there so
             // that the next step does not reuse the last stage of this one.

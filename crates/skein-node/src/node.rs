@@ -207,8 +207,12 @@ pub fn record_realtime(
     ) -> Built<D> {
         let Built { mut model, y0, settings, .. } = b;
         model.comm = None;
+        // The network elects the AAs (the feed reports them), not the model.
+        model.formation.takeover_delay = f64::INFINITY;
         let n = model.n();
-        let integrator = Box::new(crate::realtime::Feed::new(endpoint, stash, clock, n, D, 1.0 / rate));
+        let aas: Vec<usize> = model.structure.alliances().iter().map(|a| a.aa).collect();
+        let dt = 1.0 / rate;
+        let integrator = Box::new(crate::realtime::Feed::new(endpoint, stash, clock, n, D, dt, settings.t_end, &aas));
         Built { model, y0, integrator, settings }
     }
     let rebuilt = match built {

@@ -55,7 +55,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Result, anyhow, bail};
 use skein_core::comm::{DEFAULT_STALENESS, Hold, Tier};
 use skein_core::control::{AgentInputs, LeaderMessage, SensedAgent};
-use skein_core::events::Action;
+use skein_core::events::{Action, Reported};
 use skein_core::integrate::{IntegrateError, Integrator, OdeSystem, Stats};
 use skein_core::leader::LeaderState;
 use skein_core::math::Vector;
@@ -651,6 +651,16 @@ type Newest = (Vec<f64>, Vec<f64>, f64);
 /// keeps its last value). Between steps the output is interpolated
 /// linearly. The driver of skein-core then samples, measures and writes
 /// exactly as for `skein run`.
+///
+/// The recorder follows the network's elections, not its own model's
+/// ([`Integrator::take_reported`]): a node gone before the end of the
+/// mission (its `leaving` message, or its liveliness token lost) is
+/// reported failed, and its vehicle held where it was (as its node, or
+/// its autopilot's failsafe, holds it); an agent whose beacons say `aa`
+/// is reported its alliance's AA once the AA the recorder follows is gone
+/// or says `follower` (a claimant that stepped down). The model then
+/// measures every AA error from the AA the swarm flies with, and the
+/// summary's `takeovers` are the network's.
 pub struct Feed {
     endpoint: Box<dyn Endpoint>,
     stash: VecDeque<(String, Vec<u8>)>,
@@ -658,8 +668,15 @@ pub struct Feed {
     n: usize,
     d: usize,
     dt: f64,
+    t_end: f64,
     /// Each agent's newest state.
     held: Vec<Option<Newest>>,
+    /// Agents gone before the end (reported failed).
+    gone: Vec<bool>,
+    /// Each alliance's AA as the recorder follows it (0-based agent), and
+    /// whether its newest beacon still says `aa`.
+    aa: Vec<(Option<usize>, bool)>,
+    reported: Vec<Reported>,
     t: f64,
     t_prev: f64,
     y: Vec<f64>,
@@ -672,7 +689,9 @@ pub struct Feed {
 impl Feed {
     /// The recorder of a swarm of `n` agents in `d` dimensions on
     /// `endpoint` (with the payloads `stash` already taken from it),
-    /// stepping at most `dt` at a time on `clock`.
+    /// stepping at most `dt` at a time on `clock` until `t_end`; `aas` is
+    /// each alliance's AA at the start (0-based agents).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         endpoint: Box<dyn Endpoint>,
         stash: VecDeque<(String, Vec<u8>)>,
@@ -680,6 +699,8 @@ impl Feed {
         n: usize,
         d: usize,
         dt: f64,
+        t_end: f64,
+        aas: &[usize],
     ) -> Self {
         let len = 2 * n * d;
         Self {
@@ -689,7 +710,11 @@ impl Feed {
             n,
             d,
             dt,
+            t_end,
             held: vec![None; n],
+            gone: vec![false; n],
+            aa: aas.iter().map(|&i| (Some(i), true)).collect(),
+            reported: Vec::new(),
             t: 0.0,
             t_prev: 0.0,
             y: vec![0.0; len],
@@ -702,8 +727,23 @@ impl Feed {
     /// Takes one payload.
     fn take(&mut self, key: &str, payload: &[u8]) {
         match wire::decode(key, payload, self.d) {
-            Ok(Message::State(m)) if (m.id as usize) <= self.n && matches!(m.stage, stage::BEACON | stage::LEAVING) => {
-                let slot = &mut self.held[m.id as usize - 1];
+            Ok(Message::State(m)) if (1..=self.n).contains(&(m.id as usize)) => {
+                let i = m.id as usize - 1;
+                if self.gone[i] {
+                    return;
+                }
+                match m.stage {
+                    stage::BEACON => self.follow_role(i, &m),
+                    stage::LEAVING if m.t < self.t_end => {
+                        // It left before the end: its message holds the held state.
+                        self.held[i] = Some((m.x, m.v, m.t));
+                        self.leave(i);
+                        return;
+                    }
+                    stage::LEAVING => {}
+                    _ => return,
+                }
+                let slot = &mut self.held[i];
                 if slot.as_ref().is_none_or(|h| m.t >= h.2) {
                     *slot = Some((m.x, m.v, m.t));
                 }
@@ -718,6 +758,49 @@ impl Feed {
         }
     }
 
+    /// Follows the role agent `i`'s beacon `m` says (struct docs).
+    fn follow_role(&mut self, i: usize, m: &StateMsg) {
+        let Some(a) = (m.alliance as usize).checked_sub(1).filter(|&a| a < self.aa.len()) else { return };
+        let (aa, still) = self.aa[a];
+        match m.role.as_str() {
+            "aa" if aa == Some(i) => self.aa[a].1 = true,
+            "aa" if aa.is_none_or(|k| self.gone[k] || !still) => {
+                self.aa[a] = (Some(i), true);
+                self.reported.push(Reported::Appoint(i));
+            }
+            "follower" if aa == Some(i) => self.aa[a].1 = false,
+            _ => {}
+        }
+    }
+
+    /// Agent `i` is gone: reported failed, its vehicle held where it was.
+    fn leave(&mut self, i: usize) {
+        self.gone[i] = true;
+        self.reported.push(Reported::Fail(i));
+        let now = self.clock.now().min(self.t_end);
+        if let Some((x, v, sent)) = &mut self.held[i] {
+            for (x, v) in x.iter_mut().zip(v.iter_mut()) {
+                *x += *v * (now - *sent).max(0.0);
+                *v = 0.0;
+            }
+            *sent = now;
+        }
+    }
+
+    /// Takes the departures the transport saw (liveliness tokens lost)
+    /// before the end of the mission.
+    fn take_departures(&mut self) {
+        for name in self.endpoint.departures() {
+            let id = name.strip_prefix("agent-").and_then(|s| s.parse::<usize>().ok());
+            if let Some(i) = id.and_then(|j| j.checked_sub(1)).filter(|&i| i < self.n)
+                && !self.gone[i]
+                && self.clock.now() < self.t_end
+            {
+                self.leave(i);
+            }
+        }
+    }
+
     /// Waits until the clock reaches `t`, taking every payload.
     fn wait_until(&mut self, t: f64) -> Result<(), String> {
         while let Some((k, p)) = self.stash.pop_front() {
@@ -727,7 +810,7 @@ impl Feed {
             let left = self.clock.until(t);
             match self.endpoint.recv(left).map_err(|e| e.to_string())? {
                 Some((k, p)) => self.take(&k, &p),
-                None if left.is_zero() => return Ok(()),
+                None if left.is_zero() => break,
                 None => {}
             }
             if left.is_zero() {
@@ -738,9 +821,11 @@ impl Feed {
                         None => break,
                     }
                 }
-                return Ok(());
+                break;
             }
         }
+        self.take_departures();
+        Ok(())
     }
 }
 
@@ -836,5 +921,9 @@ impl Integrator for Feed {
 
     fn workspace_bytes(&self) -> usize {
         8 * 2 * self.y.len()
+    }
+
+    fn take_reported(&mut self, out: &mut Vec<Reported>) {
+        out.append(&mut self.reported);
     }
 }

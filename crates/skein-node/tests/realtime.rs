@@ -203,6 +203,7 @@ fn killing_an_aa_elects_one_new_aa_and_its_alliance_recovers() {
     assert!(lines.iter().any(|l| l.contains("lost during the run: agent 1")), "{log}");
 
     common::alliance_1_recovered(&out, aa);
+    common::recorder_followed_the_election(&out, aa, 0.0, elected);
 }
 
 #[test]
@@ -259,4 +260,5 @@ fn a_scheduled_failure_is_acted_out_by_its_node() {
     let (aa, elected) = common::new_aa_of_alliance_1(&lines);
     assert!((15.0..15.5).contains(&elected), "first election at t = {elected}");
     eprintln!("failover in real time: agent {aa} elected ({left})");
+    common::recorder_followed_the_election(&dir.path().join("net"), aa, 15.0, elected);
 }

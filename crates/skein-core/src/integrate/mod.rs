@@ -141,4 +141,10 @@ pub trait Integrator: Send {
     fn fleet(&self) -> Option<&Fleet> {
         None
     }
+
+    /// Appends to `out` what the outside world reported during the last
+    /// step, for an integrator that follows it rather than computes (the
+    /// recorder of a distributed run); the driver applies each as an event
+    /// at [`Integrator::t`]. Nothing, for every integrator that computes.
+    fn take_reported(&mut self, _out: &mut Vec<crate::events::Reported>) {}
 }

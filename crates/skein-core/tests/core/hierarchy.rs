@@ -3,15 +3,16 @@
 
 use skein_core::Vector;
 use skein_core::control::Limits;
-use skein_core::events::{Action, Event, Record};
+use skein_core::events::{Action, Event, Record, Reported};
 use skein_core::integrate::OdeSystem;
-use skein_core::integrate::{Dopri5, Dopri5Options};
+use skein_core::integrate::{Dopri5, Dopri5Options, IntegrateError, Integrator, Stats};
 use skein_core::leader::{Leader, Mission};
 use skein_core::model::Model;
 use skein_core::obstacle::Obstacles;
 use skein_core::potential::LeaderPotentialKind;
 use skein_core::shape::{SlotFrame, heading};
 use skein_core::simulate::{Observer, Outcome, RunReport, RunSettings, Sample, simulate};
+use skein_core::simulation::Simulation;
 use skein_core::structure::{Alliance, Structure, TakeoverRule};
 use skein_core::test_models::formation::{paper_law, random_formation, shape_alliances, shape_number};
 use skein_core::topology::{Proximity, Topology};
@@ -227,6 +228,93 @@ fn take_over_within_one_dwell_interval_and_the_new_aa_converges() {
         model.aa_errors(60.0, &end, &mut aa);
         assert!(aa[0] < 1e-2, "rule {rule:?}: the new AA {new} is {} from the anchor", aa[0]);
     }
+}
+
+/// Dopri5 that tells the driver, at its first step ending at or after
+/// each time, what the outside world reported then (as the recorder of a
+/// distributed run does).
+struct Told {
+    inner: Dopri5,
+    news: Vec<(f64, Reported)>,
+}
+
+impl Integrator for Told {
+    fn name(&self) -> &'static str {
+        "told"
+    }
+    fn reset(&mut self, sys: &dyn OdeSystem, t: f64, y: &[f64]) {
+        self.inner.reset(sys, t, y)
+    }
+    fn step(&mut self, sys: &dyn OdeSystem, t_stop: f64) -> Result<(), IntegrateError> {
+        self.inner.step(sys, t_stop)
+    }
+    fn redo(&mut self, sys: &dyn OdeSystem, t_new: f64) -> Result<(), IntegrateError> {
+        self.inner.redo(sys, t_new)
+    }
+    fn t(&self) -> f64 {
+        self.inner.t()
+    }
+    fn t_prev(&self) -> f64 {
+        self.inner.t_prev()
+    }
+    fn y(&self) -> &[f64] {
+        self.inner.y()
+    }
+    fn interpolate_range(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) {
+        self.inner.interpolate_range(t, range, out)
+    }
+    fn stats(&self) -> Stats {
+        self.inner.stats()
+    }
+    fn workspace_bytes(&self) -> usize {
+        self.inner.workspace_bytes()
+    }
+    fn take_reported(&mut self, out: &mut Vec<Reported>) {
+        let now = self.inner.t();
+        out.extend(self.news.iter().filter(|(t, _)| *t <= now).map(|(_, r)| *r));
+        self.news.retain(|(t, _)| *t > now);
+    }
+}
+
+/// An integrator that reports a failure and, later, the AA elected
+/// outside the model: the driver applies both at the end of the step that
+/// heard them, the model (whose own election never comes: an infinite
+/// take-over delay) follows the appointed AA, and the run records the
+/// failure and one take-over to it.
+#[test]
+fn reported_failures_and_appointed_aas_are_applied_where_they_are_heard() {
+    let (mut model, y0) = alliance::<2>(6, Vector::<2>::new(1.0, 0.0));
+    model.formation.takeover_delay = f64::INFINITY;
+    let inner = Dopri5::new(y0.len(), Dopri5Options { rtol: 1e-9, atol: 1e-11, ..Default::default() });
+    let news = vec![(12.3, Reported::Fail(0)), (12.5, Reported::Appoint(3)), (13.0, Reported::Appoint(3))];
+    let mut sim = Simulation::new(&model, Box::new(Told { inner, news }), &y0).unwrap();
+    sim.set_stop_time(60.0);
+    let (mut failed_at, mut led_by_3_at) = (None, None);
+    while sim.t() < 60.0 {
+        let report = sim.step().unwrap();
+        if report.event && failed_at.is_none() {
+            failed_at = Some(report.t);
+        }
+        if led_by_3_at.is_none() && sim.model().structure.is_aa(3) {
+            led_by_3_at = Some(sim.t());
+        }
+    }
+    let (failed_at, led_by_3_at) = (failed_at.unwrap(), led_by_3_at.unwrap());
+    assert!((12.3..12.5).contains(&failed_at), "failure applied at {failed_at}");
+    // The appointment applies after the step that heard it (at 12.5 or the step after).
+    assert!(led_by_3_at >= 12.5, "agent 4 leads from {led_by_3_at}");
+    let records = sim.records();
+    let failures: Vec<_> = records.iter().filter(|r| matches!(r, Record::Failure { .. })).collect();
+    let takeovers: Vec<_> = records.iter().filter(|r| matches!(r, Record::Takeover { .. })).collect();
+    assert!(matches!(failures[..], [Record::Failure { agent: 0, aa_of: Some(0), .. }]), "{records:?}");
+    // The second report of the same AA changes nothing.
+    assert!(
+        matches!(takeovers[..], [Record::Takeover { old: 0, new: Some(3), alliance: 0, t }] if *t >= 12.5),
+        "{records:?}"
+    );
+    let mut aa = [0.0];
+    sim.model().aa_errors(60.0, sim.y(), &mut aa);
+    assert!(aa[0] < 1e-2, "the appointed AA is {} from the anchor", aa[0]);
 }
 
 #[test]

@@ -119,3 +119,36 @@ pub fn new_aa_of_alliance_1<S: AsRef<str>>(lines: &[S]) -> (usize, f64) {
     assert!(aa != 1 && follows.values().all(|&a| a == aa), "the survivors disagree: {follows:?}\n{}", log());
     (aa, first)
 }
+
+/// Checks that the recorder of a real-time run at `out` followed the
+/// network's election: `summary.json` lists the takeovers of alliance 1
+/// only, the first from agent 1 after `after` and within 2 s of the nodes'
+/// first election at `elected` (the recorder detects the failure as the
+/// nodes do), the last to `aa` (two claimants at once show as two, as the
+/// recorder heard them), and agent 1 among the failures; `trajectory.csv`
+/// ends with `aa` in the role `aa` and agent 1 `failed`; and alliance 1's
+/// AA error in the summary is `aa`'s distance from the anchor
+/// `x_l + c_1` (`c_1 = (-3, 0)`) at the last sample.
+pub fn recorder_followed_the_election(out: &Path, aa: usize, after: f64, elected: f64) {
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let takeovers = s["takeovers"].as_array().unwrap();
+    assert!((1..=3).contains(&takeovers.len()), "{s}");
+    assert!(takeovers.iter().all(|tk| tk["alliance"] == 1), "{s}");
+    assert_eq!(takeovers[0]["old_aa"], 1, "{s}");
+    assert_eq!(takeovers.last().unwrap()["new_aa"].as_u64(), Some(aa as u64), "{s}");
+    let t = takeovers[0]["t"].as_f64().unwrap();
+    assert!(after < t && t <= elected + 2.0, "the recorder's takeover at t = {t}, the nodes' at {elected}");
+    assert!(s["failures"].as_array().unwrap().iter().any(|f| f["agent"] == 1), "{s}");
+
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let last_t = text.lines().last().unwrap().split(',').next().unwrap().to_string();
+    let last: Vec<Vec<&str>> =
+        text.lines().map(|l| l.split(',').collect::<Vec<_>>()).filter(|f| f[0] == last_t).collect();
+    let row = |id: usize| last.iter().find(|f| f[1] == id.to_string()).unwrap();
+    assert_eq!((row(aa)[2], row(1)[2]), ("aa", "failed"), "roles at t = {last_t}");
+    let xy = |id: usize| (row(id)[3].parse::<f64>().unwrap(), row(id)[4].parse::<f64>().unwrap());
+    let ((xa, ya), (xl, yl)) = (xy(aa), xy(0));
+    let error = ((xa - (xl - 3.0)).powi(2) + (ya - yl).powi(2)).sqrt();
+    let recorded = s["final_aa_position_errors"][0].as_f64().unwrap();
+    assert!((recorded - error).abs() < 1e-9, "alliance 1's AA error: summary {recorded}, agent {aa}'s {error}");
+}
