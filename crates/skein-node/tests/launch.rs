@@ -38,28 +38,35 @@ fn launched_with_equals_skein_run(name: &str, t_end: Option<f64>, extra: &[&str]
             p
         }
     };
-    let (sim, net) = (dir.path().join("sim"), dir.path().join("net"));
-    let (s, built) = load_scenario(&path).unwrap();
-    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
+    let summary = launch_equals_skein_run(&path, dir.path(), extra);
+    assert_eq!(summary["status"], "ok");
+    assert_eq!(summary["integrator"], "rk4");
+}
 
+/// Runs `path` with `skein run` into `dir/sim` and launches it in
+/// lockstep with `extra` arguments into `dir/net`; checks that both write
+/// the same `trajectory.csv` and `metrics.csv` bytes and returns the
+/// launched run's summary.
+fn launch_equals_skein_run(path: &Path, dir: &Path, extra: &[&str]) -> serde_json::Value {
+    let (sim, net) = (dir.join("sim"), dir.join("net"));
+    let (s, built) = load_scenario(path).unwrap();
+    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
         .args(["launch", "--lockstep", "--quiet"])
         .args(extra)
         .arg("--out")
         .arg(&net)
-        .arg(&path)
+        .arg(path)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{name}: launch failed: {stderr}");
+    assert!(out.status.success(), "{}: launch failed: {stderr}", path.display());
     for f in ["trajectory.csv", "metrics.csv"] {
         let (a, b) = (std::fs::read(sim.join(f)).unwrap(), std::fs::read(net.join(f)).unwrap());
         assert!(a.len() > 10_000, "{f}: {} bytes", a.len());
-        assert!(a == b, "{name}: {f} differs between skein run and launch");
+        assert!(a == b, "{}: {f} differs between skein run and launch", path.display());
     }
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(net.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["status"], "ok");
-    assert_eq!(summary["integrator"], "rk4");
+    serde_json::from_slice(&std::fs::read(net.join("summary.json")).unwrap()).unwrap()
 }
 
 #[test]
@@ -98,27 +105,6 @@ fn fig4_with_network(dir: &Path, network: &str) -> PathBuf {
     p
 }
 
-/// Launches `path` in lockstep, each node placed by the scenario's
-/// `[network]`, and compares the folder with `skein run`'s.
-fn placed_by_network_equals_skein_run(path: &Path, dir: &Path) {
-    let (sim, net) = (dir.join("sim"), dir.join("net"));
-    let (s, built) = load_scenario(path).unwrap();
-    skein_cli::run::run_to(&s, built, &Target::Exact { path: sim.clone(), force: false }, true).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
-        .args(["launch", "--lockstep", "--quiet", "--out"])
-        .arg(&net)
-        .arg(path)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "launch failed: {stderr}");
-    for f in ["trajectory.csv", "metrics.csv"] {
-        let (a, b) = (std::fs::read(sim.join(f)).unwrap(), std::fs::read(net.join(f)).unwrap());
-        assert!(a.len() > 10_000, "{f}: {} bytes", a.len());
-        assert!(a == b, "{f} differs between skein run and launch");
-    }
-}
-
 /// A full mesh of peers placed by `[network]` on fixed loopback ports
 /// (below the ephemeral range, so that no free port the other tests pick
 /// collides): each node listens on its own port and connects to the nodes
@@ -139,7 +125,7 @@ fn a_full_mesh_placed_by_the_scenario() {
             earlier.join(", ")
         ));
     }
-    placed_by_network_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path());
+    launch_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path(), &[]);
 }
 
 /// Two routers placed by `[network]`, connected to each other; agents 1–2
@@ -159,7 +145,7 @@ fn routers_placed_by_the_scenario() {
         let router = if id <= 2 { a } else { b };
         network.push_str(&format!("[[network.agents]]\nid = {id}\nmode = \"client\"\nconnect = [\"{router}\"]\n"));
     }
-    placed_by_network_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path());
+    launch_equals_skein_run(&fig4_with_network(dir.path(), &network), dir.path(), &[]);
 }
 
 /// A `[network]` that places some nodes only, or an option that places
