@@ -8,10 +8,13 @@
 //!    a launched paper-fig4 at `--speed 1`;
 //! 3. the largest swarm of node processes that holds 20 Hz with every
 //!    node meeting every deadline, with authentication off and on, and the
-//!    CPU per node.
+//!    CPU per node, in two topologies: a full mesh of peers, and a hub
+//!    (one Zenoh router, every node its client: the `[network]` section
+//!    of docs/deployment.md).
 //!
 //! Run: `cargo bench -p skein-node --bench nodes` (a few minutes; set
-//! `SKEIN_BENCH_NODES=10,20,40` to choose the swarm sizes tried).
+//! `SKEIN_BENCH_NODES=10,20,40` to choose the swarm sizes tried and
+//! `SKEIN_BENCH_TOPOLOGY=hub` to try one topology).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -31,20 +34,50 @@ fn main() {
     let sizes: Vec<usize> = std::env::var("SKEIN_BENCH_NODES")
         .ok()
         .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
-        .unwrap_or_else(|| vec![10, 25, 50, 60]);
-    for keys in [false, true] {
-        let mut largest = 0;
-        for &n in &sizes {
-            match swarm(dir.path(), n, keys) {
-                Some(true) => largest = largest.max(n),
-                Some(false) => break,
-                None => break,
+        .unwrap_or_else(|| vec![10, 25, 35, 50, 75, 100, 150]);
+    let topologies: Vec<Topology> = std::env::var("SKEIN_BENCH_TOPOLOGY")
+        .unwrap_or_else(|_| "mesh,hub".into())
+        .split(',')
+        .filter_map(|t| match t.trim() {
+            "mesh" => Some(Topology::Mesh),
+            "hub" => Some(Topology::Hub),
+            _ => None,
+        })
+        .collect();
+    for &topology in &topologies {
+        for keys in [false, true] {
+            let mut largest = 0;
+            for &n in &sizes {
+                match swarm(dir.path(), n, keys, topology) {
+                    Some(true) => largest = largest.max(n),
+                    Some(false) => break,
+                    None => break,
+                }
             }
+            println!(
+                "largest swarm at 20 Hz with every deadline met ({}, auth {}): {largest} nodes of {sizes:?} tried",
+                topology.name(),
+                if keys { "on" } else { "off" }
+            );
         }
-        println!(
-            "largest swarm at 20 Hz with every deadline met (auth {}): {largest} nodes of {sizes:?} tried",
-            if keys { "on" } else { "off" }
-        );
+    }
+}
+
+/// How the swarm's nodes are linked.
+#[derive(Clone, Copy, PartialEq)]
+enum Topology {
+    /// `launch`'s default: every node a peer of every other.
+    Mesh,
+    /// One Zenoh router, every node (leader, recorder, agents) its client.
+    Hub,
+}
+
+impl Topology {
+    fn name(self) -> &'static str {
+        match self {
+            Topology::Mesh => "full mesh",
+            Topology::Hub => "hub router",
+        }
     }
 }
 
@@ -176,10 +209,14 @@ fn launch(path: &Path, out: &Path, speed: f64, rate: f64, keys: Option<&Path>) -
 
 /// A swarm of `n` agents in alliances of 5 (a chain with chords in each),
 /// flown for 10 s at 20 Hz; `Some(true)` if every node met every deadline.
-fn swarm(dir: &Path, n: usize, keys: bool) -> Option<bool> {
+fn swarm(dir: &Path, n: usize, keys: bool, topology: Topology) -> Option<bool> {
     let name = format!("nodes-{n}");
     let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, scenario(&name, n)).unwrap();
+    let mut text = scenario(&name, n);
+    if topology == Topology::Hub {
+        text += &hub(n, free_port());
+    }
+    std::fs::write(&path, text).unwrap();
     let key_dir: Option<PathBuf> = keys.then(|| dir.join(format!("{name}-keys")));
     if let Some(k) = &key_dir
         && !k.exists()
@@ -195,19 +232,39 @@ fn swarm(dir: &Path, n: usize, keys: bool) -> Option<bool> {
     let (lines, wall) = launch(&path, &dir.join(format!("{name}-out")), 1.0, 20.0, key_dir.as_deref());
     let cpu = children_cpu() - cpu0;
     if lines.len() < n {
-        println!("{n} nodes (auth {}): only {} of {n} agents finished", if keys { "on" } else { "off" }, lines.len());
+        println!(
+            "{n} nodes ({}, auth {}): only {} of {n} agents finished",
+            topology.name(),
+            if keys { "on" } else { "off" },
+            lines.len()
+        );
         return None;
     }
     let missed: f64 = lines.iter().filter_map(|l| before(l, " missed")).sum();
     let ticks: f64 = lines.iter().filter_map(|l| before(l, " ticks,")).sum();
     let p99 = lines.iter().filter_map(|l| after(l, "p99 ")).fold(0.0, f64::max);
     println!(
-        "{n} nodes at 20 Hz (auth {}): {missed} of {ticks} ticks late, worst p99 lateness {p99:.2} ms, \
+        "{n} nodes at 20 Hz ({}, auth {}): {missed} of {ticks} ticks late, worst p99 lateness {p99:.2} ms, \
          CPU {:.1} % of one core per node ({wall:.1} s wall with start-up)",
+        topology.name(),
         if keys { "on" } else { "off" },
         100.0 * cpu / (n as f64 + 2.0) / 10.0
     );
     Some(missed == 0.0)
+}
+
+/// The `[network]` section of a hub: one router on loopback `port`, the
+/// leader, the recorder and the `n` agents its clients.
+fn hub(n: usize, port: u16) -> String {
+    let ep = format!("[\"tcp/127.0.0.1:{port}\"]");
+    let mut s = format!("\n[[network.routers]]\nname = \"hub\"\nlisten = {ep}\n\n");
+    for node in ["leader", "recorder"] {
+        s += &format!("[network.{node}]\nmode = \"client\"\nconnect = {ep}\n\n");
+    }
+    for i in 1..=n {
+        s += &format!("[[network.agents]]\nid = {i}\nmode = \"client\"\nconnect = {ep}\n\n");
+    }
+    s
 }
 
 /// The scenario of [`swarm`]: alliances of 5 along a line, 6 m apart.

@@ -345,19 +345,19 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     let zopts = match router_ports.first() {
         _ if by_scenario => ZenohOptions {
             tls: opts.tls.clone(),
-            drop_when_congested: opts.realtime.is_some(),
+            realtime: opts.realtime.is_some(),
             ..zenoh_options(&scenario, Role::Recorder, &LinkArgs::default())?
         },
         Some(_) => ZenohOptions {
             mode: "client".into(),
             connect: vec![router_ep(0)],
-            drop_when_congested: opts.realtime.is_some(),
+            realtime: opts.realtime.is_some(),
             ..ZenohOptions::default()
         },
         None => ZenohOptions {
             listen: vec![endpoint(0)],
             tls: opts.tls.clone(),
-            drop_when_congested: opts.realtime.is_some(),
+            realtime: opts.realtime.is_some(),
             ..ZenohOptions::default()
         },
     };

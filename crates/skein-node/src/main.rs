@@ -72,7 +72,7 @@ impl Net {
             gossip: self.gossip,
         };
         let opts = placement::zenoh_options(scenario, role, &args)?;
-        Ok(ZenohOptions { drop_when_congested: realtime, tls: self.tls.clone(), ..opts })
+        Ok(ZenohOptions { realtime, tls: self.tls.clone(), ..opts })
     }
 }
 

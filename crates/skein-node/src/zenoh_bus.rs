@@ -3,9 +3,11 @@
 //! An [`Endpoint`] on an Eclipse Zenoh session: a **peer** (or a client of
 //! a router) with multicast scouting off and explicit endpoints
 //! ([`ZenohOptions`]); it subscribes to `skein/<swarm>/**` and publishes
-//! each key with a publisher declared once, reliable, blocking on
-//! congestion (a lockstep round must not lose a state) and express (not
-//! batched: a round waits for every message). Payloads larger than
+//! each key with a publisher declared once. A lockstep node's publishers
+//! block on congestion (a round must not lose a state) and are express
+//! (never batched: a round waits for every message); a real-time node's
+//! drop a publication that would wait and let Zenoh batch the messages
+//! queued under back-pressure ([`ZenohOptions::realtime`]). Payloads larger than
 //! [`crate::wire::MAX_MESSAGE_BYTES`] are dropped at reception before they
 //! are copied, and at most [`INBOX_CAPACITY`] payloads wait, so a
 //! misbehaving peer cannot make a node do unbounded work or hold unbounded
@@ -69,10 +71,16 @@ pub struct ZenohOptions {
     /// Mutual TLS: the TLS folder of `skein-node keys gen --tls`
     /// ([`crate::tls`]); every endpoint must then be `quic/…` or `tls/…`.
     pub tls: Option<PathBuf>,
-    /// Real time: a publication that would wait for a congested or cut-off
-    /// link is dropped instead (as a radio drops it); lockstep blocks (its
-    /// rounds need every message).
-    pub drop_when_congested: bool,
+    /// Real-time links: a publication that would wait for a congested or
+    /// cut-off link is dropped instead (as a radio drops it), and the
+    /// messages that queue up under back-pressure go out batched (Zenoh's
+    /// adaptive batching: none waits more than 1 ms; on an idle link each
+    /// goes at once). Lockstep (`false`) blocks, since its rounds need
+    /// every message, and sends each message on its own. Batching is what
+    /// lets a router forward a swarm's states: a hub of 50 nodes at 20 Hz
+    /// used 0.9 % of a core per node with it, and missed 320 of 10 050
+    /// deadlines without it (docs/network.md §Cost of real time).
+    pub realtime: bool,
 }
 
 impl Default for ZenohOptions {
@@ -85,7 +93,7 @@ impl Default for ZenohOptions {
             gossip: false,
             connect_timeout_ms: 30_000,
             tls: None,
-            drop_when_congested: false,
+            realtime: false,
         }
     }
 }
@@ -153,7 +161,7 @@ pub struct ZenohEndpoint {
     departed: Arc<Mutex<Vec<String>>>,
     inbox: Receiver<(String, Vec<u8>)>,
     publishers: HashMap<String, Publisher<'static>>,
-    congestion: CongestionControl,
+    realtime: bool,
 }
 
 impl ZenohEndpoint {
@@ -214,7 +222,7 @@ impl ZenohEndpoint {
             departed,
             inbox,
             publishers: HashMap::new(),
-            congestion: if opts.drop_when_congested { CongestionControl::Drop } else { CongestionControl::Block },
+            realtime: opts.realtime,
         })
     }
 
@@ -230,8 +238,8 @@ impl Endpoint for ZenohEndpoint {
             let p = self
                 .session
                 .declare_publisher(key.to_string())
-                .congestion_control(self.congestion)
-                .express(true)
+                .congestion_control(if self.realtime { CongestionControl::Drop } else { CongestionControl::Block })
+                .express(!self.realtime)
                 .allowed_destination(Locality::Remote)
                 .wait()
                 .map_err(|e| TransportError(format!("declaring the publisher of {key}: {e}")))?;

@@ -144,6 +144,28 @@ fn hierarchy_12_in_real_time_ends_where_the_simulator_does() {
     converge_alike(&net, &sim);
 }
 
+/// hierarchy-12 through a hub: one Zenoh router placed by the scenario,
+/// every node (leader, recorder, the 12 agents) its client, so the router
+/// forwards every state (batched: the topology of the benchmark's largest
+/// swarms).
+#[test]
+fn hierarchy_12_in_real_time_through_a_hub_router_placed_by_the_scenario() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let hub = "[\"tcp/127.0.0.1:17450\"]";
+    let client = format!("mode = \"client\"\nconnect = {hub}\n");
+    let mut network = format!("[network]\n[[network.routers]]\nname = \"hub\"\nlisten = {hub}\n");
+    network.push_str(&format!("[network.recorder]\n{client}[network.leader]\n{client}"));
+    for id in 1..=12 {
+        network.push_str(&format!("[[network.agents]]\nid = {id}\n{client}"));
+    }
+    let text = std::fs::read_to_string(scenario("hierarchy-12-realtime")).unwrap();
+    let path = dir.path().join("hierarchy-12-hub.toml");
+    std::fs::write(&path, format!("{text}\n{network}")).unwrap();
+    let (net, sim) = real_time_and_simulator(&path, dir.path(), 5.0);
+    converge_alike(&net, &sim);
+}
+
 /// The pid of agent `id`'s process of a launch whose parent is `launcher`.
 fn agent_pid(launcher: u32, id: usize) -> Option<u32> {
     let out = Command::new("pgrep")

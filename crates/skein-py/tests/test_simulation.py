@@ -154,7 +154,7 @@ def test_a_thread_runs_and_reads_during_a_long_run():
         th.start()
     try:
         t0 = time.perf_counter()
-        sim.run(t_end=1500.0, record_every=1.0)
+        sim.run(t_end=6000.0, record_every=1.0)
         took = time.perf_counter() - t0
     finally:
         done.set()
@@ -162,7 +162,7 @@ def test_a_thread_runs_and_reads_during_a_long_run():
             th.join()
     assert took > 0.3, "long enough to tell"
     assert counts[0] > 1000, f"the other thread ran {counts[0]} times in {took:.2f} s"
-    assert len(set(seen)) > 10 and max(seen) == 1500.0, "t moved while the run went on"
+    assert len(set(seen)) > 10 and max(seen) == 6000.0, "t moved while the run went on"
     assert shapes == [(4, 2)]
 
 
