@@ -463,7 +463,8 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
             let epoch = crate::realtime::publish_start(&mut *recorder, &swarm, count as u32, 0.5)?;
             let clock = crate::realtime::Clock { epoch, speed: rt.speed };
             let stash = std::collections::VecDeque::new();
-            record_realtime(&scenario, built, recorder, stash, clock, rt.rate, &target, opts.quiet)
+            let lease = Duration::from_millis(zopts.lease_ms);
+            record_realtime(&scenario, built, recorder, stash, clock, rt.rate, lease, &target, opts.quiet)
         }
     };
     // Every agent ends with the run; one that does not within the deadline is killed.

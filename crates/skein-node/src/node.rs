@@ -185,8 +185,10 @@ fn recorder_built<const D: usize>(
 /// Runs the recorder of a real-time run on `endpoint` (the payloads
 /// `stash` already taken from it), on `clock`: records the swarm as heard
 /// ([`crate::realtime::Feed`], at most `1 / rate` s between states) into
-/// `target` with `skein run`'s writer. The radio is the real network, so
-/// the recorder's model has no `[comm]` emulation.
+/// `target` with `skein run`'s writer; `lease` is the links' lease. The
+/// radio is the real network, so the recorder's model has no `[comm]`
+/// emulation.
+#[allow(clippy::too_many_arguments)]
 pub fn record_realtime(
     scenario: &Scenario,
     built: BuiltModel,
@@ -194,6 +196,7 @@ pub fn record_realtime(
     stash: std::collections::VecDeque<(String, Vec<u8>)>,
     clock: crate::realtime::Clock,
     rate: f64,
+    lease: std::time::Duration,
     target: &Target,
     quiet: bool,
 ) -> Result<(Summary, Placed)> {
@@ -204,6 +207,7 @@ pub fn record_realtime(
         stash: std::collections::VecDeque<(String, Vec<u8>)>,
         clock: crate::realtime::Clock,
         rate: f64,
+        lease: std::time::Duration,
     ) -> Built<D> {
         let Built { mut model, y0, settings, .. } = b;
         model.comm = None;
@@ -212,12 +216,13 @@ pub fn record_realtime(
         let n = model.n();
         let aas: Vec<usize> = model.structure.alliances().iter().map(|a| a.aa).collect();
         let dt = 1.0 / rate;
-        let integrator = Box::new(crate::realtime::Feed::new(endpoint, stash, clock, n, D, dt, settings.t_end, &aas));
+        let integrator =
+            Box::new(crate::realtime::Feed::new(endpoint, stash, clock, n, D, dt, settings.t_end, &aas, lease));
         Built { model, y0, integrator, settings }
     }
     let rebuilt = match built {
-        BuiltModel::D2(b) => BuiltModel::D2(feed(b, endpoint, stash, clock, rate)),
-        BuiltModel::D3(b) => BuiltModel::D3(feed(b, endpoint, stash, clock, rate)),
+        BuiltModel::D2(b) => BuiltModel::D2(feed(b, endpoint, stash, clock, rate, lease)),
+        BuiltModel::D3(b) => BuiltModel::D3(feed(b, endpoint, stash, clock, rate, lease)),
     };
     skein_cli::run::run_to(scenario, rebuilt, target, quiet)
 }

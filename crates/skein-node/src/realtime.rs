@@ -654,11 +654,16 @@ type Newest = (Vec<f64>, Vec<f64>, f64);
 ///
 /// The recorder follows the network's elections, not its own model's
 /// ([`Integrator::take_reported`]): a node gone before the end of the
-/// mission (its `leaving` message, or its liveliness token lost) is
-/// reported failed, and its vehicle held where it was (as its node, or
-/// its autopilot's failsafe, holds it); an agent whose beacons say `aa`
-/// is reported its alliance's AA once the AA the recorder follows is gone
-/// or says `follower` (a claimant that stepped down). The model then
+/// mission is reported failed, and its vehicle held where it was (as its
+/// node, or its autopilot's failsafe, holds it). A node is gone when it
+/// sends `leaving`, or when its liveliness token is lost and it then
+/// stays silent for `grace` (two leases) or to the end of the mission: a
+/// link that drops and comes back (its keep-alives lost on a lossy
+/// radio) loses the token too, and the node flies on. While it is silent
+/// its vehicle is held where it was when the token went. An agent whose
+/// beacons say `aa` is reported its alliance's AA once the AA the
+/// recorder follows is gone, silent since its token went, or says
+/// `follower` (a claimant that stepped down). The model then
 /// measures every AA error from the AA the swarm flies with, and the
 /// summary's `takeovers` are the network's.
 pub struct Feed {
@@ -673,6 +678,12 @@ pub struct Feed {
     held: Vec<Option<Newest>>,
     /// Agents gone before the end (reported failed).
     gone: Vec<bool>,
+    /// Agents whose liveliness token was lost and who have sent nothing
+    /// since: the time (`t`, clock seconds) the loss was seen.
+    silent: Vec<Option<f64>>,
+    /// How long (clock seconds) a node is silent after its token's loss
+    /// before it is gone.
+    grace: f64,
     /// Each alliance's AA as the recorder follows it (0-based agent), and
     /// whether its newest beacon still says `aa`.
     aa: Vec<(Option<usize>, bool)>,
@@ -690,7 +701,8 @@ impl Feed {
     /// The recorder of a swarm of `n` agents in `d` dimensions on
     /// `endpoint` (with the payloads `stash` already taken from it),
     /// stepping at most `dt` at a time on `clock` until `t_end`; `aas` is
-    /// each alliance's AA at the start (0-based agents).
+    /// each alliance's AA at the start (0-based agents); `lease` is the
+    /// links' lease (wall time).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         endpoint: Box<dyn Endpoint>,
@@ -701,6 +713,7 @@ impl Feed {
         dt: f64,
         t_end: f64,
         aas: &[usize],
+        lease: Duration,
     ) -> Self {
         let len = 2 * n * d;
         Self {
@@ -713,6 +726,8 @@ impl Feed {
             t_end,
             held: vec![None; n],
             gone: vec![false; n],
+            silent: vec![None; n],
+            grace: 2.0 * lease.as_secs_f64() * clock.speed,
             aa: aas.iter().map(|&i| (Some(i), true)).collect(),
             reported: Vec::new(),
             t: 0.0,
@@ -731,6 +746,11 @@ impl Feed {
                 let i = m.id as usize - 1;
                 if self.gone[i] {
                     return;
+                }
+                if self.silent[i].is_some_and(|since| m.t > since) {
+                    // Its token went, but it speaks again: the link came back.
+                    self.silent[i] = None;
+                    eprintln!("skein-node: recorder: agent-{} speaks again at t = {:.3}", i + 1, m.t);
                 }
                 match m.stage {
                     stage::BEACON => self.follow_role(i, &m),
@@ -764,7 +784,7 @@ impl Feed {
         let (aa, still) = self.aa[a];
         match m.role.as_str() {
             "aa" if aa == Some(i) => self.aa[a].1 = true,
-            "aa" if aa.is_none_or(|k| self.gone[k] || !still) => {
+            "aa" if aa.is_none_or(|k| self.gone[k] || self.silent[k].is_some() || !still) => {
                 self.aa[a] = (Some(i), true);
                 self.reported.push(Reported::Appoint(i));
             }
@@ -777,7 +797,13 @@ impl Feed {
     fn leave(&mut self, i: usize) {
         self.gone[i] = true;
         self.reported.push(Reported::Fail(i));
-        let now = self.clock.now().min(self.t_end);
+        if self.silent[i].take().is_none() {
+            self.hold(i, self.clock.now().min(self.t_end));
+        }
+    }
+
+    /// Agent `i`'s vehicle held from `now` where its newest state puts it.
+    fn hold(&mut self, i: usize, now: f64) {
         if let Some((x, v, sent)) = &mut self.held[i] {
             for (x, v) in x.iter_mut().zip(v.iter_mut()) {
                 *x += *v * (now - *sent).max(0.0);
@@ -788,14 +814,32 @@ impl Feed {
     }
 
     /// Takes the departures the transport saw (liveliness tokens lost)
-    /// before the end of the mission.
-    fn take_departures(&mut self) {
+    /// before the end of the mission, and reports gone the nodes silent
+    /// since for `grace`, or to the end once the step to `t` ends within
+    /// `dt` of it (what a step reports applies when the next one starts,
+    /// so the last sample shows it).
+    fn take_departures(&mut self, t: f64) {
         for name in self.endpoint.departures() {
             let id = name.strip_prefix("agent-").and_then(|s| s.parse::<usize>().ok());
+            let now = self.clock.now();
             if let Some(i) = id.and_then(|j| j.checked_sub(1)).filter(|&i| i < self.n)
                 && !self.gone[i]
-                && self.clock.now() < self.t_end
+                && self.silent[i].is_none()
+                && now < self.t_end
             {
+                self.silent[i] = Some(now);
+                self.hold(i, now);
+                eprintln!(
+                    "skein-node: recorder: agent-{}'s liveliness token is lost at t = {now:.3}: \
+                     gone unless it speaks within {:.3}",
+                    i + 1,
+                    self.grace
+                );
+            }
+        }
+        let last = t >= self.t_end - self.dt * (1.0 + 1e-9);
+        for i in 0..self.n {
+            if self.silent[i].is_some_and(|since| last || t - since >= self.grace) {
                 self.leave(i);
             }
         }
@@ -824,7 +868,7 @@ impl Feed {
                 break;
             }
         }
-        self.take_departures();
+        self.take_departures(t);
         Ok(())
     }
 }
@@ -925,5 +969,104 @@ impl Integrator for Feed {
 
     fn take_reported(&mut self, out: &mut Vec<Reported>) {
         out.append(&mut self.reported);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bus::TransportError;
+    use std::sync::Mutex;
+
+    /// The payloads to hand back, and the names whose tokens were lost.
+    type Script = (VecDeque<(String, Vec<u8>)>, Vec<String>);
+
+    /// An endpoint whose payloads and lost tokens the test hands in.
+    #[derive(Clone, Default)]
+    struct Scripted(Arc<Mutex<Script>>);
+
+    impl Endpoint for Scripted {
+        fn publish(&mut self, _key: &str, _payload: Vec<u8>) -> Result<(), TransportError> {
+            Ok(())
+        }
+
+        fn recv(&mut self, timeout: Duration) -> Result<Option<(String, Vec<u8>)>, TransportError> {
+            let next = self.0.lock().unwrap().0.pop_front();
+            if next.is_none() {
+                std::thread::sleep(timeout.min(Duration::from_micros(200)));
+            }
+            Ok(next)
+        }
+
+        fn departures(&mut self) -> Vec<String> {
+            std::mem::take(&mut self.0.lock().unwrap().1)
+        }
+    }
+
+    fn beacon(id: u32, t: f64, role: &str) -> (String, Vec<u8>) {
+        let msg = Message::State(StateMsg {
+            version: FORMAT_VERSION,
+            id,
+            seq: (t * 1e3) as u64,
+            step: 0,
+            stage: stage::BEACON,
+            t,
+            x: vec![f64::from(id), 0.0],
+            v: vec![1.0, 0.0],
+            role: role.into(),
+            alliance: 1,
+            slot: None,
+        });
+        (wire::key_of("s", &msg), wire::encode(&msg))
+    }
+
+    /// A node whose token is lost but which speaks again is not gone; one
+    /// that stays silent for the grace (two leases) is, once, held where
+    /// it was when the token went; a member's `aa` beacon is followed at
+    /// once while the AA is silent.
+    #[test]
+    fn a_lost_token_is_a_failure_only_when_the_node_stays_silent() {
+        let bus = Scripted::default();
+        // 1000 simulated seconds per wall second; a 1 ms lease: 2 s of grace.
+        let clock = Clock { epoch: unix_now(), speed: 1000.0 };
+        let mut feed = Feed::new(
+            Box::new(bus.clone()),
+            VecDeque::from([beacon(1, 0.0, "aa"), beacon(2, 0.0, "follower")]),
+            clock,
+            2,
+            2,
+            0.1,
+            1e6,
+            &[0],
+            Duration::from_millis(1),
+        );
+        let mut reported = Vec::new();
+        feed.wait_until(0.5).unwrap();
+        bus.0.lock().unwrap().1.push("agent-1".into());
+        feed.wait_until(1.0).unwrap();
+        assert!(feed.silent[0].is_some() && !feed.gone[0]);
+        assert_eq!(feed.held[0].as_ref().unwrap().1, vec![0.0, 0.0], "held while silent");
+        // It speaks again within the grace: back, never reported.
+        let back = clock.now() + 0.5;
+        bus.0.lock().unwrap().0.push_back(beacon(1, back, "aa"));
+        feed.wait_until(back + 4.0).unwrap();
+        feed.take_reported(&mut reported);
+        assert!(reported.is_empty() && feed.silent[0].is_none() && !feed.gone[0], "{reported:?}");
+        // Lost again and silent: agent 2's claim is followed at once, and
+        // agent 1 is gone after the grace, once.
+        bus.0.lock().unwrap().1.push("agent-1".into());
+        feed.wait_until(back + 4.5).unwrap();
+        let lost = feed.silent[0].expect("silent");
+        let (x_lost, _, _) = feed.held[0].clone().unwrap();
+        bus.0.lock().unwrap().0.push_back(beacon(2, clock.now() + 0.1, "aa"));
+        feed.wait_until(lost + 1.0).unwrap();
+        feed.take_reported(&mut reported);
+        assert_eq!(reported, vec![Reported::Appoint(1)]);
+        feed.wait_until(lost + 2.5).unwrap();
+        feed.wait_until(lost + 5.0).unwrap();
+        feed.take_reported(&mut reported);
+        assert_eq!(reported, vec![Reported::Appoint(1), Reported::Fail(0)]);
+        assert!(feed.gone[0]);
+        assert_eq!(feed.held[0].as_ref().unwrap().0, x_lost, "held where it was when the token went");
     }
 }

@@ -47,6 +47,15 @@ use crate::wire::MAX_MESSAGE_BYTES;
 /// three quarters of it (Zenoh's default is 10 000 ms).
 pub const DEFAULT_LEASE_MS: u64 = 2000;
 
+/// Keep-alive messages a node sends per lease on a link that carries
+/// nothing else. A link is closed after a whole lease without a message,
+/// so with Zenoh's default of 4 an idle link (the recorder's, which only
+/// listens) closes when 4 keep-alives in a row are lost: 0.16 % of leases
+/// at 20 % loss, and in 2 of 6 runs of the 20 % loss test of
+/// `tests/netns.rs` the recorder lost an agent for the rest of the run
+/// (over lossy UDP the link does not come back). With 10, 1e-7.
+pub const KEEP_ALIVES_PER_LEASE: usize = 10;
+
 /// The most payloads waiting to be received; more are dropped (and logged,
 /// at most a line a second), so a flood cannot grow a node's memory. A
 /// lockstep round needs one message per agent and stage.
@@ -114,6 +123,7 @@ impl ZenohOptions {
             ("connect/endpoints", json(&self.connect)),
             ("connect/timeout_ms", self.connect_timeout_ms.to_string()),
             ("transport/link/tx/lease", self.lease_ms.to_string()),
+            ("transport/link/tx/keep_alive", KEEP_ALIVES_PER_LEASE.to_string()),
         ];
         let mut endpoints =
             self.listen.iter().map(|e| ("--listen", e)).chain(self.connect.iter().map(|e| ("--connect", e)));

@@ -190,9 +190,9 @@ fn twenty_percent_random_loss_still_converges() {
     let lines = finish(child);
     let s = summary(&out);
     eprintln!("20 % loss: {}", lines.iter().find(|l| l.contains("agent-1:") && l.contains("ticks")).unwrap());
-    assert!(s["final_max_velocity_error"].as_f64().unwrap() < 1e-2, "{s}");
+    assert!(s["final_max_velocity_error"].as_f64().is_some_and(|e| e < 1e-2), "{s}\n{}", lines.join("\n"));
     for e in s["final_aa_position_errors"].as_array().unwrap() {
-        assert!(e.as_f64().unwrap() < 0.3, "{s}");
+        assert!(e.as_f64().is_some_and(|e| e < 0.3), "{s}\n{}", lines.join("\n"));
     }
 }
 
@@ -243,9 +243,9 @@ fn a_partition_between_alliances_keeps_each_formation_and_heals() {
     assert!(worst < 0.5, "alliance 3 lost its formation during the partition: {worst}\n{log}");
     // Both sides rejoin: every AA back at its anchor, every velocity the leader's.
     let s = summary(&out);
-    assert!(s["final_max_velocity_error"].as_f64().unwrap() < 1e-2, "{s}\n{log}");
+    assert!(s["final_max_velocity_error"].as_f64().is_some_and(|e| e < 1e-2), "{s}\n{log}");
     for e in s["final_aa_position_errors"].as_array().unwrap() {
-        assert!(e.as_f64().unwrap() < 0.3, "{s}\n{log}");
+        assert!(e.as_f64().is_some_and(|e| e < 0.3), "{s}\n{log}");
     }
     // One AA per alliance: no election happened where no AA was lost.
     assert!(!log.contains("alliance 3: AA 9 ->"), "alliance 3 changed its AA:\n{log}");
