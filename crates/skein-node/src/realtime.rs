@@ -1069,4 +1069,26 @@ mod tests {
         assert!(feed.gone[0]);
         assert_eq!(feed.held[0].as_ref().unwrap().0, x_lost, "held where it was when the token went");
     }
+
+    /// A node silent since its token went is reported gone by the step
+    /// that ends within `dt` of the end (applied when the last step
+    /// starts, so the last sample shows it), however long the grace.
+    #[test]
+    fn a_node_silent_to_the_end_is_gone_in_the_last_sample() {
+        let bus = Scripted::default();
+        let clock = Clock { epoch: unix_now(), speed: 100.0 };
+        // A 10 s lease: 2000 s of grace, longer than the mission.
+        let lease = Duration::from_secs(10);
+        let stash = VecDeque::from([beacon(1, 0.0, "aa"), beacon(2, 0.0, "follower")]);
+        let mut feed = Feed::new(Box::new(bus.clone()), stash, clock, 2, 2, 0.1, 50.0, &[0], lease);
+        let mut reported = Vec::new();
+        feed.wait_until(0.5).unwrap();
+        bus.0.lock().unwrap().1.push("agent-2".into());
+        feed.wait_until(40.0).unwrap();
+        feed.take_reported(&mut reported);
+        assert!(reported.is_empty() && feed.silent[1].is_some(), "{reported:?}");
+        feed.wait_until(49.95).unwrap();
+        feed.take_reported(&mut reported);
+        assert_eq!(reported, vec![Reported::Fail(1)]);
+    }
 }
