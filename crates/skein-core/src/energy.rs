@@ -29,6 +29,15 @@ use crate::math::vector_at;
 use crate::model::Model;
 use crate::sigma::sigma_norm_of_squared;
 
+/// The pair sums of [`Model::pair_sums`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PairSums {
+    /// `Σ_{i<j} ψ_ij(d_ij)` over the pairs within range.
+    pub v_a: f64,
+    /// The smallest squared distance of a pair within range (∞ if none).
+    pub min_d2: f64,
+}
+
 /// The energy and its parts at one time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Energy {
@@ -58,17 +67,36 @@ impl<const D: usize> Model<D> {
 
     /// `J(t)` and its parts at state `y`.
     pub fn energy(&self, t: f64, y: &[f64]) -> Energy {
+        let pairs = self.pair_sums(&y[..self.n() * D]);
+        self.energy_with(t, y, pairs.v_a)
+    }
+
+    /// The pair sums of one state in one pass over the pairs within range
+    /// (failed agents left out): `Σ_{i<j} ψ_ij(d_ij)`, summed in blocks
+    /// of agents ([`Model::fold_pairs_in_range`]), and `min_{i<j} |x_i − x_j|²`.
+    pub(crate) fn pair_sums(&self, x: &[f64]) -> PairSums {
+        let s = &self.structure;
+        self.fold_pairs_in_range(
+            x,
+            || PairSums { v_a: 0.0, min_d2: f64::INFINITY },
+            |acc, i, j, z2| {
+                if !s.is_failed(i) && !s.is_failed(j) {
+                    let a = s.alliance_of(i);
+                    acc.v_a += self.pair_energy(z2, self.law.attracts(a == s.alliance_of(j), s.is_shaped(a)));
+                    acc.min_d2 = acc.min_d2.min(z2);
+                }
+            },
+            |a, b| PairSums { v_a: a.v_a + b.v_a, min_d2: a.min_d2.min(b.min_d2) },
+        )
+    }
+
+    /// [`Self::energy`] given the pair potentials' sum `v_pairs` from [`Self::pair_sums`].
+    pub(crate) fn energy_with(&self, t: f64, y: &[f64], v_pairs: f64) -> Energy {
         let n = self.n();
         let (x, v) = y.split_at(n * D);
         let l = self.leader.state(t);
         let s = &self.structure;
-        let mut v_a = 0.0;
-        self.for_each_pair_in_range(x, |i, j, z2| {
-            if !s.is_failed(i) && !s.is_failed(j) {
-                let a = s.alliance_of(i);
-                v_a += self.pair_energy(z2, self.law.attracts(a == s.alliance_of(j), s.is_shaped(a)));
-            }
-        });
+        let mut v_a = v_pairs;
         let frame = self.frame(&l);
         for [i, j] in self.topology.active_edges().map(|e| e.map(|k| k as usize)) {
             let a = s.alliance_of(i);

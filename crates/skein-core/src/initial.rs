@@ -57,7 +57,8 @@ pub fn max_spaced_points<const D: usize>(min: &Vector<D>, max: &Vector<D>, d: f6
 /// `n` points uniform in the box `[min, max)` with every pair at least
 /// `min_spacing` apart, by dart throwing (random sequential adsorption):
 /// candidates are drawn one after another and kept when no kept point is
-/// closer; a hash grid of cells `min_spacing` wide makes each test O(1).
+/// closer; a grid of cells at least `min_spacing` wide makes each test O(1)
+/// and the whole draw O(n).
 /// `None` when `100·n + 1000` candidates in all are not enough
 /// (the box is too small for that spacing; random packings jam near 55 %
 /// area coverage in 2-D), or as soon as the rate of the last block of
@@ -81,10 +82,8 @@ fn throw_darts<const D: usize>(
     max: &Vector<D>,
     min_spacing: f64,
 ) -> (Option<Vec<Vector<D>>>, usize) {
-    use std::collections::HashMap;
-    let mut cells: HashMap<[i64; D], Vec<u32>> = HashMap::with_capacity(n);
+    let mut grid = DartGrid::new(min, max, min_spacing, n);
     let mut points: Vec<Vector<D>> = Vec::with_capacity(n);
-    let cell_of = |p: &Vector<D>| -> [i64; D] { std::array::from_fn(|k| (p[k] / min_spacing).floor() as i64) };
     let budget = 100 * n + 1000;
     let block = n.max(10_000);
     let mut kept_at_block_start = 0;
@@ -100,38 +99,102 @@ fn throw_darts<const D: usize>(
         }
         tried += 1;
         let p = rng.in_box(min, max);
-        let c = cell_of(&p);
-        let mut free = true;
-        let mut offset = [-1i64; D];
-        'search: loop {
-            let key: [i64; D] = std::array::from_fn(|k| c[k].saturating_add(offset[k]));
-            if let Some(list) = cells.get(&key) {
-                for &q in list {
+        let cell = grid.cell_of(&p);
+        if grid.is_free(&points, &p, cell, r2) {
+            grid.insert(cell, points.len());
+            points.push(p);
+        }
+    }
+    ((points.len() == n).then_some(points), tried)
+}
+
+/// The kept points of [`throw_darts`] by cell: a dense grid of cells at
+/// least `min_spacing` wide over the box (so every point closer than that
+/// to a candidate is in the 3^D cells around the candidate's), each cell a
+/// linked list of point indices. Cells are widened until there are at
+/// most `4n + 1024` of them, so the grid's memory is O(n) whatever the box.
+struct DartGrid<const D: usize> {
+    min: Vector<D>,
+    width: f64,
+    cells: [usize; D],
+    /// First point of each cell, `NONE` for an empty one.
+    head: Vec<u32>,
+    /// The next point in the same cell, by point index.
+    next: Vec<u32>,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl<const D: usize> DartGrid<D> {
+    fn new(min: &Vector<D>, max: &Vector<D>, min_spacing: f64, n: usize) -> Self {
+        let cap = (4 * n + 1024) as f64;
+        let count = |w: f64| -> [usize; D] {
+            std::array::from_fn(|k| {
+                let m = ((max[k] - min[k]) / w).ceil();
+                if m.is_finite() && m >= 1.0 { m as usize } else { 1 }
+            })
+        };
+        let mut width = min_spacing;
+        while count(width).iter().map(|&m| m as f64).product::<f64>() > cap {
+            width *= 2.0;
+        }
+        let cells = count(width);
+        Self { min: *min, width, cells, head: vec![NONE; cells.iter().product()], next: Vec::with_capacity(n) }
+    }
+
+    /// The cell of `p`, per axis.
+    fn cell_of(&self, p: &Vector<D>) -> [usize; D] {
+        std::array::from_fn(|k| {
+            let c = ((p[k] - self.min[k]) / self.width).floor();
+            if c >= 0.0 { (c as usize).min(self.cells[k] - 1) } else { 0 }
+        })
+    }
+
+    /// Whether no kept point is closer than `√r2` to `p` (in cell `cell`).
+    fn is_free(&self, points: &[Vector<D>], p: &Vector<D>, cell: [usize; D], r2: f64) -> bool {
+        let mut offset = [0usize; D];
+        loop {
+            // The cell at `cell + offset − 1` on every axis, if inside the grid.
+            let mut index = 0;
+            let mut inside = true;
+            for k in (0..D).rev() {
+                let c = (cell[k] + offset[k]).wrapping_sub(1);
+                inside &= c < self.cells[k];
+                index = index * self.cells[k] + c.min(self.cells[k] - 1);
+            }
+            if inside {
+                let mut q = self.head[index];
+                while q != NONE {
                     if (points[q as usize] - p).norm_squared() < r2 {
-                        free = false;
-                        break 'search;
+                        return false;
                     }
+                    q = self.next[q as usize];
                 }
             }
             let mut k = 0;
             loop {
                 if k == D {
-                    break 'search;
+                    return true;
                 }
-                if offset[k] < 1 {
+                if offset[k] < 2 {
                     offset[k] += 1;
                     break;
                 }
-                offset[k] = -1;
+                offset[k] = 0;
                 k += 1;
             }
         }
-        if free {
-            cells.entry(c).or_default().push(points.len() as u32);
-            points.push(p);
-        }
     }
-    ((points.len() == n).then_some(points), tried)
+
+    /// Adds point `i` (the next index) to `cell`.
+    fn insert(&mut self, cell: [usize; D], i: usize) {
+        let mut index = 0;
+        for k in (0..D).rev() {
+            index = index * self.cells[k] + cell[k];
+        }
+        self.next.push(self.head[index]);
+        self.head[index] = i as u32;
+    }
 }
 
 #[cfg(test)]
@@ -169,6 +232,45 @@ mod tests {
         // What fits is placed, every pair at least 1 apart.
         let x = spaced_points(&mut Uniform::new(3), 4_000, &lo, &hi, 1.0).expect("4 000 fit");
         assert!(x.iter().enumerate().all(|(i, p)| x[..i].iter().all(|q| (p - q).norm() >= 1.0)));
+    }
+
+    /// The brute-force rule the grid must reproduce: each candidate of the
+    /// stream is kept when every kept point is at least `d` away.
+    fn darts_by_all_pairs<const D: usize>(
+        seed: u64,
+        n: usize,
+        lo: &Vector<D>,
+        hi: &Vector<D>,
+        d: f64,
+    ) -> Vec<Vector<D>> {
+        let mut u = Uniform::new(seed);
+        let mut kept: Vec<Vector<D>> = Vec::new();
+        while kept.len() < n {
+            let p = u.in_box(lo, hi);
+            if kept.iter().all(|q| (q - p).norm_squared() >= d * d) {
+                kept.push(p);
+            }
+        }
+        kept
+    }
+
+    #[test]
+    fn the_grid_keeps_exactly_the_candidates_that_all_pairs_keeps() {
+        // A square, a box with its origin away from 0, a thin strip (one
+        // row of cells, widened), a segment (zero height) and a 3-D box.
+        let cases2: [(Vector<2>, Vector<2>, usize, f64); 4] = [
+            (Vector::<2>::zeros(), Vector::<2>::repeat(30.0), 600, 0.7),
+            (Vector::<2>::new(-13.5, 7.25), Vector::<2>::new(-1.0, 19.0), 120, 0.9),
+            (Vector::<2>::new(0.0, 0.0), Vector::<2>::new(5000.0, 0.3), 800, 1.0),
+            (Vector::<2>::new(0.0, 2.0), Vector::<2>::new(400.0, 2.0), 150, 1.5),
+        ];
+        for (seed, (lo, hi, n, d)) in cases2.iter().enumerate() {
+            let grid = spaced_points(&mut Uniform::new(seed as u64), *n, lo, hi, *d).expect("fits");
+            assert_eq!(grid, darts_by_all_pairs(seed as u64, *n, lo, hi, *d), "case {seed}");
+        }
+        let (lo, hi) = (Vector::<3>::new(1.0, -2.0, 0.0), Vector::<3>::new(9.0, 6.0, 3.0));
+        let grid = spaced_points(&mut Uniform::new(9), 300, &lo, &hi, 0.8).expect("fits");
+        assert_eq!(grid, darts_by_all_pairs(9, 300, &lo, &hi, 0.8));
     }
 
     #[test]

@@ -93,11 +93,8 @@ impl<const D: usize> Model<D> {
             min_obstacle_clearance = min_obstacle_clearance.min(self.obstacles.clearance(&xi));
         }
         let failed = |i: usize| self.structure.is_failed(i);
-        self.for_each_pair_in_range(x, |i, j, d2| {
-            if !failed(i) && !failed(j) {
-                min_d2 = min_d2.min(d2)
-            }
-        });
+        let pairs = self.pair_sums(x);
+        min_d2 = min_d2.min(pairs.min_d2);
         if min_d2.is_infinite() {
             // No pair within range: the closest pair is farther; find it by all pairs.
             for i in (0..n).filter(|&i| !failed(i)) {
@@ -112,7 +109,7 @@ impl<const D: usize> Model<D> {
             (0..self.structure.alliances().len()).filter_map(|a| self.aa_error(y, a, &l, frame)).fold(0.0, f64::max);
         SampleMetrics {
             t,
-            energy: self.energy(t, y),
+            energy: self.energy_with(t, y, pairs.v_a),
             max_velocity_error,
             aa_position_error,
             min_pair_distance: min_d2.sqrt(),

@@ -41,7 +41,7 @@ use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
-use crate::neighbors::{CellGrid, PARALLEL_COPY_MIN, VerletList};
+use crate::neighbors::{CellGrid, PAIR_CHUNK, PARALLEL_COPY_MIN, VerletList};
 use crate::obstacle::Obstacles;
 pub use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::shape::{SlotFrame, heading, to_world};
@@ -694,6 +694,32 @@ impl<const D: usize> Model<D> {
                 }
             },
         );
+    }
+
+    /// [`Self::for_each_pair_in_range`] as a fold: one accumulator per block
+    /// of [`PAIR_CHUNK`] agents `i` (from `zero()`, given `f(acc, i, j, d2)`
+    /// for its pairs in the order of `for_each_pair_in_range`), combined in
+    /// block order by `combine`. The blocks are the same for every search
+    /// and thread count, so the result is too (with the lists and all pairs;
+    /// the grid visits `j` in cell order); with the lists they run in
+    /// parallel.
+    pub fn fold_pairs_in_range<T: Send>(
+        &self,
+        x: &[f64],
+        zero: impl Fn() -> T + Sync,
+        f: impl Fn(&mut T, usize, usize, f64) + Sync,
+        combine: impl Fn(T, T) -> T,
+    ) -> T {
+        let range = self.law.pair.range;
+        let blocks = match self.with_verlet(x, |list| list.fold_pairs_within(range, &zero, &f)) {
+            Some(blocks) => blocks,
+            None => {
+                let mut blocks: Vec<T> = (0..self.n().div_ceil(PAIR_CHUNK)).map(|_| zero()).collect();
+                self.for_each_pair_in_range(x, |i, j, d2| f(&mut blocks[i / PAIR_CHUNK], i, j, d2));
+                blocks
+            }
+        };
+        blocks.into_iter().fold(zero(), combine)
     }
 
     /// The pairs `[i, j]`, `i < j`, at distance `≤ d_safe` (collided) at

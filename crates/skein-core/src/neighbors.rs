@@ -612,6 +612,45 @@ impl<const D: usize> VerletList<D> {
         }
     }
 
+    /// One accumulator per block of [`PAIR_CHUNK`] agents (`i` in
+    /// `[c·PAIR_CHUNK, (c+1)·PAIR_CHUNK)`), each started from `zero()` and
+    /// given `f(acc, i, j, |x_i − x_j|²)` for every pair `i < j` of its
+    /// agents `i` within `cutoff`, in the order of
+    /// [`Self::for_each_pair_within`]; in block order. The blocks do not
+    /// depend on the thread count, so neither does the result; they run in
+    /// parallel.
+    pub fn fold_pairs_within<T: Send>(
+        &self,
+        cutoff: f64,
+        zero: impl Fn() -> T + Sync,
+        f: impl Fn(&mut T, usize, usize, f64) + Sync,
+    ) -> Vec<T> {
+        let r2 = cutoff * cutoff;
+        let block = |c: usize| {
+            let mut acc = zero();
+            for i in c * PAIR_CHUNK..((c + 1) * PAIR_CHUNK).min(self.len()) {
+                let k = self.slot(i);
+                let x_i = self.position(k);
+                for &s in self.candidates(k) {
+                    let s = s as usize;
+                    let j = self.point(s);
+                    let d2 = (self.position(s) - x_i).norm_squared();
+                    if j > i && d2 < r2 {
+                        f(&mut acc, i, j, d2);
+                    }
+                }
+            }
+            acc
+        };
+        let blocks = self.len().div_ceil(PAIR_CHUNK);
+        #[cfg(feature = "parallel")]
+        if blocks > 1 {
+            use rayon::prelude::*;
+            return (0..blocks).into_par_iter().map(block).collect();
+        }
+        (0..blocks).map(block).collect()
+    }
+
     /// Every pair `[i, j]`, `i < j`, with `|x_i − x_j| ≤ cutoff` (note: `≤`)
     /// at the last update, ascending, into `out` (cleared first), from the
     /// close pairs kept at the build; `false` (and nothing in `out`) where
@@ -653,6 +692,11 @@ impl<const D: usize> VerletList<D> {
             + blocks
     }
 }
+
+/// The agents per block of the pair folds ([`VerletList::fold_pairs_within`],
+/// `Model::fold_pairs_in_range`): the unit of their parallel work and of
+/// their summation order.
+pub const PAIR_CHUNK: usize = 4096;
 
 /// Every unordered pair `(i, j)`, `i < j`, closer than `cutoff`, ascending,
 /// by the grid (`grid` is rebuilt).

@@ -169,6 +169,48 @@ fn verlet_pairs_equal_all_pairs_and_grid_to_the_bit() {
 }
 
 #[test]
+fn energy_and_metrics_are_the_same_for_every_search_and_thread_count_and_equal_the_plain_sums() {
+    // 10 000 agents: three blocks of the pair folds, with failed agents
+    // (an AA among them) left out of every sum.
+    let n = 10_000;
+    let (mut m, y0) = random_formation::<2>(11, n, 40, true, true, LeaderPotentialKind::Sigma);
+    for i in [0, 17, 4095, 4096, 9999] {
+        m.structure.fail(i);
+    }
+    let x = &y0[..n * 2];
+    let sample = |m: &mut skein_core::Model<2>, mode, threads: usize| {
+        m.neighbors.mode = mode;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| (m.energy(0.7, &y0), m.sample_metrics(0.7, &y0)))
+    };
+    let (e, s) = sample(&mut m, SearchMode::AllPairs, 1);
+    for (mode, threads) in
+        [(SearchMode::Verlet, 1), (SearchMode::Verlet, 2), (SearchMode::Verlet, 4), (SearchMode::AllPairs, 2)]
+    {
+        let (e2, s2) = sample(&mut m, mode, threads);
+        assert_eq!(e.j.to_bits(), e2.j.to_bits(), "{mode:?} on {threads} threads: J");
+        assert_eq!(e.v_a.to_bits(), e2.v_a.to_bits(), "{mode:?} on {threads} threads: V_a");
+        assert_eq!(s.energy.j.to_bits(), s2.energy.j.to_bits());
+        assert_eq!(s.min_pair_distance.to_bits(), s2.min_pair_distance.to_bits());
+    }
+    // Against one plain sum over the pairs in all-pairs order.
+    let st = &m.structure;
+    let (mut v_a, mut min_d2, mut pairs) = (0.0, f64::INFINITY, 0);
+    m.for_each_pair_in_range(x, |i, j, d2| {
+        if !st.is_failed(i) && !st.is_failed(j) {
+            let a = st.alliance_of(i);
+            v_a += m.pair_energy(d2, m.law.attracts(a == st.alliance_of(j), st.is_shaped(a)));
+            min_d2 = min_d2.min(d2);
+            pairs += 1;
+        }
+    });
+    assert!(pairs > n * 5, "{pairs}");
+    assert!((e.v_a - v_a).abs() <= 1e-12 * v_a.abs(), "{} against {v_a}", e.v_a);
+    assert_ne!(e.v_a, 0.0);
+    assert_eq!(s.min_pair_distance, min_d2.sqrt());
+}
+
+#[test]
 fn verlet_close_pairs_are_the_collisions_of_the_brute_force_search() {
     // Agents moved toward their nearest neighbour after the lists were built
     // (inside the skin: no rebuild) end at distances below, at and above
