@@ -599,15 +599,22 @@ impl<const D: usize> VerletList<D> {
     pub fn for_each_pair_within(&self, cutoff: f64, mut f: impl FnMut(usize, usize, f64)) {
         let r2 = cutoff * cutoff;
         for i in 0..self.len() {
-            let k = self.slot(i);
-            let x_i = self.position(k);
-            for &s in self.candidates(k) {
-                let s = s as usize;
-                let j = self.point(s);
-                let d2 = (self.position(s) - x_i).norm_squared();
-                if j > i && d2 < r2 {
-                    f(i, j, d2);
-                }
+            self.for_each_partner_within(i, r2, |j, d2| f(i, j, d2));
+        }
+    }
+
+    /// Calls `f(j, |x_i − x_j|²)` for every `j > i` closer than `√r2` to
+    /// point `i`, ascending in `j`.
+    #[inline(always)]
+    fn for_each_partner_within(&self, i: usize, r2: f64, mut f: impl FnMut(usize, f64)) {
+        let k = self.slot(i);
+        let x_i = self.position(k);
+        for &s in self.candidates(k) {
+            let s = s as usize;
+            let j = self.point(s);
+            let d2 = (self.position(s) - x_i).norm_squared();
+            if j > i && d2 < r2 {
+                f(j, d2);
             }
         }
     }
@@ -629,16 +636,7 @@ impl<const D: usize> VerletList<D> {
         let block = |c: usize| {
             let mut acc = zero();
             for i in c * PAIR_CHUNK..((c + 1) * PAIR_CHUNK).min(self.len()) {
-                let k = self.slot(i);
-                let x_i = self.position(k);
-                for &s in self.candidates(k) {
-                    let s = s as usize;
-                    let j = self.point(s);
-                    let d2 = (self.position(s) - x_i).norm_squared();
-                    if j > i && d2 < r2 {
-                        f(&mut acc, i, j, d2);
-                    }
-                }
+                self.for_each_partner_within(i, r2, |j, d2| f(&mut acc, i, j, d2));
             }
             acc
         };
