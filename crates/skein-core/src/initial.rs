@@ -154,16 +154,11 @@ impl<const D: usize> DartGrid<D> {
     fn is_free(&self, points: &[Vector<D>], p: &Vector<D>, cell: [usize; D], r2: f64) -> bool {
         let mut offset = [0usize; D];
         loop {
-            // The cell at `cell + offset − 1` on every axis, if inside the grid.
-            let mut index = 0;
-            let mut inside = true;
-            for k in (0..D).rev() {
-                let c = (cell[k] + offset[k]).wrapping_sub(1);
-                inside &= c < self.cells[k];
-                index = index * self.cells[k] + c.min(self.cells[k] - 1);
-            }
-            if inside {
-                let mut q = self.head[index];
+            // The cell at `cell + offset − 1` on every axis (below 0 wraps
+            // to a huge index), if inside the grid.
+            let near: [usize; D] = std::array::from_fn(|k| (cell[k] + offset[k]).wrapping_sub(1));
+            if near.iter().zip(&self.cells).all(|(c, m)| c < m) {
+                let mut q = self.head[self.index(near)];
                 while q != NONE {
                     if (points[q as usize] - p).norm_squared() < r2 {
                         return false;
@@ -188,12 +183,14 @@ impl<const D: usize> DartGrid<D> {
 
     /// Adds point `i` (the next index) to `cell`.
     fn insert(&mut self, cell: [usize; D], i: usize) {
-        let mut index = 0;
-        for k in (0..D).rev() {
-            index = index * self.cells[k] + cell[k];
-        }
+        let index = self.index(cell);
         self.next.push(self.head[index]);
         self.head[index] = i as u32;
+    }
+
+    /// The flat index of a cell inside the grid (first axis fastest).
+    fn index(&self, cell: [usize; D]) -> usize {
+        (0..D).rev().fold(0, |index, k| index * self.cells[k] + cell[k])
     }
 }
 
