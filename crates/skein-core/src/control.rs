@@ -260,8 +260,8 @@ impl ControlLaw {
     /// `z_k = x_j − x_i` (component `c` of `z_k` at `z[c][k]`, `|z_k|²` at
     /// `z2[k]`, all within range; `clip[k]` is `+∞`, or 0 where only the
     /// repulsive part acts), branch-free: the weights by
-    /// [`PairPotential::pair_weight`] for the `len` pairs rounded up to
-    /// [`PAIR_LANES`] (the extra ones are set to `z = 0` here, so weigh
+    /// [`PairPotential::pair_weight`] for the `len` pairs rounded up to a
+    /// multiple of 8 (the extra ones are set to `z = 0` here, so weigh
     /// nothing), then each component summed in [`PAIR_LANES`] interleaved
     /// partial sums `k mod 4`, added pairwise at the end. The order is fixed
     /// by the order of the pairs, so the sum is the same for the same sensed
@@ -363,18 +363,18 @@ impl<const D: usize> pulp::WithSimd for PairForces<'_, D> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
         let PairForces { pair: p, z, z2, clip, len } = self;
-        // A multiple of PAIR_LANES, at most PAIR_CHUNK: the loops below then
-        // vectorise with no remainder.
-        let padded = ((len + PAIR_LANES - 1) & !(PAIR_LANES - 1)).min(PAIR_CHUNK);
-        for j in 0..PAIR_LANES - 1 {
-            // Up to three lanes past `len` (harmless within a full chunk,
-            // whose last group is complete).
-            let k = (len + j).min(padded.max(1) - 1);
-            if k >= len {
-                z2[k] = 0.0;
-                for zc in z.iter_mut() {
-                    zc[k] = 0.0;
-                }
+        // A multiple of PAD (8 ≥ the widest vector, 2·PAIR_LANES), at most
+        // PAIR_CHUNK: the loops below then vectorise with no remainder at
+        // every width. The lanes past `len` are set to `z = 0`, so weigh
+        // nothing: `z·w = ±0`, and adding a zero leaves a partial sum as it
+        // is (it starts at `+0`, and round-to-nearest never makes a sum `−0`
+        // from a `+0` operand), so the sum is the one over the first `len`.
+        const PAD: usize = 8;
+        let padded = ((len + PAD - 1) & !(PAD - 1)).min(PAIR_CHUNK);
+        for k in len..padded {
+            z2[k] = 0.0;
+            for zc in z.iter_mut() {
+                zc[k] = 0.0;
             }
         }
         let mut w = [0.0; PAIR_CHUNK];

@@ -112,19 +112,34 @@ pub fn level() -> Level {
     }
 }
 
+/// The processor's instruction-set tokens, detected once: `pulp`'s
+/// `Arch::new` tests some twenty feature flags at every call, and the
+/// kernel is called once or twice per agent and evaluation.
+#[cfg(target_arch = "x86_64")]
+static TOKENS: std::sync::OnceLock<(Option<pulp::x86::V3>, Option<pulp::x86::V4>)> = std::sync::OnceLock::new();
+
 /// Runs `op` compiled for [`level`].
 #[inline(always)]
 pub fn dispatch<Op: WithSimd>(op: Op) -> Op::Output {
     #[cfg(target_arch = "x86_64")]
-    match CAP.load(Ordering::Relaxed) {
-        0 => return Arch::new().dispatch(op),
-        1 => {}
-        2 => {
-            if let Some(v3) = pulp::x86::V3::try_new() {
-                return Arch::V3(v3).dispatch(op);
+    {
+        let (v3, v4) = *TOKENS.get_or_init(|| (pulp::x86::V3::try_new(), pulp::x86::V4::try_new()));
+        match CAP.load(Ordering::Relaxed) {
+            1 => {}
+            2 => {
+                if let Some(v3) = v3 {
+                    return Arch::V3(v3).dispatch(op);
+                }
+            }
+            _ => {
+                if let Some(v4) = v4 {
+                    return Arch::V4(v4).dispatch(op);
+                }
+                if let Some(v3) = v3 {
+                    return Arch::V3(v3).dispatch(op);
+                }
             }
         }
-        _ => return Arch::new().dispatch(op),
     }
     Arch::Scalar.dispatch(op)
 }
