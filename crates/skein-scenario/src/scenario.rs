@@ -8,7 +8,11 @@
 //!
 //! Random initial conditions (`position_box`, `[swarm]`) are drawn from the
 //! scenario's `seed` in a fixed order: the leader's position (if boxed), then
-//! every agent's position in id order, then every agent's velocity.
+//! every agent's position in id order, then every agent's velocity. A
+//! swarm with `alliance_size` is then renumbered tile by tile (each agent
+//! keeps the position and velocity drawn together): the members of an
+//! alliance have consecutive ids, and agents near in space are near in
+//! memory, which is what makes large swarms fast (docs/performance.md).
 
 use serde::{Deserialize, Serialize};
 use skein_core::comm::{CommConfig, Hold, Link, Phase, Sensing};
@@ -1228,6 +1232,8 @@ pub struct SwarmSection {
     /// about this many agents; each tile's agents are an alliance, its AA the
     /// member nearest the tile's centre (lowest id on a tie), its anchor
     /// offset the tile's centre relative to the leader's initial position.
+    /// The agents are numbered tile by tile, in tile order (first axis
+    /// fastest) and, within a tile, in the order they were drawn.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alliance_size: Option<usize>,
 }
@@ -1423,6 +1429,56 @@ impl ObstacleSection {
     }
 }
 
+/// The tiles of `swarm.alliance_size`: the box `[lo, hi]` cut into
+/// `per_axis^D` equal tiles holding about `size` of the `n` agents each,
+/// numbered with the first axis fastest.
+struct Tiles<const D: usize> {
+    lo: Vector<D>,
+    width: Vector<D>,
+    per_axis: usize,
+}
+
+impl<const D: usize> Tiles<D> {
+    fn new(n: usize, lo: &Vector<D>, hi: &Vector<D>, size: usize) -> Self {
+        let per_axis = ((n as f64 / size as f64).powf(1.0 / D as f64).round() as usize).max(1);
+        Self { lo: *lo, width: (hi - lo) / per_axis as f64, per_axis }
+    }
+
+    fn count(&self) -> usize {
+        self.per_axis.pow(D as u32)
+    }
+
+    /// The tile of position `p` (points outside the box go to the nearest tile).
+    fn of(&self, p: &Vector<D>) -> usize {
+        let mut t = 0;
+        for k in (0..D).rev() {
+            let c = if self.width[k] > 0.0 { ((p[k] - self.lo[k]) / self.width[k]).floor() as usize } else { 0 };
+            t = t * self.per_axis + c.min(self.per_axis - 1);
+        }
+        t
+    }
+
+    fn centre(&self, t: usize) -> Vector<D> {
+        let mut rest = t;
+        Vector::<D>::from_fn(|k, _| {
+            let c = rest % self.per_axis;
+            rest /= self.per_axis;
+            self.lo[k] + (c as f64 + 0.5) * self.width[k]
+        })
+    }
+}
+
+/// Renumbers the agents of a tiled swarm tile by tile (in tile order, and
+/// in the order they were drawn within a tile), each keeping its drawn
+/// position and velocity: an alliance's members are then consecutive ids,
+/// and agents near in space are near in memory.
+fn number_by_tile<const D: usize>(x: &mut Vec<Vector<D>>, v: &mut Vec<Vector<D>>, tiles: &Tiles<D>) {
+    let mut order: Vec<(usize, usize)> = x.iter().enumerate().map(|(i, p)| (tiles.of(p), i)).collect();
+    order.sort_unstable();
+    *x = order.iter().map(|&(_, i)| x[i]).collect();
+    *v = order.iter().map(|&(_, i)| v[i]).collect();
+}
+
 /// Alliances from tiles of the box `[lo, hi]` holding about `size` agents
 /// each (see [`SwarmSection::alliance_size`]); empty tiles are skipped.
 fn tile_alliances<const D: usize>(
@@ -1432,32 +1488,17 @@ fn tile_alliances<const D: usize>(
     size: usize,
     leader: &Vector<D>,
 ) -> Vec<Alliance<D>> {
-    let per_axis = ((x.len() as f64 / size as f64).powf(1.0 / D as f64).round() as usize).max(1);
-    let width = (hi - lo) / per_axis as f64;
-    let tile_of = |p: &Vector<D>| -> usize {
-        let mut t = 0;
-        for k in (0..D).rev() {
-            let c = if width[k] > 0.0 { ((p[k] - lo[k]) / width[k]).floor() as usize } else { 0 };
-            t = t * per_axis + c.min(per_axis - 1);
-        }
-        t
-    };
-    let tiles = per_axis.pow(D as u32);
-    let mut members = vec![Vec::new(); tiles];
+    let tiles = Tiles::new(x.len(), lo, hi, size);
+    let mut members = vec![Vec::new(); tiles.count()];
     for (i, p) in x.iter().enumerate() {
-        members[tile_of(p)].push(i);
+        members[tiles.of(p)].push(i);
     }
     members
         .into_iter()
         .enumerate()
         .filter(|(_, m)| !m.is_empty())
         .map(|(t, members)| {
-            let mut rest = t;
-            let centre = Vector::<D>::from_fn(|k, _| {
-                let c = rest % per_axis;
-                rest /= per_axis;
-                lo[k] + (c as f64 + 0.5) * width[k]
-            });
+            let centre = tiles.centre(t);
             let aa = *members
                 .iter()
                 .min_by(|&&a, &&b| (x[a] - centre).norm_squared().total_cmp(&(x[b] - centre).norm_squared()))
@@ -2089,6 +2130,10 @@ impl Scenario {
                     }
                     None => vec![Vector::<D>::zeros(); s.count],
                 };
+                let (mut x, mut v) = (x, v);
+                if let Some(size) = s.alliance_size.filter(|&size| size > 0) {
+                    number_by_tile(&mut x, &mut v, &Tiles::new(s.count, &lo, &hi, size));
+                }
                 Ok((x, v))
             }
             (None, false) => {
@@ -2126,4 +2171,47 @@ fn assemble_model<const D: usize>(
     comm: Option<CommConfig>,
 ) -> Model<D> {
     Model { law, structure, topology, leader, obstacles, neighbors, formation, limits, events, comm }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The swarm-10k preset at 2,000 agents in a 45 m box, its alliances
+    /// from tiles of 50 (`tiled`) or none.
+    fn swarm(tiled: bool) -> Scenario {
+        let p = crate::presets::find("swarm-10k").unwrap();
+        let mut s = Scenario::parse(p.toml, "preset swarm-10k").unwrap();
+        let w = s.swarm.as_mut().unwrap();
+        w.count = 2000;
+        w.position_box = [vec![0.0, 0.0], vec![45.0, 45.0]];
+        w.alliance_size = tiled.then_some(50);
+        s
+    }
+
+    #[test]
+    fn a_tiled_swarm_is_numbered_tile_by_tile_with_the_drawn_pairs() {
+        let drawn = swarm(false).initial_state::<2>().unwrap();
+        let tiled = swarm(true).initial_state::<2>().unwrap();
+        assert_eq!(tiled.leader, drawn.leader);
+        // round(√(2000/50)) = 6 tiles per axis, 7.5 m wide, first axis fastest.
+        let tile = |p: &Vector<2>| ((p[1] / 7.5).floor().min(5.0) * 6.0 + (p[0] / 7.5).floor().min(5.0)) as usize;
+        let mut expected: Vec<(usize, usize)> = drawn.positions.iter().enumerate().map(|(i, p)| (tile(p), i)).collect();
+        expected.sort();
+        assert_eq!(expected.len(), 2000);
+        for (k, &(_, i)) in expected.iter().enumerate() {
+            // The same position and velocity, drawn together.
+            assert_eq!((tiled.positions[k], tiled.velocities[k]), (drawn.positions[i], drawn.velocities[i]), "id {k}");
+        }
+        // Every alliance is a run of consecutive ids, in tile order.
+        let b = swarm(true).build::<2>().unwrap();
+        let alliances = b.model.structure.alliances();
+        assert_eq!(alliances.len(), 36);
+        let mut next = 0;
+        for a in alliances {
+            assert_eq!(a.members, (next..next + a.members.len()).collect::<Vec<_>>());
+            next += a.members.len();
+        }
+        assert_eq!(next, 2000);
+    }
 }

@@ -366,7 +366,12 @@ pub const SWARM: &[Field] = &[
     req("position_box", Kind::Box, "Box of initial positions."),
     opt("velocity_box", Kind::Box, "all zero", "Box of initial velocities."),
     opt("min_spacing", POS, "none", "Smallest initial distance between agents (dart throwing)."),
-    opt("alliance_size", Kind::Int, "none", "Form alliances of about this many agents from tiles of the position box."),
+    opt(
+        "alliance_size",
+        Kind::Int,
+        "none",
+        "Form alliances of about this many agents from tiles of the position box; agents are numbered tile by tile.",
+    ),
 ];
 
 /// `[output]`.
