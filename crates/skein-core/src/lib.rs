@@ -32,6 +32,7 @@ pub mod analysis;
 pub mod builder;
 pub mod comm;
 pub mod control;
+pub mod crossings;
 pub mod energy;
 pub mod error;
 pub mod events;

@@ -67,14 +67,13 @@
 use std::ops::ControlFlow;
 
 use crate::comm::{Comm, CommSample};
+use crate::crossings::CrossingWatch;
 use crate::events::{Event, Record, Reported, Schedule};
 use crate::integrate::Fleet;
 use crate::integrate::{IntegrateError, Integrator, Stats};
 use crate::math::vector_at;
 use crate::model::{Dynamics, Model};
 use crate::neighbors::{CellGrid, pairs_within_into};
-#[cfg(feature = "parallel")]
-use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::structure::Role;
 use crate::topology::{Crossings, TopologyMode};
 
@@ -314,6 +313,8 @@ pub struct Simulation<const D: usize> {
     scratch: CollisionScratch<D>,
     /// Edges crossing `r_s` in the last step, and their roots.
     crossed: Vec<usize>,
+    /// The edges that may cross soon.
+    watch: CrossingWatch,
     roots: Vec<f64>,
     buf: Vec<f64>,
     /// What the integrator reported in the last step ([`Reported`]).
@@ -378,6 +379,7 @@ impl<const D: usize> Simulation<D> {
             collisions: Vec::new(),
             scratch: CollisionScratch { grid: CellGrid::<D>::new(), close: Vec::new(), colliding: Vec::new() },
             crossed: Vec::new(),
+            watch: CrossingWatch::new(),
             roots: Vec::new(),
             buf: vec![0.0; y0.len()],
             reported: Vec::new(),
@@ -517,7 +519,14 @@ impl<const D: usize> Simulation<D> {
         let sys = Dynamics { model: &self.model, comm: self.comm.as_ref() };
         self.integrator.step(&sys, t_stop).map_err(|e| locate_failure(e, n, D))?;
         let crossing = match self.proximity {
-            true => locate_crossing(&self.model, &*self.integrator, &mut self.buf, &mut self.crossed, &mut self.roots),
+            true => locate_crossing(
+                &self.model,
+                &*self.integrator,
+                &mut self.buf,
+                &mut self.watch,
+                &mut self.crossed,
+                &mut self.roots,
+            ),
             false => None,
         };
         if let Some(t_cross) = crossing
@@ -770,34 +779,24 @@ fn locate_crossing<const D: usize>(
     model: &Model<D>,
     integrator: &dyn Integrator,
     buf: &mut [f64],
+    watch: &mut CrossingWatch,
     crossed: &mut Vec<usize>,
     roots: &mut Vec<f64>,
 ) -> Option<f64> {
     let topo = &model.topology;
     let nd = model.n() * D;
     let (t0, t1) = (integrator.t_prev(), integrator.t());
-    // The candidates, ascending (in parallel for large graphs, in order).
-    let y = &integrator.y()[..nd];
-    let crossing = |e: &usize| topo.switching_value::<D>(*e, y) >= 0.0;
-    let edges = 0..topo.edges().len();
-    crossed.clear();
-    #[cfg(feature = "parallel")]
-    let scanned = edges.len() >= PARALLEL_MIN_AGENTS && {
-        use rayon::prelude::*;
-        crossed.par_extend(edges.clone().into_par_iter().filter(crossing));
-        true
-    };
-    #[cfg(not(feature = "parallel"))]
-    let scanned = false;
-    if !scanned {
-        crossed.extend(edges.filter(crossing));
-    }
+    // The candidates, ascending.
+    let s = &model.structure;
+    let aa = |i: usize| s.alliances()[s.alliance_of(i)].aa;
+    watch.scan::<D>(topo, &integrator.y()[..nd], aa, crossed);
     if crossed.is_empty() {
         return None;
     }
     if let TopologyMode::Proximity(p) = topo.mode
         && p.crossings == Crossings::StepEnd
     {
+        watch.will_switch(crossed.len());
         return Some(t1);
     }
     // Earliest root over the candidates; ties within the tolerance switch together.
@@ -825,6 +824,7 @@ fn locate_crossing<const D: usize>(
         k += 1;
         roots[k - 1] <= t_cross + tol
     });
+    watch.will_switch(crossed.len());
     Some(t_cross)
 }
 

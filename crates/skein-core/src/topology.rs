@@ -244,16 +244,21 @@ impl Topology {
     /// active edge set changes (not at the first sampling). No-op in fixed mode.
     pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool) {
         let TopologyMode::Proximity(p) = self.mode else { return };
-        let before: Vec<[u32; 2]> = self.active_edges().collect();
         let mut grid = CellGrid::<D>::new();
-        self.edges = pairs_within(&mut grid, x, self.n, p.r_nb);
+        let mut edges = pairs_within(&mut grid, x, self.n, p.r_nb);
+        drop(grid);
         if p.within_alliance {
-            self.edges.retain(|&[i, j]| same_alliance(i as usize, j as usize));
+            edges.retain(|&[i, j]| same_alliance(i as usize, j as usize));
         }
         let failed = &self.failed;
-        self.edges.retain(|&[i, j]| !failed[i as usize] && !failed[j as usize]);
+        edges.retain(|&[i, j]| !failed[i as usize] && !failed[j as usize]);
+        edges.shrink_to_fit();
+        // Compared without a copy of the old active set (at 10⁶ agents, 15
+        // million edges).
+        let changed = self.active_edges().ne(edges.iter().copied());
+        self.edges = edges;
         self.rebuild_adjacency();
-        if self.sampled && before != self.edges {
+        if self.sampled && changed {
             self.switches += 1;
         }
         self.sampled = true;
