@@ -324,8 +324,6 @@ pub struct VerletList<const D: usize> {
     valid: bool,
     /// Point → slot (the inverse of the grid's `order`).
     slot_of: Vec<u32>,
-    /// Positions at the build, in slot order.
-    x_ref: Vec<f64>,
     /// Positions and tags at the last update, in slot order (side by side:
     /// one bounds check and one cache line per sensed agent in the hot loop).
     slots: Vec<Slot<D>>,
@@ -373,7 +371,8 @@ impl<const D: usize> VerletList<D> {
         let limit = TRIGGER * 0.5 * self.skin;
         let limit2 = limit * limit;
         let order = &self.grid.order;
-        let x_ref = &self.x_ref;
+        // The positions at the build, in slot order: the grid's.
+        let x_ref = &self.grid.pos;
         let chunk = |first: usize, slots: &mut [Slot<D>]| {
             let mut ok = true;
             for (m, slot) in slots.iter_mut().enumerate() {
@@ -430,8 +429,6 @@ impl<const D: usize> VerletList<D> {
         let (cutoff_near, reach2) = (near_cutoff + skin, reach * reach);
         let near2 = cutoff_near * cutoff_near;
         let grid = &self.grid;
-        self.x_ref.clear();
-        self.x_ref.extend_from_slice(&grid.pos);
         self.slots.clear();
         self.slots.extend(
             grid.pos
@@ -685,7 +682,7 @@ impl<const D: usize> VerletList<D> {
             .sum();
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
-            + 8 * (self.x_ref.capacity() + D * self.vel.capacity())
+            + 8 * D * self.vel.capacity()
             + std::mem::size_of::<Slot<D>>() * self.slots.capacity()
             + blocks
     }

@@ -24,6 +24,18 @@ pub fn simulate<const D: usize>(
     settings: RunSettings,
     observer: &mut dyn Observer<D>,
 ) -> Result<(RunReport, Simulation<D>), SimError> {
+    simulate_owned(model.clone(), integrator, y0, settings, observer)
+}
+
+/// [`simulate`] of a model the caller gives away: the run works on it
+/// instead of a copy (a large swarm's graph is then held once).
+pub fn simulate_owned<const D: usize>(
+    model: Model<D>,
+    integrator: Box<dyn Integrator>,
+    y0: &[f64],
+    settings: RunSettings,
+    observer: &mut dyn Observer<D>,
+) -> Result<(RunReport, Simulation<D>), SimError> {
     let (mut sim, started) = Simulation::start(model, integrator, y0)?;
     let report = match started {
         Ok(()) => sim.run(settings, observer),

@@ -345,14 +345,15 @@ impl<const D: usize> Simulation<D> {
     /// invalid communication model, [`SimError::Event`] for an event at
     /// `t = 0` that cannot be applied.
     pub fn new(model: &Model<D>, integrator: Box<dyn Integrator>, y0: &[f64]) -> Result<Self, SimError> {
-        let (sim, started) = Self::start(model, integrator, y0)?;
+        let (sim, started) = Self::start(model.clone(), integrator, y0)?;
         started.map(|()| sim)
     }
 
-    /// [`Simulation::new`], with the simulation as it stands when an event
-    /// at `t = 0` fails (for the report of [`crate::simulate::simulate`]).
+    /// [`Simulation::new`] on the model itself, with the simulation as it
+    /// stands when an event at `t = 0` fails (for the report of
+    /// [`crate::simulate::simulate`]).
     pub(crate) fn start(
-        model: &Model<D>,
+        model: Model<D>,
         integrator: Box<dyn Integrator>,
         y0: &[f64],
     ) -> Result<(Self, Result<(), SimError>), SimError> {
@@ -367,12 +368,14 @@ impl<const D: usize> Simulation<D> {
             Some(c) => Some(Comm::new(c.clone(), n).map_err(setup)?),
             None => None,
         };
+        let schedule = Schedule::new(model.events.clone());
+        let proximity = matches!(model.topology.mode, TopologyMode::Proximity(_));
         let mut sim = Self {
-            model: model.clone(),
+            model,
             comm,
-            schedule: Schedule::new(model.events.clone()),
+            schedule,
             integrator,
-            proximity: matches!(model.topology.mode, TopologyMode::Proximity(_)),
+            proximity,
             stop: f64::INFINITY,
             pending: Pending::default(),
             records: Vec::new(),
