@@ -239,7 +239,10 @@ fn paper_fig4_through_four_px4_autopilots_converges() {
     if std::env::var_os("SKEIN_MAVLINK_KEEP").is_some() {
         let _ = dir.keep();
     }
-    assert!(ev < 0.05, "final velocity error {ev}");
+    // A real-time flight against lagging vehicles: 0.019–0.102 m/s in five
+    // flights (docs/autopilots.md), against 0.25–0.53 m/s for gains that
+    // keep the vehicles swinging.
+    assert!(ev < 0.15, "final velocity error {ev}");
     assert!(ea < 0.3, "final AA position error {ea}");
     for (i, emu) in emus.iter().enumerate() {
         let modes: Vec<i64> = emu.of_kind("mode").iter().map(|m| m["mode"].as_i64().unwrap()).collect();
