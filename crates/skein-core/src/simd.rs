@@ -72,13 +72,10 @@ impl std::fmt::Display for Level {
 /// The widest level this processor runs.
 pub fn best() -> Level {
     #[cfg(target_arch = "x86_64")]
-    {
-        if pulp::x86::V4::try_new().is_some() {
-            return Level::Avx512;
-        }
-        if pulp::x86::V3::try_new().is_some() {
-            return Level::Avx2;
-        }
+    match tokens() {
+        (_, Some(_)) => return Level::Avx512,
+        (Some(_), None) => return Level::Avx2,
+        (None, None) => {}
     }
     Level::Sse2
 }
@@ -116,30 +113,19 @@ pub fn level() -> Level {
 /// `Arch::new` tests some twenty feature flags at every call, and the
 /// kernel is called once or twice per agent and evaluation.
 #[cfg(target_arch = "x86_64")]
-static TOKENS: std::sync::OnceLock<(Option<pulp::x86::V3>, Option<pulp::x86::V4>)> = std::sync::OnceLock::new();
+fn tokens() -> (Option<pulp::x86::V3>, Option<pulp::x86::V4>) {
+    static TOKENS: std::sync::OnceLock<(Option<pulp::x86::V3>, Option<pulp::x86::V4>)> = std::sync::OnceLock::new();
+    *TOKENS.get_or_init(|| (pulp::x86::V3::try_new(), pulp::x86::V4::try_new()))
+}
 
 /// Runs `op` compiled for [`level`].
 #[inline(always)]
 pub fn dispatch<Op: WithSimd>(op: Op) -> Op::Output {
     #[cfg(target_arch = "x86_64")]
-    {
-        let (v3, v4) = *TOKENS.get_or_init(|| (pulp::x86::V3::try_new(), pulp::x86::V4::try_new()));
-        match CAP.load(Ordering::Relaxed) {
-            1 => {}
-            2 => {
-                if let Some(v3) = v3 {
-                    return Arch::V3(v3).dispatch(op);
-                }
-            }
-            _ => {
-                if let Some(v4) = v4 {
-                    return Arch::V4(v4).dispatch(op);
-                }
-                if let Some(v3) = v3 {
-                    return Arch::V3(v3).dispatch(op);
-                }
-            }
-        }
+    match (level(), tokens()) {
+        (Level::Avx512, (_, Some(v4))) => return Arch::V4(v4).dispatch(op),
+        (Level::Avx2, (Some(v3), _)) => return Arch::V3(v3).dispatch(op),
+        _ => {}
     }
     Arch::Scalar.dispatch(op)
 }
