@@ -29,6 +29,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod buffers;
 pub mod builder;
 pub mod comm;
 pub mod control;

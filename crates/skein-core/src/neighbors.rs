@@ -29,6 +29,7 @@
 //! - L. Verlet, "Computer 'experiments' on classical fluids. I.", Phys. Rev.
 //!   159 (1967) 98–103, doi:10.1103/PhysRev.159.98.
 
+use crate::buffers::trim_spare;
 use crate::math::{Vector, vector_at};
 #[cfg(feature = "parallel")]
 use crate::parallel::PARALLEL_MIN_AGENTS;
@@ -491,6 +492,8 @@ impl<const D: usize> VerletList<D> {
                     return;
                 }
             }
+            trim_spare(entries);
+            trim_spare(near);
         };
         #[cfg(feature = "parallel")]
         if n >= PARALLEL_MIN_AGENTS {
@@ -709,29 +712,81 @@ pub fn pairs_within_into<const D: usize>(
     cutoff: f64,
     out: &mut Vec<[u32; 2]>,
 ) {
+    pairs_within_where(grid, x, n, cutoff, |_, _| true, out);
+}
+
+/// The pairs of [`pairs_within`] for which `keep(i, j)` holds, into `out`
+/// (cleared first), in two passes over blocks of agents: one counts each
+/// block's pairs, one writes them where they go. `out` is then allocated
+/// once at its final length (exactly, if it was empty), with no per-agent
+/// or per-thread buffers beside it (at 10⁶ agents the list is 15 million
+/// pairs, 126 MB).
+pub fn pairs_within_where<const D: usize>(
+    grid: &mut CellGrid<D>,
+    x: &[f64],
+    n: usize,
+    cutoff: f64,
+    keep: impl Fn(usize, usize) -> bool + Sync,
+    out: &mut Vec<[u32; 2]>,
+) {
     grid.rebuild(x, n, cutoff);
-    out.clear();
     let grid = &*grid;
-    let partners = |i: usize| {
-        let mut p: Vec<[u32; 2]> = Vec::new();
+    // The kept partners `j > i` of agent `i`, ascending, into `buf`.
+    let partners = |i: usize, buf: &mut Vec<u32>| {
+        buf.clear();
         grid.for_each_within(x, i, cutoff, |j, _| {
-            if j > i {
-                p.push([i as u32, j as u32]);
+            if j > i && keep(i, j) {
+                buf.push(j as u32);
             }
         });
-        p.sort_unstable();
-        p
+        buf.sort_unstable();
     };
+    let agents = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
+    let count = |b: usize| {
+        let mut buf = Vec::new();
+        agents(b)
+            .map(|i| {
+                partners(i, &mut buf);
+                buf.len()
+            })
+            .sum::<usize>()
+    };
+    let fill = |b: usize, slots: &mut [[u32; 2]]| {
+        let (mut buf, mut p) = (Vec::new(), 0);
+        for i in agents(b) {
+            partners(i, &mut buf);
+            for (slot, &j) in slots[p..].iter_mut().zip(&buf) {
+                *slot = [i as u32, j];
+            }
+            p += buf.len();
+        }
+    };
+    let blocks = n.div_ceil(BLOCK);
+    #[cfg(feature = "parallel")]
+    let counts: Vec<usize> = if n >= PARALLEL_MIN_AGENTS {
+        use rayon::prelude::*;
+        (0..blocks).into_par_iter().map(count).collect()
+    } else {
+        (0..blocks).map(count).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let counts: Vec<usize> = (0..blocks).map(count).collect();
+    out.clear();
+    out.resize(counts.iter().sum(), [0, 0]);
+    let mut parts = Vec::with_capacity(blocks);
+    let mut rest = &mut out[..];
+    for (b, &c) in counts.iter().enumerate() {
+        let (part, tail) = rest.split_at_mut(c);
+        parts.push((b, part));
+        rest = tail;
+    }
     #[cfg(feature = "parallel")]
     if n >= PARALLEL_MIN_AGENTS {
         use rayon::prelude::*;
-        // Order-preserving collect: the same list for any number of threads.
-        out.par_extend((0..n).into_par_iter().with_min_len(1024).flat_map_iter(partners));
+        parts.into_par_iter().for_each(|(b, part)| fill(b, part));
         return;
     }
-    for i in 0..n {
-        out.extend(partners(i));
-    }
+    parts.into_iter().for_each(|(b, part)| fill(b, part));
 }
 
 /// The same pairs by the all-pairs loop: the reference.
@@ -772,6 +827,22 @@ mod tests {
             let x = cloud::<3>(seed, 400, 8.0);
             assert_eq!(pairs_within(&mut g3, &x, 400, 1.1), pairs_within_brute::<3>(&x, 400, 1.1));
         }
+    }
+
+    #[test]
+    fn filtered_pairs_over_many_blocks_equal_the_filtered_brute_force() {
+        // 5,000 points: five blocks of the two passes, in parallel with the
+        // `parallel` feature; the filter drops a third of the pairs.
+        let n = 5000;
+        let x = cloud::<2>(7, n, 60.0);
+        let keep = |i: usize, j: usize| !(i + 2 * j).is_multiple_of(3);
+        let mut out = vec![[9, 9]; 3];
+        pairs_within_where(&mut CellGrid::<2>::new(), &x, n, 1.4, keep, &mut out);
+        let mut brute = pairs_within_brute::<2>(&x, n, 1.4);
+        assert!(brute.len() > 10_000, "{} pairs", brute.len());
+        brute.retain(|&[i, j]| keep(i as usize, j as usize));
+        assert_eq!(out, brute);
+        assert!(out.capacity() <= out.len() + out.len() / 4);
     }
 
     #[test]

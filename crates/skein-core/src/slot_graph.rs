@@ -10,7 +10,10 @@
 //! in slot `k`, in the same (ascending) order, so sums over it are the same
 //! bits.
 
-use crate::neighbors::{PARALLEL_COPY_MIN, VerletList};
+use crate::buffers::refill;
+#[cfg(feature = "parallel")]
+use crate::neighbors::PARALLEL_COPY_MIN;
+use crate::neighbors::VerletList;
 use crate::topology::GraphRows;
 
 /// Slots per unit of work of a (parallel) gather.
@@ -74,8 +77,8 @@ impl SlotGraph {
             total += degree(list.point(k));
             total
         }));
-        self.adj.resize(total as usize, [0, 0]);
-        self.on.resize(total as usize, false);
+        refill(&mut self.adj, total as usize, [0, 0]);
+        refill(&mut self.on, total as usize, false);
         let start = &self.start;
         // The entries of the slots of block b, from its points' rows.
         let fill = |b: usize, adj: &mut [[u32; 2]], on: &mut [bool]| {

@@ -18,10 +18,11 @@
 //! the simulation driver locates those crossings and calls [`Topology::toggle`],
 //! so the right-hand side is smooth between switches.
 
+use crate::buffers::refill;
 use crate::error::ModelError;
 use crate::initial::Uniform;
 use crate::math::vector_at;
-use crate::neighbors::{CellGrid, pairs_within};
+use crate::neighbors::{CellGrid, pairs_within, pairs_within_where};
 
 /// Parameters of the proximity mode (Euclidean lengths).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -201,8 +202,7 @@ impl Topology {
     }
 
     fn rebuild_adjacency(&mut self) {
-        self.active.clear();
-        self.active.resize(self.edges.len(), true);
+        refill(&mut self.active, self.edges.len(), true);
         self.rebuild_csr();
     }
 
@@ -217,8 +217,7 @@ impl Topology {
         }
         self.offsets = degree;
         let mut fill = self.offsets.clone();
-        self.adjacency.clear();
-        self.adjacency.resize(self.edges.len() * 2, (0, 0));
+        refill(&mut self.adjacency, self.edges.len() * 2, (0, 0));
         for (e, &[i, j]) in self.edges.iter().enumerate() {
             for (a, b) in [(i, j), (j, i)] {
                 let slot = &mut fill[a as usize];
@@ -242,20 +241,17 @@ impl Topology {
     /// `n·D`); every sampled edge starts active (`r_nb < r_s`). `same_alliance`
     /// tells whether two agents share an alliance. Counts a switch when the
     /// active edge set changes (not at the first sampling). No-op in fixed mode.
-    pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool) {
+    pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool + Sync) {
         let TopologyMode::Proximity(p) = self.mode else { return };
-        let mut grid = CellGrid::<D>::new();
-        let mut edges = pairs_within(&mut grid, x, self.n, p.r_nb);
-        drop(grid);
-        if p.within_alliance {
-            edges.retain(|&[i, j]| same_alliance(i as usize, j as usize));
-        }
+        // The old edge list goes before the new one is made: the rows still
+        // hold the old graph for the comparison below, so the two lists
+        // (126 MB each at 10⁶ agents) are never held together.
+        drop(std::mem::take(&mut self.edges));
         let failed = &self.failed;
-        edges.retain(|&[i, j]| !failed[i as usize] && !failed[j as usize]);
-        edges.shrink_to_fit();
-        // Compared without a copy of the old active set (at 10⁶ agents, 15
-        // million edges).
-        let changed = self.active_edges().ne(edges.iter().copied());
+        let keep = |i: usize, j: usize| !failed[i] && !failed[j] && (!p.within_alliance || same_alliance(i, j));
+        let mut edges = Vec::new();
+        pairs_within_where(&mut CellGrid::<D>::new(), x, self.n, p.r_nb, keep, &mut edges);
+        let changed = self.active_edges_by_rows().ne(edges.iter().copied());
         self.edges = edges;
         self.rebuild_adjacency();
         if self.sampled && changed {
@@ -336,6 +332,18 @@ impl Topology {
     /// The active edges.
     pub fn active_edges(&self) -> impl Iterator<Item = [u32; 2]> + '_ {
         self.edges.iter().zip(&self.active).filter(|(_, a)| **a).map(|(e, _)| *e)
+    }
+
+    /// The active edges `[i, j]`, `i < j`, ascending, read from the rows:
+    /// the order of [`Topology::active_edges`] for a proximity graph, whose
+    /// edge list is sorted.
+    fn active_edges_by_rows(&self) -> impl Iterator<Item = [u32; 2]> + '_ {
+        (0..self.n).flat_map(move |i| {
+            let row = &self.adjacency[self.offsets[i] as usize..self.offsets[i + 1] as usize];
+            row.iter()
+                .filter(move |&&(j, e)| j as usize > i && self.active[e as usize])
+                .map(move |&(j, _)| [i as u32, j])
+        })
     }
 
     /// The active communication neighbours `C_i` of agent `i`, ascending.
