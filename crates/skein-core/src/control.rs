@@ -43,10 +43,14 @@
 //! [`ControlLaw::control`] is the controller of one agent as a pure function
 //! of what that agent knows: its own state, the states it senses, the
 //! velocities its neighbours sent, and the leader's message if it is an AA.
-//! The simulation's right-hand side calls exactly this function for every
-//! agent, and so can a process running on one vehicle.
+//! The simulation's right-hand side computes exactly this function for
+//! every agent (with Verlet lists, as its two halves
+//! [`ControlLaw::add_listed_pair_term`] and [`ControlLaw::add_other_terms`],
+//! which `control` is made of), and so can a process running on one
+//! vehicle.
 
 use crate::math::Vector;
+pub use crate::neighbors::Slot;
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential, select_min};
 
@@ -295,7 +299,20 @@ impl ControlLaw {
         u_l: &Vector<D>,
         obstacles: &Obstacles<D>,
     ) -> Vector<D> {
-        let mut u = *u_l;
+        let u = self.add_pair_term(*u_l, &own.x, sensed);
+        self.add_other_terms(own, u, neighbors, leader, obstacles)
+    }
+
+    /// `u + Σ_{j sensed} φ_a'(d_ij) n_ij`, the pair term of an agent at
+    /// `x_i`: the pairs within range, in the order sensed, go in chunks of
+    /// 32 to the SIMD kernel, whose sums are added to `u` one after another.
+    #[inline]
+    pub fn add_pair_term<const D: usize>(
+        &self,
+        mut u: Vector<D>,
+        x_i: &Vector<D>,
+        sensed: impl IntoIterator<Item = Sensed<D>>,
+    ) -> Vector<D> {
         // Sensed agents go through the pair term in chunks: a straight-line
         // loop over a chunk lets the processor overlap the pairs' square
         // roots, divisions and bump polynomials; the sum stays in order.
@@ -305,7 +322,7 @@ impl ControlLaw {
         let mut len = 0;
         let range2 = self.pair.range * self.pair.range;
         for s in sensed {
-            let zk = s.x - own.x;
+            let zk = s.x - x_i;
             let zk2 = zk.norm_squared();
             // Only pairs within range stay in the chunk (beyond, φ_a' = 0);
             // written without a branch, as many candidates are out of range.
@@ -328,6 +345,46 @@ impl ControlLaw {
         if len > 0 {
             u += self.pair_forces(&mut z, &mut z2, &clip, len);
         }
+        u
+    }
+
+    /// [`ControlLaw::add_pair_term`] over the agents a Verlet list names
+    /// ([`Listed`]; [`Sensed::attract`] by [`ControlLaw::attracts`] on the
+    /// tags), with the same bits. With AVX-512 the candidates are tested
+    /// eight at a time and those within range compressed into the chunk by
+    /// one instruction per component, instead of one candidate per loop
+    /// turn; the chunks hold the same pairs in the same order.
+    #[inline]
+    pub fn add_listed_pair_term<const D: usize>(
+        &self,
+        u: Vector<D>,
+        x_i: &Vector<D>,
+        listed: Listed<'_, D>,
+    ) -> Vector<D> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = crate::simd::avx512() {
+            return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
+        }
+        let Listed { candidates, slots, alliance, shaped, failed } = listed;
+        let sensed = candidates.iter().filter_map(|&c| {
+            let s = &slots[c as usize];
+            (s.tag != failed)
+                .then_some(Sensed { x: Vector::<D>::from(s.x), attract: self.attracts(s.tag == alliance, shaped) })
+        });
+        self.add_pair_term(u, x_i, sensed)
+    }
+
+    /// The terms of eq. 13 after the pair term `u` (consensus, shape
+    /// springs, leader, obstacles), then the saturation: `u_i`.
+    #[inline]
+    pub fn add_other_terms<const D: usize>(
+        &self,
+        own: &AgentState<D>,
+        mut u: Vector<D>,
+        neighbors: impl IntoIterator<Item = NeighborMessage<D>>,
+        leader: Option<&LeaderMessage<D>>,
+        obstacles: &Obstacles<D>,
+    ) -> Vector<D> {
         for m in neighbors {
             u -= (own.v - m.v) * self.a;
             if let (Some(p_i), Some(p_j)) = (own.slot, m.slot) {
@@ -345,17 +402,127 @@ impl ControlLaw {
     }
 }
 
+/// The sensed agents of one agent as the Verlet lists hold them
+/// ([`ControlLaw::add_listed_pair_term`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Listed<'a, const D: usize> {
+    /// The points sensed, in the order summed (indices into `slots`).
+    pub candidates: &'a [u32],
+    /// Every point's position and tag.
+    pub slots: &'a [Slot<D>],
+    /// The sensing agent's tag: φ_a attracts towards points with the same.
+    pub alliance: u32,
+    /// Whether the sensing agent's alliance flies a shape.
+    pub shaped: bool,
+    /// The tag of points that are not sensed (failed agents).
+    pub failed: u32,
+}
+
+/// Candidates tested per turn of the AVX-512 candidate loop: one vector.
+#[cfg(target_arch = "x86_64")]
+const GROUP: usize = 8;
+
+/// The chunk of the AVX-512 candidate loop: [`PAIR_CHUNK`] pairs and room
+/// for one more group.
+#[cfg(target_arch = "x86_64")]
+const LISTED_CHUNK: usize = PAIR_CHUNK + GROUP;
+
+/// The arguments of [`ControlLaw::add_listed_pair_term`] on AVX-512.
+#[cfg(target_arch = "x86_64")]
+struct ListedPairs<'a, const D: usize> {
+    law: &'a ControlLaw,
+    v4: pulp::x86::V4,
+    u: Vector<D>,
+    x_i: &'a Vector<D>,
+    listed: Listed<'a, D>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
+    type Output = Vector<D>;
+
+    /// Eight candidates per turn: their positions and tags copied into
+    /// vectors, `z = x_j − x_i` and `|z|²` (summed as
+    /// [`Vector::norm_squared`] sums it), the lanes within range and not
+    /// failed kept and compressed to the front, written at the chunk's end.
+    /// A chunk of [`PAIR_CHUNK`] pairs goes to the kernel as soon as it is
+    /// full and the overflow moves to the front: the chunks of
+    /// [`ControlLaw::add_pair_term`], pair for pair.
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+        use pulp::cast;
+        use std::arch::x86_64::{__m512d, __m512i};
+        let ListedPairs { law, v4, mut u, x_i, listed } = self;
+        let Listed { candidates, slots, alliance, shaped, failed } = listed;
+        let f = v4.avx512f;
+        let mut z = [[0.0; LISTED_CHUNK]; D];
+        let mut z2 = [0.0; LISTED_CHUNK];
+        let mut clip = [0.0; LISTED_CHUNK];
+        let mut len = 0;
+        let range2 = f._mm512_set1_pd(law.pair.range * law.pair.range);
+        let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_i[c]));
+        let infinity = f._mm512_set1_pd(f64::INFINITY);
+        let (failed_tag, own_tag) = (f._mm512_set1_epi64(failed as i64), f._mm512_set1_epi64(alliance as i64));
+        // The lanes where φ_a attracts, by [`ControlLaw::attracts`].
+        let if_same: u8 = if law.attracts(true, shaped) { 0xff } else { 0 };
+        let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
+        for group in candidates.chunks(GROUP) {
+            let mut x = [[0.0; GROUP]; D];
+            // Lanes past the group's end carry the failed tag: never kept.
+            let mut tag = [failed as u64; GROUP];
+            for (m, &k) in group.iter().enumerate() {
+                let s = &slots[k as usize];
+                for c in 0..D {
+                    x[c][m] = s.x[c];
+                }
+                tag[m] = s.tag as u64;
+            }
+            let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(x[c]), own[c]));
+            let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
+            for zc in &zc[1..] {
+                r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
+            }
+            let tags: __m512i = cast(tag);
+            let same = f._mm512_cmpeq_epi64_mask(tags, own_tag);
+            let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm512_cmpneq_epi64_mask(tags, failed_tag);
+            let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
+            let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
+                let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));
+                to[len..len + GROUP].copy_from_slice(&packed);
+            };
+            for (to, &v) in z.iter_mut().zip(&zc) {
+                put(to, v);
+            }
+            put(&mut z2, r2);
+            put(&mut clip, attract);
+            len += keep.count_ones() as usize;
+            if len >= PAIR_CHUNK {
+                u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len: PAIR_CHUNK }.with_simd(v4);
+                len -= PAIR_CHUNK;
+                for a in z.iter_mut().chain([&mut z2, &mut clip]) {
+                    a.copy_within(PAIR_CHUNK..PAIR_CHUNK + len, 0);
+                }
+            }
+        }
+        if len > 0 {
+            u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len }.with_simd(v4);
+        }
+        u
+    }
+}
+
 /// The arguments of [`ControlLaw::pair_forces`], whose body is compiled for
 /// each SIMD width of [`crate::simd`].
-struct PairForces<'a, const D: usize> {
+struct PairForces<'a, const D: usize, const N: usize = PAIR_CHUNK> {
     pair: &'a PairPotential,
-    z: &'a mut [[f64; PAIR_CHUNK]; D],
-    z2: &'a mut [f64; PAIR_CHUNK],
-    clip: &'a [f64; PAIR_CHUNK],
+    z: &'a mut [[f64; N]; D],
+    z2: &'a mut [f64; N],
+    clip: &'a [f64; N],
+    /// At most [`PAIR_CHUNK`] (and `N`).
     len: usize,
 }
 
-impl<const D: usize> pulp::WithSimd for PairForces<'_, D> {
+impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
     type Output = Vector<D>;
 
     /// Plain loops over the lanes, vectorised by the compiler for the target
@@ -438,6 +605,51 @@ mod tests {
         // Consensus: −10 ((1,0) − (0,1)) = (−10, 10); leader velocity: −10 ((1,0) − (1,1)) = (0, 10).
         assert_relative_eq!(u[0], 0.5 + pair_x - 10.0, max_relative = 1e-14);
         assert_relative_eq!(u[1], lead_y + 10.0 + 10.0, max_relative = 1e-14);
+    }
+
+    /// The listed pair term (on AVX-512: eight candidates per turn,
+    /// compressed) against the iterator form over the same agents: the same
+    /// bits, for candidate lists from empty to several chunks long, failed
+    /// and cross-alliance candidates mixed in, shaped or not, both rules
+    /// between alliances, in 2-D and 3-D.
+    fn listed_equals_iterated<const D: usize>(seed: u64) {
+        let mut r = crate::initial::Uniform::new(seed);
+        let (lo, hi) = (Vector::<D>::repeat(-12.0), Vector::<D>::repeat(12.0));
+        let slots: Vec<Slot<D>> = (0..400)
+            .map(|k| {
+                let x = r.in_box(&lo, &hi);
+                // A tenth failed, the rest in three alliances.
+                let tag = if k % 10 == 3 { u32::MAX } else { (r.unit() * 3.0) as u32 };
+                Slot { x: std::array::from_fn(|c| x[c]), tag }
+            })
+            .collect();
+        for between in [BetweenAlliances::Repulsive, BetweenAlliances::Full] {
+            let law = law(between);
+            for len in [0, 1, 7, 8, 9, 31, 32, 33, 40, 63, 64, 65, 150, 400] {
+                let candidates: Vec<u32> = (0..len).map(|_| (r.unit() * 400.0) as u32).collect();
+                let x_i = r.in_box(&Vector::<D>::repeat(-4.0), &Vector::<D>::repeat(4.0));
+                let u0 = r.in_box(&lo, &hi);
+                for (alliance, shaped) in [(0, false), (1, true), (2, false)] {
+                    let listed = Listed { candidates: &candidates, slots: &slots, alliance, shaped, failed: u32::MAX };
+                    let sensed = candidates.iter().filter(|&&c| slots[c as usize].tag != u32::MAX).map(|&c| {
+                        let s = &slots[c as usize];
+                        Sensed { x: Vector::<D>::from(s.x), attract: law.attracts(s.tag == alliance, shaped) }
+                    });
+                    let want = law.add_pair_term(u0, &x_i, sensed);
+                    let got = law.add_listed_pair_term(u0, &x_i, listed);
+                    let bits = |v: Vector<D>| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(got), bits(want), "{between:?}, {len} candidates, alliance {alliance}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_listed_pair_term_has_the_bits_of_the_iterated_one() {
+        for seed in 0..4 {
+            listed_equals_iterated::<2>(seed);
+            listed_equals_iterated::<3>(seed);
+        }
     }
 
     #[test]

@@ -35,7 +35,7 @@
 use std::sync::Mutex;
 
 use crate::comm::{Comm, CommConfig, Network, Received};
-use crate::control::{AgentInputs, AgentState, ControlLaw, LeaderMessage, Limits, NeighborMessage, Sensed};
+use crate::control::{AgentInputs, AgentState, ControlLaw, LeaderMessage, Limits, Listed, NeighborMessage, Sensed};
 use crate::error::ModelError;
 use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
@@ -488,8 +488,9 @@ impl<const D: usize> Model<D> {
         self.control_of(&inputs.own, sensed, inputs.neighbors.iter().copied(), inputs.leader.as_ref(), &u_l)
     }
 
-    /// One agent's `u_i` from its inputs: the one call every path of the
-    /// right-hand side and [`Model::agent_control`] make.
+    /// One agent's `u_i` from its inputs: the call of the grid and all-pairs
+    /// paths of the right-hand side and of [`Model::agent_control`] (the
+    /// Verlet path makes its two halves' calls, the same arithmetic).
     #[inline(always)]
     fn control_of(
         &self,
@@ -615,10 +616,13 @@ impl<const D: usize> Model<D> {
                     return;
                 }
                 let shaped = s.is_shaped(a_tag as usize);
-                let sensed = list.candidates(k).iter().filter_map(|&c| {
-                    let (x_c, tag) = list.position_and_tag(c as usize);
-                    (tag != FAILED_TAG).then_some(Sensed { x: x_c, attract: self.law.attracts(tag == a_tag, shaped) })
-                });
+                let listed = Listed {
+                    candidates: list.candidates(k),
+                    slots: list.slots(),
+                    alliance: a_tag,
+                    shaped,
+                    failed: FAILED_TAG,
+                };
                 let own = match plain {
                     // The same numbers, read in slot order.
                     true => {
@@ -627,6 +631,7 @@ impl<const D: usize> Model<D> {
                     false => self.own_state(i, x, v, frame),
                 };
                 let msg = self.leader_input(comm, i, t, l, frame);
+                let u_pairs = self.law.add_listed_pair_term(l.u, &own.x, listed);
                 let u = if plain {
                     let (row, on) = graph.row(k);
                     let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&[c, _], _)| NeighborMessage {
@@ -634,10 +639,10 @@ impl<const D: usize> Model<D> {
                         v: list.velocity(c as usize),
                         slot: None,
                     });
-                    self.control_of(&own, sensed, neighbors, msg.as_ref(), &l.u)
+                    self.law.add_other_terms(&own, u_pairs, neighbors, msg.as_ref(), &self.obstacles)
                 } else {
                     let neighbors = self.neighbor_inputs(comm, i, t, x, v, frame);
-                    self.control_of(&own, sensed, neighbors, msg.as_ref(), &l.u)
+                    self.law.add_other_terms(&own, u_pairs, neighbors, msg.as_ref(), &self.obstacles)
                 };
                 u_k.copy_from_slice(u.as_slice());
             });

@@ -275,11 +275,13 @@ pub const PARALLEL_COPY_MIN: usize = 1 << 15;
 /// little below 1, so that rounding in the distances can never hide a pair.
 const TRIGGER: f64 = 0.99;
 
-/// A point's position and tag at the last update.
+/// A point's position and tag at the last update of a [`VerletList`].
 #[derive(Debug, Clone, Copy)]
-struct Slot<const D: usize> {
-    x: [f64; D],
-    tag: u32,
+pub struct Slot<const D: usize> {
+    /// Its position.
+    pub x: [f64; D],
+    /// Its tag.
+    pub tag: u32,
 }
 
 impl<const D: usize> Default for Slot<D> {
@@ -541,11 +543,10 @@ impl<const D: usize> VerletList<D> {
         Vector::<D>::from(self.slots[k].x)
     }
 
-    /// [`VerletList::position`] and [`VerletList::tag`] of slot `k` at once.
+    /// The position and tag of every slot at the last update.
     #[inline(always)]
-    pub fn position_and_tag(&self, k: usize) -> (Vector<D>, u32) {
-        let s = &self.slots[k];
-        (Vector::<D>::from(s.x), s.tag)
+    pub fn slots(&self) -> &[Slot<D>] {
+        &self.slots
     }
 
     /// Copies the `D`-vectors `v` of the points (`N·D` numbers, point order)

@@ -17,6 +17,14 @@
 //! [`crate::control`]'s four interleaved ones whatever the vector width. A
 //! trajectory is therefore bit-identical for every [`Level`] (tested).
 //!
+//! **One loop written for AVX-512 alone.** The loop that fills the kernel's
+//! chunks from an agent's Verlet list ([`crate::control::ControlLaw::add_listed_pair_term`])
+//! tests eight candidates per turn and compresses those within range into
+//! the chunk (`vcompresspd`, an instruction AVX2 lacks) where [`avx512`]
+//! gives the token; elsewhere it runs one candidate per turn. Both keep the
+//! same pairs in the same order, so the chunks, and the bits, are the same
+//! (tested).
+//!
 //! [`set_level`] caps the width for the whole process (to compare them, or
 //! to measure one); [`level`] says which one runs.
 
@@ -116,6 +124,17 @@ pub fn level() -> Level {
 fn tokens() -> (Option<pulp::x86::V3>, Option<pulp::x86::V4>) {
     static TOKENS: std::sync::OnceLock<(Option<pulp::x86::V3>, Option<pulp::x86::V4>)> = std::sync::OnceLock::new();
     *TOKENS.get_or_init(|| (pulp::x86::V3::try_new(), pulp::x86::V4::try_new()))
+}
+
+/// The AVX-512 token where [`level`] is [`Level::Avx512`], for code written
+/// for that width alone (it must give the bits of the others).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn avx512() -> Option<pulp::x86::V4> {
+    match level() {
+        Level::Avx512 => tokens().1,
+        _ => None,
+    }
 }
 
 /// Runs `op` compiled for [`level`].
