@@ -50,7 +50,7 @@
 //! vehicle.
 
 use crate::math::Vector;
-pub use crate::neighbors::Slot;
+use crate::neighbors::Slot;
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential, select_min};
 
