@@ -33,6 +33,7 @@ use crate::buffers::trim_spare;
 use crate::math::{Vector, vector_at};
 #[cfg(feature = "parallel")]
 use crate::parallel::PARALLEL_MIN_AGENTS;
+use crate::parallel::split_lengths;
 
 /// A uniform cell grid over `N` points in `R^D`.
 #[derive(Debug, Clone)]
@@ -774,13 +775,7 @@ pub fn pairs_within_where<const D: usize>(
     let counts: Vec<usize> = (0..blocks).map(count).collect();
     out.clear();
     out.resize(counts.iter().sum(), [0, 0]);
-    let mut parts = Vec::with_capacity(blocks);
-    let mut rest = &mut out[..];
-    for (b, &c) in counts.iter().enumerate() {
-        let (part, tail) = rest.split_at_mut(c);
-        parts.push((b, part));
-        rest = tail;
-    }
+    let parts: Vec<_> = split_lengths(out, counts).into_iter().enumerate().collect();
     #[cfg(feature = "parallel")]
     if n >= PARALLEL_MIN_AGENTS {
         use rayon::prelude::*;

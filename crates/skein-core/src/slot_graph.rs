@@ -14,6 +14,7 @@ use crate::buffers::refill;
 #[cfg(feature = "parallel")]
 use crate::neighbors::PARALLEL_COPY_MIN;
 use crate::neighbors::VerletList;
+use crate::parallel::split_lengths;
 use crate::topology::GraphRows;
 
 /// Slots per unit of work of a (parallel) gather.
@@ -94,25 +95,18 @@ impl SlotGraph {
             }
         };
         // Split at the blocks' first entries.
-        let blocks = n.div_ceil(BLOCK);
-        let mut parts = Vec::with_capacity(blocks);
-        let (mut adj, mut on) = (&mut self.adj[..], &mut self.on[..]);
-        for b in 0..blocks {
-            let len = (start[((b + 1) * BLOCK).min(n)] - start[b * BLOCK]) as usize;
-            let (a, rest_a) = adj.split_at_mut(len);
-            let (o, rest_o) = on.split_at_mut(len);
-            parts.push((b, a, o));
-            (adj, on) = (rest_a, rest_o);
-        }
+        let lengths = (0..n.div_ceil(BLOCK)).map(|b| (start[((b + 1) * BLOCK).min(n)] - start[b * BLOCK]) as usize);
+        let parts = split_lengths(&mut self.adj, lengths.clone()).into_iter().zip(split_lengths(&mut self.on, lengths));
+        let parts: Vec<_> = parts.enumerate().collect();
         #[cfg(feature = "parallel")]
         if n >= PARALLEL_COPY_MIN {
             use rayon::prelude::*;
-            parts.into_par_iter().for_each(|(b, a, o)| fill(b, a, o));
+            parts.into_par_iter().for_each(|(b, (a, o))| fill(b, a, o));
         } else {
-            parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+            parts.into_iter().for_each(|(b, (a, o))| fill(b, a, o));
         }
         #[cfg(not(feature = "parallel"))]
-        parts.into_iter().for_each(|(b, a, o)| fill(b, a, o));
+        parts.into_iter().for_each(|(b, (a, o))| fill(b, a, o));
         self.active.clear();
         self.active.extend_from_slice(g.active);
         self.key = Some((list.builds(), g.version));

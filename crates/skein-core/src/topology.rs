@@ -338,12 +338,7 @@ impl Topology {
     /// the order of [`Topology::active_edges`] for a proximity graph, whose
     /// edge list is sorted.
     fn active_edges_by_rows(&self) -> impl Iterator<Item = [u32; 2]> + '_ {
-        (0..self.n).flat_map(move |i| {
-            let row = &self.adjacency[self.offsets[i] as usize..self.offsets[i + 1] as usize];
-            row.iter()
-                .filter(move |&&(j, e)| j as usize > i && self.active[e as usize])
-                .map(move |&(j, _)| [i as u32, j])
-        })
+        (0..self.n).flat_map(move |i| self.neighbors(i).filter(move |&j| j > i).map(move |j| [i as u32, j as u32]))
     }
 
     /// The active communication neighbours `C_i` of agent `i`, ascending.
@@ -475,6 +470,15 @@ mod tests {
         assert_eq!(t.edges(), &[[0, 1], [1, 2]]);
         assert_eq!(t.switches(), 1);
         t.resample::<2>(&x, |_, _| true);
+        assert_eq!(t.switches(), 2);
+        // The same graph again is no switch; an edge switched off by a
+        // crossing and sampled on again is one.
+        t.resample::<2>(&x, |_, _| true);
+        assert_eq!(t.switches(), 2);
+        t.toggle(0);
+        assert_eq!(t.switches(), 3);
+        t.resample::<2>(&x, |_, _| true);
+        assert_eq!((t.switches(), t.neighbors(0).count()), (4, 1));
         assert!(t.switching_value::<2>(0, &x) < 0.0);
         // Pair moves to 3.5 apart: beyond r_s = 3, the oriented value turns positive.
         let x2 = [0.0, 0.0, 3.5, 0.0, 4.0, 0.0];
