@@ -20,7 +20,10 @@
 //! built. Then no pair within `r_c` is missing: their distance at the build
 //! was at most `r_c + 2·(r_skin/2)`. Each point's list is sorted by point
 //! index, so a sum over it runs in the order of the all-pairs loop, whatever
-//! the skin and whenever the lists were built.
+//! the skin and whenever the lists were built. A build sorts the candidates
+//! once per cell, not once per point (every point of a cell has the same
+//! `3^D` cells around it), and filters each point's list from them in that
+//! order, eight candidates per turn with AVX-512.
 //!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
@@ -301,11 +304,179 @@ struct Block {
     /// Pairs of slots `[a, b]` (`a` in this block, `point(a) < point(b)`)
     /// within `r_near + r_skin` at the build.
     near: Vec<[u32; 2]>,
-    /// Scratch: `point << 32 | slot` of one slot's candidates, for the sort
-    /// (its length only grows).
-    keys: Vec<u64>,
     /// The block went over [`VERLET_MAX_CANDIDATES`].
     full: bool,
+}
+
+/// Candidates tested per turn by [`Around::pick`]: one AVX-512 vector of `f64`.
+const LANES: usize = 8;
+
+/// The points of the `3^D` cells around one cell, sorted by point index,
+/// with their positions side by side: every point of the cell has the same
+/// candidates, so a build sorts them once per cell instead of once per
+/// point, and each point's list, filtered from them in this order, comes
+/// out sorted (scratch of a build, one per thread; only grows).
+#[derive(Debug, Clone, Default)]
+struct Around {
+    /// `point << 32 | slot` per candidate, for the sort.
+    keys: Vec<u64>,
+    /// Candidates (the first `len`; the rest pads to a multiple of [`LANES`]).
+    len: usize,
+    /// Component `c` of the candidates' positions at `x[c·P..(c + 1)·P]`,
+    /// `P` the padded length; the padding is `+∞`, never within reach.
+    x: Vec<f64>,
+    /// Their slots (padding: `u32::MAX`, no slot).
+    slot: Vec<u32>,
+    /// Their points (padding: 0, never above the point picking).
+    point: Vec<u32>,
+    /// The slots [`Around::pick`] keeps, before they are appended.
+    picked: Vec<u32>,
+}
+
+impl Around {
+    /// Gathers the candidates of the cell of sorted index `k` of `grid`.
+    fn gather<const D: usize>(&mut self, grid: &CellGrid<D>, k: usize) {
+        let (rows, count) = grid.candidate_rows(&grid.pos[k * D..(k + 1) * D]);
+        self.keys.clear();
+        for r in &rows[..count] {
+            self.keys.extend(r.clone().map(|s| (grid.order[s] as u64) << 32 | s as u64));
+        }
+        self.keys.sort_unstable();
+        self.len = self.keys.len();
+        let padded = self.len.next_multiple_of(LANES);
+        self.x.clear();
+        self.x.resize(D * padded, f64::INFINITY);
+        for (m, &key) in self.keys.iter().enumerate() {
+            let s = key as u32 as usize;
+            for c in 0..D {
+                self.x[c * padded + m] = grid.pos[s * D + c];
+            }
+        }
+        self.slot.clear();
+        self.slot.extend(self.keys.iter().map(|&key| key as u32));
+        self.slot.resize(padded, u32::MAX);
+        self.point.clear();
+        self.point.extend(self.keys.iter().map(|&key| (key >> 32) as u32));
+        self.point.resize(padded, 0);
+        if self.picked.len() < padded {
+            self.picked.resize(padded, 0);
+        }
+    }
+
+    /// Appends to `entries` the candidate slots `s ≠ k` with
+    /// `|x_s − x_k|² < reach2`, in sorted order, and pushes `[k, s]` to
+    /// `near` for those with `|x_s − x_k|² < near2` and `p_k < p_s`;
+    /// `x_k` and `p_k` are slot `k`'s position and point. Eight candidates
+    /// per turn with AVX-512 (compressed into place), one otherwise: the
+    /// same distances to the bit, so the same lists.
+    fn pick<const D: usize>(&mut self, pick: Pick<D>, entries: &mut Vec<u32>, near: &mut Vec<[u32; 2]>) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v4) = crate::simd::avx512() {
+            return self.pick_wide(v4, pick, entries, near);
+        }
+        self.pick_one_at_a_time(pick, entries, near);
+    }
+
+    /// [`Around::pick`], one candidate per turn.
+    fn pick_one_at_a_time<const D: usize>(&mut self, pick: Pick<D>, entries: &mut Vec<u32>, near: &mut Vec<[u32; 2]>) {
+        let Pick { x_k, k, p_k, reach2, near2 } = pick;
+        let padded = self.slot.len();
+        let mut kept = 0;
+        for m in 0..self.len {
+            let mut d2 = 0.0;
+            for c in 0..D {
+                let d = self.x[c * padded + m] - x_k[c];
+                d2 += d * d;
+            }
+            let s = self.slot[m];
+            // Written always, kept (`kept` advanced) without a branch:
+            // about a third are within reach.
+            self.picked[kept] = s;
+            kept += ((d2 < reach2) & (s != k)) as usize;
+            // One branch, rarely taken.
+            if (d2 < near2) & (p_k < self.point[m]) {
+                near.push([k, s]);
+            }
+        }
+        entries.extend_from_slice(&self.picked[..kept]);
+    }
+
+    /// [`Around::pick`], eight candidates per turn on AVX-512.
+    #[cfg(target_arch = "x86_64")]
+    fn pick_wide<const D: usize>(
+        &mut self,
+        v4: pulp::x86::V4,
+        pick: Pick<D>,
+        entries: &mut Vec<u32>,
+        near: &mut Vec<[u32; 2]>,
+    ) {
+        let kept = pulp::Simd::vectorize(v4, PickWide { v4, around: self, pick, near });
+        entries.extend_from_slice(&self.picked[..kept]);
+    }
+}
+
+/// The point [`Around::pick`] picks for and its two radii.
+#[derive(Debug, Clone, Copy)]
+struct Pick<const D: usize> {
+    x_k: [f64; D],
+    k: u32,
+    p_k: u32,
+    reach2: f64,
+    near2: f64,
+}
+
+/// [`Around::pick`] on AVX-512.
+#[cfg(target_arch = "x86_64")]
+struct PickWide<'a, const D: usize> {
+    v4: pulp::x86::V4,
+    around: &'a mut Around,
+    pick: Pick<D>,
+    near: &'a mut Vec<[u32; 2]>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<const D: usize> pulp::WithSimd for PickWide<'_, D> {
+    /// How many slots were written to the front of `picked`.
+    type Output = usize;
+
+    /// Per group of eight: `|x_s − x_k|²` summed over the components as the
+    /// one-at-a-time loop sums it, the slots kept compressed to the end of
+    /// those already kept (`vpcompressd`).
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
+        use pulp::cast;
+        use std::arch::x86_64::{__m256i, __m512d};
+        let PickWide { v4, around, pick, near } = self;
+        let Pick { x_k, k, p_k, reach2, near2 } = pick;
+        let f = v4.avx512f;
+        let padded = around.slot.len();
+        let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_k[c]));
+        let (reach, close) = (f._mm512_set1_pd(reach2), f._mm512_set1_pd(near2));
+        let (me, above): (__m256i, __m256i) = (cast([k; LANES]), cast([p_k; LANES]));
+        let (slots, _) = around.slot.as_chunks::<LANES>();
+        let (points, _) = around.point.as_chunks::<LANES>();
+        let mut kept = 0;
+        for (g, (slot, point)) in slots.iter().zip(points).enumerate() {
+            let at = g * LANES;
+            let mut r2 = f._mm512_setzero_pd();
+            for (c, own) in own.iter().enumerate() {
+                let xc: [f64; LANES] = std::array::from_fn(|m| around.x[c * padded + at + m]);
+                let d = f._mm512_sub_pd(cast(xc), *own);
+                r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(d, d));
+            }
+            let slot: __m256i = cast(*slot);
+            let keep = f._mm512_cmplt_pd_mask(r2, reach) & f._mm256_cmpneq_epi32_mask(slot, me);
+            let packed: [u32; LANES] = cast(f._mm256_maskz_compress_epi32(keep, slot));
+            around.picked[kept..kept + LANES].copy_from_slice(&packed);
+            kept += keep.count_ones() as usize;
+            let mut closer = f._mm512_cmplt_pd_mask(r2, close) & f._mm256_cmplt_epu32_mask(above, cast(*point));
+            while closer != 0 {
+                near.push([k, around.slot[at + closer.trailing_zeros() as usize]]);
+                closer &= closer - 1;
+            }
+        }
+        kept
+    }
 }
 
 /// Verlet neighbour lists with a skin over `N` points in `R^D`.
@@ -445,55 +616,31 @@ impl<const D: usize> VerletList<D> {
             self.slot_of[i as usize] = k as u32;
         }
         self.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
-        let fill = |b: usize, block: &mut Block| {
-            let (reach2, near2) = (reach2, near2);
-            let Block { start, entries, near, keys, full } = block;
+        let fill = |around: &mut Around, (b, block): (usize, &mut Block)| {
+            let Block { start, entries, near, full } = block;
             start.clear();
             entries.clear();
             near.clear();
             *full = false;
             start.push(0);
-            for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                let xk = vector_at::<D>(&grid.pos, k);
-                let pk = grid.order[k];
-                let (rows, count) = grid.candidate_rows(xk.as_slice());
-                let rows = &rows[..count];
-                // Every candidate is written, and kept (`len` advanced)
-                // without a branch: about a third are within reach.
-                // Grown, never shrunk or cleared: only `keys[..len]` is read.
-                let total: usize = rows.iter().map(|r| r.len()).sum();
-                if keys.len() < total {
-                    keys.resize(total, 0);
-                }
-                let mut len = 0;
-                for r in rows {
-                    let pos = &grid.pos[r.start * D..r.end * D];
-                    let order = &grid.order[r.clone()];
-                    for ((p, &ps), s) in pos.chunks_exact(D).zip(order).zip(r.clone()) {
-                        let mut d2 = 0.0;
-                        for c in 0..D {
-                            let d = p[c] - xk[c];
-                            d2 += d * d;
-                        }
-                        if let Some(key) = keys.get_mut(len) {
-                            *key = (ps as u64) << 32 | s as u64;
-                        }
-                        len += ((d2 < reach2) & (s != k)) as usize;
-                        // One branch, rarely taken (`&&` would branch on the
-                        // unpredictable `pk < ps` first).
-                        if (d2 < near2) & (pk < ps) {
-                            near.push([k as u32, s as u32]);
-                        }
+            let end = ((b + 1) * BLOCK).min(n);
+            let mut first = b * BLOCK;
+            while first < end {
+                // The slots of one cell (within this block) share their candidates.
+                let cell = grid.cell_of[grid.order[first] as usize] as usize;
+                let last = (grid.cell_start[cell + 1] as usize).min(end);
+                around.gather(grid, first);
+                for k in first..last {
+                    let x_k: [f64; D] = std::array::from_fn(|c| grid.pos[k * D + c]);
+                    let pick = Pick { x_k, k: k as u32, p_k: grid.order[k], reach2, near2 };
+                    around.pick(pick, entries, near);
+                    start.push(entries.len() as u32);
+                    if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
+                        *full = true;
+                        return;
                     }
                 }
-                let kept = &mut keys[..len];
-                kept.sort_unstable();
-                entries.extend(kept.iter().map(|&key| key as u32));
-                start.push(entries.len() as u32);
-                if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
-                    *full = true;
-                    return;
-                }
+                first = last;
             }
             trim_spare(entries);
             trim_spare(near);
@@ -501,12 +648,16 @@ impl<const D: usize> VerletList<D> {
         #[cfg(feature = "parallel")]
         if n >= PARALLEL_MIN_AGENTS {
             use rayon::prelude::*;
-            self.blocks.par_iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+            self.blocks.par_iter_mut().enumerate().for_each_init(Around::default, fill);
         } else {
-            self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+            let mut around = Around::default();
+            self.blocks.iter_mut().enumerate().for_each(|b| fill(&mut around, b));
         }
         #[cfg(not(feature = "parallel"))]
-        self.blocks.iter_mut().enumerate().for_each(|(b, block)| fill(b, block));
+        {
+            let mut around = Around::default();
+            self.blocks.iter_mut().enumerate().for_each(|b| fill(&mut around, b));
+        }
         if self.blocks.iter().any(|b| b.full) {
             return false;
         }
@@ -680,11 +831,8 @@ impl<const D: usize> VerletList<D> {
 
     /// Bytes held by the lists, their grid and their copies of the positions.
     pub fn bytes(&self) -> usize {
-        let blocks: usize = self
-            .blocks
-            .iter()
-            .map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * (b.near.capacity() + b.keys.capacity()))
-            .sum();
+        let blocks: usize =
+            self.blocks.iter().map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * b.near.capacity()).sum();
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
             + 8 * D * self.vel.capacity()
@@ -887,29 +1035,87 @@ mod tests {
         assert!(pairs_within(&mut g, &[], 0, 1.0).is_empty());
     }
 
+    /// The lists of `n` points in a cube of side `side` against the
+    /// all-pairs loop: every pair within `r_c + r_skin` exactly once, each
+    /// list ascending, the point itself left out.
+    fn lists_equal_the_pairs_in_reach<const D: usize>(seed: u64, n: usize, side: f64) {
+        let x = cloud::<D>(seed, n, side);
+        let mut list = VerletList::<D>::new();
+        assert!(list.update(&x, n, 1.3, 0.2, 0.4, |i| i as u32 % 3));
+        let brute = pairs_within_brute::<D>(&x, n, 1.3 + 0.4);
+        let mut from_lists = Vec::new();
+        for k in 0..n {
+            let i = list.point(k);
+            assert_eq!(list.slot(i), k);
+            assert_eq!(list.position(k).as_slice(), &x[D * i..D * i + D]);
+            assert_eq!(list.tag(k), i as u32 % 3);
+            let c: Vec<usize> = list.candidates(k).iter().map(|&s| list.point(s as usize)).collect();
+            assert!(c.windows(2).all(|w| w[0] < w[1]), "ascending point index");
+            assert!(!c.contains(&i));
+            from_lists.extend(c.iter().filter(|&&j| j > i).map(|&j| [i as u32, j as u32]));
+        }
+        from_lists.sort_unstable();
+        // Built exactly at r_c + r_skin.
+        assert_eq!(from_lists, brute);
+        assert!(list.bytes() > 0 && list.builds() == 1);
+    }
+
     #[test]
     fn verlet_candidates_are_sorted_supersets_of_the_pairs_in_range() {
         for seed in 0..5 {
-            let n = 3000;
-            let x = cloud::<2>(seed, n, 50.0);
-            let mut list = VerletList::<2>::new();
-            assert!(list.update(&x, n, 1.3, 0.2, 0.4, |i| i as u32 % 3));
-            let brute = pairs_within_brute::<2>(&x, n, 1.3 + 0.4);
-            let mut from_lists = Vec::new();
-            for k in 0..n {
-                let i = list.point(k);
-                assert_eq!(list.slot(i), k);
-                assert_eq!(list.position(k).as_slice(), &x[2 * i..2 * i + 2]);
-                assert_eq!(list.tag(k), i as u32 % 3);
-                let c: Vec<usize> = list.candidates(k).iter().map(|&s| list.point(s as usize)).collect();
-                assert!(c.windows(2).all(|w| w[0] < w[1]), "ascending point index");
-                assert!(!c.contains(&i));
-                from_lists.extend(c.iter().filter(|&&j| j > i).map(|&j| [i as u32, j as u32]));
+            // About 6 points per cell in 2-D and 1 in 3-D, then gathered
+            // swarms (about 50 and 80 candidates per point); several blocks,
+            // cells cut by the blocks' borders.
+            lists_equal_the_pairs_in_reach::<2>(seed, 3000, 50.0);
+            lists_equal_the_pairs_in_reach::<3>(seed, 3000, 22.0);
+            lists_equal_the_pairs_in_reach::<2>(seed, 3000, 22.0);
+            lists_equal_the_pairs_in_reach::<3>(seed, 2500, 8.0);
+        }
+    }
+
+    /// The two forms of [`Around::pick`] keep the same slots and close pairs
+    /// over every point of a cloud with coincident points and pairs exactly
+    /// at either radius.
+    #[cfg(target_arch = "x86_64")]
+    fn both_pickers_agree<const D: usize>(seed: u64) {
+        let Some(v4) = pulp::x86::V4::try_new() else { return };
+        let (n, reach, near_reach) = (700, 1.5, 0.6);
+        let mut x = cloud::<D>(seed, n, 9.0);
+        for m in 0..20 {
+            // Point 2m + 1 on point 2m, points 2m + 41 and 2m + 81 exactly
+            // `reach` and `near_reach` away along the first axis.
+            for (j, d) in [(2 * m + 1, 0.0), (2 * m + 41, reach), (2 * m + 81, near_reach)] {
+                x.copy_within(2 * m * D..(2 * m + 1) * D, j * D);
+                x[j * D] += d;
             }
-            from_lists.sort_unstable();
-            // Built exactly at r_c + r_skin.
-            assert_eq!(from_lists, brute);
-            assert!(list.bytes() > 0 && list.builds() == 1);
+        }
+        let mut grid = CellGrid::<D>::new();
+        grid.rebuild(&x, n, reach);
+        let mut around = Around::default();
+        let (mut kept, mut close) = (0, 0);
+        for k in 0..n {
+            around.gather(&grid, k);
+            let x_k: [f64; D] = std::array::from_fn(|c| grid.pos[k * D + c]);
+            let pick =
+                Pick { x_k, k: k as u32, p_k: grid.order[k], reach2: reach * reach, near2: near_reach * near_reach };
+            let (mut one, mut one_near) = (vec![7], Vec::new());
+            around.pick_one_at_a_time(pick, &mut one, &mut one_near);
+            let (mut wide, mut wide_near) = (vec![7], Vec::new());
+            around.pick_wide(v4, pick, &mut wide, &mut wide_near);
+            assert_eq!(one, wide, "slot {k}");
+            assert_eq!(one_near, wide_near, "slot {k}");
+            assert!(!one[1..].contains(&(k as u32)));
+            (kept, close) = (kept + one.len() - 1, close + one_near.len());
+        }
+        assert!(kept > 10 * n && close > n / 4, "{kept} kept, {close} close");
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_wide_picker_keeps_what_the_one_at_a_time_picker_keeps() {
+        for seed in 0..3 {
+            both_pickers_agree::<2>(seed);
+            both_pickers_agree::<3>(seed);
         }
     }
 
