@@ -634,7 +634,7 @@ impl<const D: usize> Model<D> {
                 let u_pairs = self.law.add_listed_pair_term(l.u, &own.x, listed);
                 let u = if plain {
                     let (row, on) = graph.row(k);
-                    let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&[c, _], _)| NeighborMessage {
+                    let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&c, _)| NeighborMessage {
                         x: list.position(c as usize),
                         v: list.velocity(c as usize),
                         slot: None,

@@ -26,14 +26,14 @@ const BLOCK: usize = 1 << 10;
 pub struct SlotGraph {
     /// The (list build, graph version) the rows were built for.
     key: Option<(u64, u64)>,
+    /// The graph's [`GraphRows::flags`] at the last sync.
+    flags: u64,
     /// `start[k]..start[k + 1]`: the entries of slot `k`.
     start: Vec<u32>,
-    /// `[slot of the other end, edge]` per entry.
-    adj: Vec<[u32; 2]>,
+    /// The slot of the other end per entry.
+    adj: Vec<u32>,
     /// Whether each entry's edge is on.
     on: Vec<bool>,
-    /// The edge flags of the last sync.
-    active: Vec<bool>,
 }
 
 impl SlotGraph {
@@ -46,52 +46,42 @@ impl SlotGraph {
     /// `list`, `N + 1` offsets) up to date. The rows are rebuilt when
     /// `g.version` changed or the lists were rebuilt since (the slots
     /// changed), each slot's row gathered from its point's row (in parallel
-    /// for large swarms); otherwise, if any flag changed (one sequential
-    /// comparison), the entries' flags are gathered again.
+    /// for large swarms); otherwise, if the flags changed, each slot's
+    /// flags are copied again from its point's row (the entries are in the
+    /// same order).
     pub fn sync<const D: usize>(&mut self, list: &VerletList<D>, g: GraphRows<'_>) {
         let n = list.len();
-        if self.key == Some((list.builds(), g.version)) {
-            if self.active[..] != *g.active {
-                self.active.copy_from_slice(g.active);
-                let (adj, active) = (&self.adj, g.active);
-                let flags = |on: &mut [bool], adj: &[[u32; 2]]| {
-                    for (on, &[_, e]) in on.iter_mut().zip(adj) {
-                        *on = active[e as usize];
-                    }
-                };
-                #[cfg(feature = "parallel")]
-                if n >= PARALLEL_COPY_MIN {
-                    use rayon::prelude::*;
-                    let chunk = 8 * BLOCK;
-                    self.on.par_chunks_mut(chunk).zip(adj.par_chunks(chunk)).for_each(|(on, a)| flags(on, a));
-                    return;
-                }
-                flags(&mut self.on, adj);
-            }
+        let rebuild = self.key != Some((list.builds(), g.version));
+        if !rebuild && self.flags == g.flags {
             return;
         }
-        let degree = |i: usize| g.offsets[i + 1] - g.offsets[i];
-        self.start.clear();
-        self.start.push(0);
-        let mut total = 0;
-        self.start.extend((0..n).map(|k| {
-            total += degree(list.point(k));
-            total
-        }));
-        refill(&mut self.adj, total as usize, [0, 0]);
-        refill(&mut self.on, total as usize, false);
+        if rebuild {
+            self.start.clear();
+            self.start.push(0);
+            let mut total = 0;
+            self.start.extend((0..n).map(|k| {
+                let i = list.point(k);
+                total += g.offsets[i + 1] - g.offsets[i];
+                total
+            }));
+            refill(&mut self.adj, total as usize, 0);
+            refill(&mut self.on, total as usize, false);
+        }
         let start = &self.start;
         // The entries of the slots of block b, from its points' rows.
-        let fill = |b: usize, adj: &mut [[u32; 2]], on: &mut [bool]| {
+        let fill = |b: usize, adj: &mut [u32], on: &mut [bool]| {
             let mut p = 0;
             for k in b * BLOCK..((b + 1) * BLOCK).min(n) {
                 let i = list.point(k);
-                let row = &g.adjacency[g.offsets[i] as usize..g.offsets[i + 1] as usize];
-                for (&(j, e), (a, o)) in row.iter().zip(adj[p..].iter_mut().zip(&mut on[p..])) {
-                    *a = [list.slot(j as usize) as u32, e];
-                    *o = g.active[e as usize];
+                let r = g.offsets[i] as usize..g.offsets[i + 1] as usize;
+                let m = r.len();
+                on[p..p + m].copy_from_slice(&g.on[r.clone()]);
+                if rebuild {
+                    for (a, &j) in adj[p..p + m].iter_mut().zip(&g.others[r]) {
+                        *a = list.slot(j as usize) as u32;
+                    }
                 }
-                p += row.len();
+                p += m;
             }
         };
         // Split at the blocks' first entries.
@@ -107,23 +97,22 @@ impl SlotGraph {
         }
         #[cfg(not(feature = "parallel"))]
         parts.into_iter().for_each(|(b, (a, o))| fill(b, a, o));
-        self.active.clear();
-        self.active.extend_from_slice(g.active);
         self.key = Some((list.builds(), g.version));
+        self.flags = g.flags;
     }
 
     /// The edges at slot `k` of the graph of the last [`SlotGraph::sync`],
-    /// as `[slot of the other end, edge index]`, in ascending index of the
-    /// other point, and whether each is on.
+    /// as the slot of the other end, in ascending index of the other point,
+    /// and whether each is on.
     #[inline(always)]
-    pub fn row(&self, k: usize) -> (&[[u32; 2]], &[bool]) {
+    pub fn row(&self, k: usize) -> (&[u32], &[bool]) {
         let r = self.start[k] as usize..self.start[k + 1] as usize;
         (&self.adj[r.clone()], &self.on[r])
     }
 
     /// Bytes held by the copy.
     pub fn bytes(&self) -> usize {
-        8 * self.adj.capacity() + 4 * self.start.capacity() + self.on.capacity() + self.active.capacity()
+        4 * (self.adj.capacity() + self.start.capacity()) + self.on.capacity()
     }
 }
 
@@ -178,9 +167,9 @@ mod tests {
                     .collect();
                 expected.sort_unstable();
                 let (row, on) = sg.row(list.slot(i));
-                let row: Vec<(u32, u32)> = row.iter().map(|&[s, e]| (list.point(s as usize) as u32, e)).collect();
-                assert_eq!(row, expected, "agent {i}");
-                let flags: Vec<bool> = row.iter().map(|&(_, e)| on_if(e as usize)).collect();
+                let row: Vec<u32> = row.iter().map(|&s| list.point(s as usize) as u32).collect();
+                assert_eq!(row, expected.iter().map(|&(j, _)| j).collect::<Vec<_>>(), "agent {i}");
+                let flags: Vec<bool> = expected.iter().map(|&(_, e)| on_if(e as usize)).collect();
                 assert_eq!(on, &flags[..], "agent {i}");
             }
         };

@@ -12,8 +12,9 @@
 //!   is sampled at the dwell instant and `S_i(t) = { j : |x_i − x_j| < r_s }`;
 //!   optionally only inside the alliance.
 //!
-//! The graph is stored as undirected edges with an `active` flag each and a
-//! CSR adjacency over edge ids. In proximity mode an edge of `N_i(t_k)` is
+//! The graph is stored as undirected edges with an `active` flag each, and
+//! as CSR rows: per agent its neighbours, ascending, each with the flag of
+//! their edge beside it. In proximity mode an edge of `N_i(t_k)` is
 //! switched off (on) exactly when its pair crosses `r_s` outward (inward):
 //! the simulation driver locates those crossings and calls [`Topology::toggle`],
 //! so the right-hand side is smooth between switches.
@@ -97,33 +98,46 @@ pub struct Topology {
     edges: Vec<[u32; 2]>,
     active: Vec<bool>,
     offsets: Vec<u32>,
-    adjacency: Vec<(u32, u32)>,
+    /// The other end of each row entry.
+    others: Vec<u32>,
+    /// The flag of each row entry's edge (`active`, once per end).
+    on: Vec<bool>,
     switches: u64,
     crossings: u64,
     sampled: bool,
     failed: Vec<bool>,
     version: u64,
+    flags: u64,
 }
 
-/// The next [`GraphRows::version`]: unique over all graphs of the process,
-/// so that a reader never takes a new graph for the one it copied.
-static ROWS_VERSION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+/// The last [`GraphRows::version`] or [`GraphRows::flags`] handed out:
+/// unique over all graphs of the process, so that a reader never takes new
+/// rows or flags for the ones it copied (not even a clone's).
+static VERSIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A new version number ([`VERSIONS`]).
+fn next_version() -> u64 {
+    VERSIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1
+}
 
 /// The communication graph's rows in CSR form, for readers that keep
-/// copies of them: row `i` is `adjacency[offsets[i]..offsets[i + 1]]`, one
-/// `(j, edge)` per edge at `i`, in ascending `j`, active or not;
-/// `active[edge]` is the edge's flag. `version` changes whenever the rows
-/// do (not when only the flags do), and differs between graphs.
+/// copies of them: row `i` is entries `offsets[i]..offsets[i + 1]`, one per
+/// edge at `i`, active or not, in ascending index `others[p]` of the other
+/// end, with the edge's flag `on[p]`. `version` changes whenever the rows
+/// do, `flags` whenever a flag does; neither is ever the same for two
+/// different states.
 #[derive(Debug, Clone, Copy)]
 pub struct GraphRows<'a> {
     /// Row starts, `N + 1` of them.
     pub offsets: &'a [u32],
-    /// `(j, edge)` per entry.
-    pub adjacency: &'a [(u32, u32)],
-    /// The active flag per edge.
-    pub active: &'a [bool],
-    /// Changes whenever `offsets` or `adjacency` do.
+    /// The other end per entry.
+    pub others: &'a [u32],
+    /// The edge's flag per entry.
+    pub on: &'a [bool],
+    /// Changes whenever `offsets` or `others` do.
     pub version: u64,
+    /// Changes whenever `on` does (with the same rows).
+    pub flags: u64,
 }
 
 /// The random geometric graph of `n` points drawn uniform (seeded, `x` then
@@ -171,12 +185,14 @@ impl Topology {
             edges: list,
             active: Vec::new(),
             offsets: Vec::new(),
-            adjacency: Vec::new(),
+            others: Vec::new(),
+            on: Vec::new(),
             switches: 0,
             crossings: 0,
             sampled: false,
             failed: vec![false; n],
             version: 0,
+            flags: 0,
         };
         t.rebuild_adjacency();
         Ok(t)
@@ -190,12 +206,14 @@ impl Topology {
             edges: Vec::new(),
             active: Vec::new(),
             offsets: Vec::new(),
-            adjacency: Vec::new(),
+            others: Vec::new(),
+            on: Vec::new(),
             switches: 0,
             crossings: 0,
             sampled: false,
             failed: vec![false; n],
             version: 0,
+            flags: 0,
         };
         t.rebuild_adjacency();
         t
@@ -217,24 +235,43 @@ impl Topology {
         }
         self.offsets = degree;
         let mut fill = self.offsets.clone();
-        refill(&mut self.adjacency, self.edges.len() * 2, (0, 0));
-        for (e, &[i, j]) in self.edges.iter().enumerate() {
+        refill(&mut self.others, self.edges.len() * 2, 0);
+        refill(&mut self.on, self.edges.len() * 2, false);
+        for (&[i, j], &active) in self.edges.iter().zip(&self.active) {
             for (a, b) in [(i, j), (j, i)] {
                 let slot = &mut fill[a as usize];
-                self.adjacency[*slot as usize] = (b, e as u32);
+                (self.others[*slot as usize], self.on[*slot as usize]) = (b, active);
                 *slot += 1;
             }
         }
-        // A fixed neighbour order (ascending id) keeps every sum deterministic.
+        // A fixed neighbour order (ascending id) keeps every sum
+        // deterministic. The rows of a sorted edge list (a proximity graph's)
+        // come out sorted; others are sorted here, a row at a time.
+        let mut row = Vec::new();
         for i in 0..self.n {
-            self.adjacency[self.offsets[i] as usize..self.offsets[i + 1] as usize].sort_unstable();
+            let r = self.offsets[i] as usize..self.offsets[i + 1] as usize;
+            if !self.others[r.clone()].is_sorted() {
+                row.clear();
+                row.extend(self.others[r.clone()].iter().copied().zip(self.on[r.clone()].iter().copied()));
+                row.sort_unstable();
+                for ((j, on), (o, f)) in row.iter().zip(self.others[r.clone()].iter_mut().zip(&mut self.on[r])) {
+                    (*o, *f) = (*j, *on);
+                }
+            }
         }
-        self.version = ROWS_VERSION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.version = next_version();
+        self.flags = next_version();
     }
 
     /// The graph's rows and flags ([`GraphRows`]).
     pub fn rows(&self) -> GraphRows<'_> {
-        GraphRows { offsets: &self.offsets, adjacency: &self.adjacency, active: &self.active, version: self.version }
+        GraphRows {
+            offsets: &self.offsets,
+            others: &self.others,
+            on: &self.on,
+            version: self.version,
+            flags: self.flags,
+        }
     }
 
     /// Re-samples `N_i(t_k)` at a dwell instant from positions `x` (flat,
@@ -299,6 +336,13 @@ impl Topology {
     /// Switches edge `e` on or off (an `r_s` crossing) and counts the switch.
     pub fn toggle(&mut self, e: usize) {
         self.active[e] = !self.active[e];
+        for (a, b) in [(self.edges[e][0], self.edges[e][1]), (self.edges[e][1], self.edges[e][0])] {
+            let r = self.offsets[a as usize] as usize..self.offsets[a as usize + 1] as usize;
+            if let Ok(p) = self.others[r.clone()].binary_search(&b) {
+                self.on[r.start + p] = self.active[e];
+            }
+        }
+        self.flags = next_version();
         self.switches += 1;
         self.crossings += 1;
     }
@@ -344,8 +388,8 @@ impl Topology {
     /// The active communication neighbours `C_i` of agent `i`, ascending.
     #[inline(always)]
     pub fn neighbors(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        let range = self.offsets[i] as usize..self.offsets[i + 1] as usize;
-        self.adjacency[range].iter().filter(|(_, e)| self.active[*e as usize]).map(|(j, _)| *j as usize)
+        let r = self.offsets[i] as usize..self.offsets[i + 1] as usize;
+        self.others[r.clone()].iter().zip(&self.on[r]).filter(|(_, on)| **on).map(|(j, _)| *j as usize)
     }
 
     /// Number of graph switches so far (dwell re-samplings that changed the
@@ -492,6 +536,49 @@ mod tests {
         let mut t = Topology::proximity(3, p);
         t.resample::<2>(&x, |i, j| (i == 0) == (j == 0));
         assert!(t.edges().is_empty());
+    }
+
+    #[test]
+    fn rows_follow_toggles_and_failures() {
+        // Edges in no order (a fixed graph's), some toggled off, then an agent failed:
+        // every row lists the active edges' other ends, ascending.
+        let n = 40;
+        let mut u = Uniform::new(3);
+        let mut pairs: Vec<[usize; 2]> = (0..300)
+            .map(|_| [(u.unit() * n as f64) as usize, (u.unit() * n as f64) as usize])
+            .filter(|[i, j]| i != j)
+            .map(|[i, j]| [i.min(j), i.max(j)])
+            .collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs.reverse();
+        pairs.swap(0, 50);
+        let mut t = Topology::fixed(n, &pairs).unwrap();
+        let check = |t: &Topology| {
+            for i in 0..n {
+                let mut expected: Vec<usize> = (0..t.edges().len())
+                    .filter(|&e| t.is_active(e))
+                    .filter_map(|e| match t.edges()[e].map(|k| k as usize) {
+                        [a, b] if a == i => Some(b),
+                        [a, b] if b == i => Some(a),
+                        _ => None,
+                    })
+                    .collect();
+                expected.sort_unstable();
+                assert_eq!(t.neighbors(i).collect::<Vec<_>>(), expected, "agent {i}");
+            }
+        };
+        let flags = t.rows().flags;
+        (0..t.edges().len()).filter(|e| e % 4 == 1).for_each(|e| t.toggle(e));
+        assert_ne!(t.rows().flags, flags);
+        check(&t);
+        t.toggle(1);
+        check(&t);
+        let version = t.rows().version;
+        t.fail(pairs[7][0]);
+        assert_ne!(t.rows().version, version);
+        check(&t);
+        assert_eq!(t.degree(pairs[7][0]), 0);
     }
 
     #[test]
