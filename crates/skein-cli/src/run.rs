@@ -405,7 +405,7 @@ fn run_into<const D: usize>(scenario: &Scenario, built: Built<D>, dir: &Path, qu
     let lambda = initial_lambda_min(&model, &y0);
     let start = Instant::now();
     let mut observers = Tee(writer, Progress::new(settings.t_end, quiet));
-    let (report, sim) = simulate_owned(model, integrator, &y0, settings, &mut observers)?;
+    let (report, sim) = simulate_owned(model, integrator, y0, settings, &mut observers)?;
     let wall_time_s = start.elapsed().as_secs_f64();
     let Tee(writer, progress) = observers;
     progress.finish();

@@ -24,19 +24,21 @@ pub fn simulate<const D: usize>(
     settings: RunSettings,
     observer: &mut dyn Observer<D>,
 ) -> Result<(RunReport, Simulation<D>), SimError> {
-    simulate_owned(model.clone(), integrator, y0, settings, observer)
+    simulate_owned(model.clone(), integrator, y0.to_vec(), settings, observer)
 }
 
-/// [`simulate`] of a model the caller gives away: the run works on it
-/// instead of a copy (a large swarm's graph is then held once).
+/// [`simulate`] of a model and initial state the caller gives away: the run
+/// works on the model instead of a copy, and frees `y0` once it has its own
+/// state (a large swarm's graph and state are then held once).
 pub fn simulate_owned<const D: usize>(
     model: Model<D>,
     integrator: Box<dyn Integrator>,
-    y0: &[f64],
+    y0: Vec<f64>,
     settings: RunSettings,
     observer: &mut dyn Observer<D>,
 ) -> Result<(RunReport, Simulation<D>), SimError> {
-    let (mut sim, started) = Simulation::start(model, integrator, y0)?;
+    let (mut sim, started) = Simulation::start(model, integrator, &y0)?;
+    drop(y0);
     let report = match started {
         Ok(()) => sim.run(settings, observer),
         Err(e) => sim.report(Outcome::Failed(e)),
