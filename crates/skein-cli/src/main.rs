@@ -1,10 +1,11 @@
 //! The `skein` command line.
 
-/// jemalloc instead of the system's allocator: the Verlet lists of a large
-/// swarm grow block by block as it gathers, and glibc's malloc keeps what
-/// they free in fragments (swarm-1m for 10 s: 1.42 GB of peak memory with
-/// glibc's, 1.20 GB with jemalloc, the same speed; docs/performance.md).
-#[cfg(unix)]
+/// jemalloc instead of the system's allocator, with the `jemalloc` feature:
+/// the Verlet lists of a large swarm grow block by block as it gathers, and
+/// glibc's malloc keeps what they free in fragments (swarm-1m for 10 s:
+/// 1.42 GB of peak memory with glibc's, 1.20–1.24 GB with jemalloc, the same
+/// speed; docs/performance.md).
+#[cfg(all(unix, feature = "jemalloc"))]
 #[global_allocator]
 static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 
