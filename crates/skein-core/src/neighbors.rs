@@ -320,7 +320,8 @@ const LANES: usize = 8;
 struct Around {
     /// `point << 32 | slot` per candidate, for the sort.
     keys: Vec<u64>,
-    /// Candidates (the first `len`; the rest pads to a multiple of [`LANES`]).
+    /// How many candidates there are: the first `len` entries of the arrays
+    /// below; the rest pad them to a multiple of [`LANES`].
     len: usize,
     /// Component `c` of the candidates' positions at `x[c·P..(c + 1)·P]`,
     /// `P` the padded length; the padding is `+∞`, never within reach.
