@@ -107,7 +107,8 @@ pub struct BenchRow {
     pub list_builds: u64,
     /// State plus integrator workspace, bytes per agent.
     pub bytes_per_agent: f64,
-    /// Graph (CSR) plus Verlet lists and neighbour grid, bytes per agent.
+    /// Graph (edges, flags, rows) plus Verlet lists, their slot-order graph
+    /// and neighbour grid, bytes per agent.
     pub model_bytes_per_agent: f64,
     /// Wall time of one all-pairs right-hand side over one by the default
     /// search (Verlet lists, already built; None where not measured).
@@ -218,7 +219,7 @@ pub fn measure(n: usize, threads: usize, steps: u64, all_pairs_max: usize, pairs
         let (model, integ) = (sim.model(), sim.integrator());
         let rhs_s = median_of(RHS_REPEATS, || model.rhs(t_end, &y_end, &mut dy));
         let pairs_end = model.pairs_in_range(&y_end[..n * 2]);
-        let model_bytes = 8 * model.topology.edges().len() * 2 + model.neighbors.bytes();
+        let model_bytes = model.topology.bytes() + model.neighbors.bytes();
         Ok(BenchRow {
             n,
             threads,

@@ -352,6 +352,15 @@ impl Topology {
         self.crossings
     }
 
+    /// Bytes held by the edges, their flags and the rows.
+    pub fn bytes(&self) -> usize {
+        8 * self.edges.capacity()
+            + self.active.capacity()
+            + 4 * (self.offsets.capacity() + self.others.capacity())
+            + self.on.capacity()
+            + self.failed.capacity()
+    }
+
     /// Number of agents.
     pub fn len(&self) -> usize {
         self.n
@@ -579,6 +588,9 @@ mod tests {
         assert_ne!(t.rows().version, version);
         check(&t);
         assert_eq!(t.degree(pairs[7][0]), 0);
+        // The edges (8 + 1 bytes each) and both rows' entries (2 · 5) at least.
+        let e = t.edges().len();
+        assert!(t.bytes() >= 19 * e + 4 * (n + 1), "{} bytes for {e} edges", t.bytes());
     }
 
     #[test]
