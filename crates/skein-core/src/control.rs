@@ -50,7 +50,7 @@
 //! vehicle.
 
 use crate::math::Vector;
-use crate::neighbors::Slot;
+use crate::neighbors::{Candidates, Slot};
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential, select_min};
 
@@ -366,7 +366,7 @@ impl ControlLaw {
             return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
         }
         let Listed { candidates, slots, alliance, shaped, failed } = listed;
-        let sensed = candidates.iter().filter_map(|&c| {
+        let sensed = candidates.iter().filter_map(|c| {
             let s = &slots[c as usize];
             (s.tag != failed)
                 .then_some(Sensed { x: Vector::<D>::from(s.x), attract: self.attracts(s.tag == alliance, shaped) })
@@ -407,7 +407,7 @@ impl ControlLaw {
 #[derive(Debug, Clone, Copy)]
 pub struct Listed<'a, const D: usize> {
     /// The points sensed, in the order summed (indices into `slots`).
-    pub candidates: &'a [u32],
+    pub candidates: Candidates<'a>,
     /// Every point's position and tag.
     pub slots: &'a [Slot<D>],
     /// The sensing agent's tag: φ_a attracts towards points with the same.
@@ -441,15 +441,17 @@ struct ListedPairs<'a, const D: usize> {
 impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
     type Output = Vector<D>;
 
-    /// Eight candidates per turn: their positions and tags copied into
-    /// vectors, `z = x_j − x_i` and `|z|²` (summed as
-    /// [`Vector::norm_squared`] sums it), the lanes within range and not
-    /// failed kept and compressed to the front, written at the chunk's end.
-    /// A chunk of [`PAIR_CHUNK`] pairs goes to the kernel as soon as it is
-    /// full and the overflow moves to the front: the chunks of
-    /// [`ControlLaw::add_pair_term`], pair for pair.
+    /// The list compressed out of its mask words (`vpcompressd`, sixteen
+    /// candidates per word) into a buffer, 256 or a few more at a time, then
+    /// eight per turn from it: their positions and tags copied into vectors,
+    /// `z = x_j − x_i` and `|z|²` (summed as [`Vector::norm_squared`] sums
+    /// it), the lanes within range and not failed kept and compressed to the
+    /// front, written at the chunk's end. A chunk of [`PAIR_CHUNK`] pairs
+    /// goes to the kernel as soon as it is full and the overflow moves to the
+    /// front: the chunks of [`ControlLaw::add_pair_term`], pair for pair.
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+        use crate::neighbors::WORD;
         use pulp::cast;
         use std::arch::x86_64::{__m512d, __m512i};
         let ListedPairs { law, v4, mut u, x_i, listed } = self;
@@ -466,41 +468,57 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
         // The lanes where φ_a attracts, by [`ControlLaw::attracts`].
         let if_same: u8 = if law.attracts(true, shaped) { 0xff } else { 0 };
         let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
-        for group in candidates.chunks(GROUP) {
-            let mut x = [[0.0; GROUP]; D];
-            // Lanes past the group's end carry the failed tag: never kept.
-            let mut tag = [failed as u64; GROUP];
-            for (m, &k) in group.iter().enumerate() {
-                let s = &slots[k as usize];
-                for c in 0..D {
-                    x[c][m] = s.x[c];
+        // The list, a round of up to ROUND slots at a time, compressed out of
+        // its words into `buf`, then taken eight at a time.
+        const ROUND: usize = 256;
+        let mut buf = [0u32; ROUND + WORD];
+        let (mask, around) = candidates.parts();
+        let mut w = 0;
+        while w < mask.len() {
+            let mut n = 0;
+            while w < mask.len() && n <= ROUND {
+                let packed: [u32; WORD] = cast(f._mm512_maskz_compress_epi32(mask[w], cast(around[w])));
+                buf[n..n + WORD].copy_from_slice(&packed);
+                n += mask[w].count_ones() as usize;
+                w += 1;
+            }
+            for group in buf[..n].chunks(GROUP) {
+                let mut x = [[0.0; GROUP]; D];
+                // Lanes past the group's end carry the failed tag: never kept.
+                let mut tag = [failed as u64; GROUP];
+                for (m, &k) in group.iter().enumerate() {
+                    let s = &slots[k as usize];
+                    for c in 0..D {
+                        x[c][m] = s.x[c];
+                    }
+                    tag[m] = s.tag as u64;
                 }
-                tag[m] = s.tag as u64;
-            }
-            let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(x[c]), own[c]));
-            let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
-            for zc in &zc[1..] {
-                r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
-            }
-            let tags: __m512i = cast(tag);
-            let same = f._mm512_cmpeq_epi64_mask(tags, own_tag);
-            let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm512_cmpneq_epi64_mask(tags, failed_tag);
-            let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
-            let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
-                let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));
-                to[len..len + GROUP].copy_from_slice(&packed);
-            };
-            for (to, &v) in z.iter_mut().zip(&zc) {
-                put(to, v);
-            }
-            put(&mut z2, r2);
-            put(&mut clip, attract);
-            len += keep.count_ones() as usize;
-            if len >= PAIR_CHUNK {
-                u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len: PAIR_CHUNK }.with_simd(v4);
-                len -= PAIR_CHUNK;
-                for a in z.iter_mut().chain([&mut z2, &mut clip]) {
-                    a.copy_within(PAIR_CHUNK..PAIR_CHUNK + len, 0);
+                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(x[c]), own[c]));
+                let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
+                for zc in &zc[1..] {
+                    r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
+                }
+                let tags: __m512i = cast(tag);
+                let same = f._mm512_cmpeq_epi64_mask(tags, own_tag);
+                let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm512_cmpneq_epi64_mask(tags, failed_tag);
+                let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
+                let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
+                    let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));
+                    to[len..len + GROUP].copy_from_slice(&packed);
+                };
+                for (to, &v) in z.iter_mut().zip(&zc) {
+                    put(to, v);
+                }
+                put(&mut z2, r2);
+                put(&mut clip, attract);
+                len += keep.count_ones() as usize;
+                if len >= PAIR_CHUNK {
+                    u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len: PAIR_CHUNK }
+                        .with_simd(v4);
+                    len -= PAIR_CHUNK;
+                    for a in z.iter_mut().chain([&mut z2, &mut clip]) {
+                        a.copy_within(PAIR_CHUNK..PAIR_CHUNK + len, 0);
+                    }
                 }
             }
         }
@@ -607,12 +625,14 @@ mod tests {
         assert_relative_eq!(u[1], lead_y + 10.0 + 10.0, max_relative = 1e-14);
     }
 
-    /// The listed pair term (on AVX-512: eight candidates per turn,
-    /// compressed) against the iterator form over the same agents: the same
-    /// bits, for candidate lists from empty to several chunks long, failed
-    /// and cross-alliance candidates mixed in, shaped or not, both rules
-    /// between alliances, in 2-D and 3-D.
+    /// The listed pair term (on AVX-512: the list compressed out of its
+    /// mask, then eight candidates per turn, compressed) against the
+    /// iterator form over the same agents: the same bits, for lists from
+    /// empty to several chunks and rounds long, masks from empty to full,
+    /// failed and cross-alliance candidates mixed in, shaped or not, both
+    /// rules between alliances, in 2-D and 3-D.
     fn listed_equals_iterated<const D: usize>(seed: u64) {
+        use crate::neighbors::WORD;
         let mut r = crate::initial::Uniform::new(seed);
         let (lo, hi) = (Vector::<D>::repeat(-12.0), Vector::<D>::repeat(12.0));
         let slots: Vec<Slot<D>> = (0..400)
@@ -623,22 +643,32 @@ mod tests {
                 Slot { x: std::array::from_fn(|c| x[c]), tag }
             })
             .collect();
+        let sizes = [0, 1, 2, 3, 5, 10, 25, 40].into_iter();
+        let cases: Vec<(usize, f64)> = sizes.flat_map(|w| [0.0, 0.1, 0.35, 0.8, 1.0].map(|d| (w, d))).collect();
         for between in [BetweenAlliances::Repulsive, BetweenAlliances::Full] {
             let law = law(between);
-            for len in [0, 1, 7, 8, 9, 31, 32, 33, 40, 63, 64, 65, 150, 400] {
-                let candidates: Vec<u32> = (0..len).map(|_| (r.unit() * 400.0) as u32).collect();
+            for &(words, density) in &cases {
+                let around: Vec<u32> = (0..WORD * words).map(|_| (r.unit() * 400.0) as u32).collect();
+                let mask: Vec<u16> =
+                    (0..words).map(|_| (0..WORD).map(|b| ((r.unit() < density) as u16) << b).sum()).collect();
+                let candidates = Candidates::new(&around, &mask).unwrap();
+                let list: Vec<u32> =
+                    (0..WORD * words).filter(|&m| mask[m / WORD] >> (m % WORD) & 1 == 1).map(|m| around[m]).collect();
+                assert_eq!(candidates.iter().collect::<Vec<_>>(), list);
+                assert_eq!(candidates.len(), list.len());
                 let x_i = r.in_box(&Vector::<D>::repeat(-4.0), &Vector::<D>::repeat(4.0));
                 let u0 = r.in_box(&lo, &hi);
                 for (alliance, shaped) in [(0, false), (1, true), (2, false)] {
-                    let listed = Listed { candidates: &candidates, slots: &slots, alliance, shaped, failed: u32::MAX };
-                    let sensed = candidates.iter().filter(|&&c| slots[c as usize].tag != u32::MAX).map(|&c| {
+                    let listed = Listed { candidates, slots: &slots, alliance, shaped, failed: u32::MAX };
+                    let sensed = list.iter().filter(|&&c| slots[c as usize].tag != u32::MAX).map(|&c| {
                         let s = &slots[c as usize];
                         Sensed { x: Vector::<D>::from(s.x), attract: law.attracts(s.tag == alliance, shaped) }
                     });
                     let want = law.add_pair_term(u0, &x_i, sensed);
                     let got = law.add_listed_pair_term(u0, &x_i, listed);
                     let bits = |v: Vector<D>| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(got), bits(want), "{between:?}, {len} candidates, alliance {alliance}");
+                    let n = list.len();
+                    assert_eq!(bits(got), bits(want), "{between:?}, {n} of {words} words, alliance {alliance}");
                 }
             }
         }

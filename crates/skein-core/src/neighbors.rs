@@ -23,7 +23,10 @@
 //! the skin and whenever the lists were built. A build sorts the candidates
 //! once per cell, not once per point (every point of a cell has the same
 //! `3^D` cells around it), and filters each point's list from them in that
-//! order, eight candidates per turn with AVX-512.
+//! order, eight candidates per turn with AVX-512. The lists are held that
+//! way too ([`Candidates`]): each cell's candidates once, and per point a
+//! mask with one bit per candidate of its cell, about 20 bytes per point in
+//! a gathered swarm where a list of 4-byte slots took 300.
 //!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
@@ -264,10 +267,12 @@ const BLOCK_SHIFT: u32 = 10;
 const BLOCK: usize = 1 << BLOCK_SHIFT;
 
 /// Most candidates per point, on average over a block of points, that a
-/// [`VerletList`] keeps. A denser cloud (a collapsed swarm) gets no list
-/// ([`VerletList::update`] returns `false`, the caller uses a
+/// [`VerletList`] keeps, and most 4-byte words per point it stores for
+/// them (cells' candidates and masks). A denser cloud (a collapsed swarm)
+/// gets no list ([`VerletList::update`] returns `false`, the caller uses a
 /// [`CellGrid`]), so that the lists never take O(N²) memory: at most
-/// `4 · 256` bytes per point. A swarm at the presets' density keeps about 30.
+/// `4 · 256` bytes per point. A swarm at the presets' density keeps about
+/// 30 and stores about 12 words per point (about 75 and 20 once gathered).
 pub const VERLET_MAX_CANDIDATES: usize = 256;
 
 /// Points from which the per-evaluation copies into slot order
@@ -294,18 +299,105 @@ impl<const D: usize> Default for Slot<D> {
     }
 }
 
-/// The lists of one block of slots.
+/// The lists of one block of slots. A slot's list is held as a mask over
+/// its cell's candidates ([`Candidates`]): every slot of a cell has the same
+/// `3^D` cells around it, so their candidates are stored once per cell (its
+/// part in this block) and each slot keeps one bit per candidate, about a
+/// tenth of the memory of its list of slots.
 #[derive(Debug, Clone, Default)]
 struct Block {
-    /// `start[m]..start[m + 1]`: the candidates of slot `first + m` in `entries`.
-    start: Vec<u32>,
-    /// Candidate slots; each slot's run is sorted by point index.
-    entries: Vec<u32>,
+    /// The candidates of each cell, one after another: the slots of the
+    /// `3^D` cells around it, sorted by point index, padded with `u32::MAX`
+    /// to a multiple of [`WORD`].
+    around: Vec<u32>,
+    /// Where slot `first + m`'s cell's candidates start in `around`.
+    cell: Vec<u32>,
+    /// `mask_start[m]..mask_start[m + 1]`: slot `first + m`'s mask words in
+    /// `masks`, one per [`WORD`] candidates of its cell.
+    mask_start: Vec<u32>,
+    /// Bit `b` of a slot's word `w`: candidate `WORD·w + b` of its cell is in
+    /// its list.
+    masks: Vec<u16>,
     /// Pairs of slots `[a, b]` (`a` in this block, `point(a) < point(b)`)
     /// within `r_near + r_skin` at the build.
     near: Vec<[u32; 2]>,
     /// The block went over [`VERLET_MAX_CANDIDATES`].
     full: bool,
+}
+
+impl Block {
+    /// Bytes held by the block's arrays.
+    fn bytes(&self) -> usize {
+        4 * (self.around.capacity() + self.cell.capacity() + self.mask_start.capacity())
+            + 2 * self.masks.capacity()
+            + 8 * self.near.capacity()
+    }
+}
+
+/// Candidates per mask word of a [`Candidates`].
+pub const WORD: usize = 16;
+
+/// One point's Verlet list: the candidates of its cell (slots, sorted by
+/// point index) and a mask of those in the list, bit `b` of word `w` for
+/// candidate `WORD·w + b`. The list is the candidates whose bit is set, in
+/// that order.
+#[derive(Debug, Clone, Copy)]
+pub struct Candidates<'a> {
+    around: &'a [[u32; WORD]],
+    mask: &'a [u16],
+}
+
+impl<'a> Candidates<'a> {
+    /// The list of `around` selected by `mask`: one word per [`WORD`]
+    /// candidates (`None` unless `around.len() == WORD · mask.len()`).
+    pub fn new(around: &'a [u32], mask: &'a [u16]) -> Option<Self> {
+        let (around, rest) = around.as_chunks::<WORD>();
+        (rest.is_empty() && around.len() == mask.len()).then_some(Self { around, mask })
+    }
+
+    /// The slots in the list, in order.
+    #[inline]
+    pub fn iter(&self) -> impl Iterator<Item = u32> + 'a {
+        self.words().flat_map(|(word, slots)| Bits(word).map(move |b| slots[b]))
+    }
+
+    /// The mask words and the [`WORD`] candidates each selects from.
+    #[inline]
+    pub fn parts(&self) -> (&'a [u16], &'a [[u32; WORD]]) {
+        (self.mask, self.around)
+    }
+
+    /// Each mask word with the [`WORD`] candidates it selects from.
+    #[inline]
+    pub fn words(&self) -> impl Iterator<Item = (u16, &'a [u32; WORD])> + 'a {
+        self.mask.iter().copied().zip(self.around)
+    }
+
+    /// How many slots are in the list.
+    pub fn len(&self) -> usize {
+        self.mask.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// Whether the list is empty.
+    pub fn is_empty(&self) -> bool {
+        self.mask.iter().all(|&w| w == 0)
+    }
+}
+
+/// The set bits of a mask word, lowest first.
+struct Bits(u16);
+
+impl Iterator for Bits {
+    type Item = usize;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        (self.0 != 0).then(|| {
+            let b = self.0.trailing_zeros() as usize;
+            self.0 &= self.0 - 1;
+            b
+        })
+    }
 }
 
 /// Candidates tested per turn by [`Around::pick`]: one AVX-512 vector of `f64`.
@@ -315,13 +407,14 @@ const LANES: usize = 8;
 /// with their positions side by side: every point of the cell has the same
 /// candidates, so a build sorts them once per cell instead of once per
 /// point, and each point's list, filtered from them in this order, comes
-/// out sorted (scratch of a build, one per thread; only grows).
+/// out sorted, as a mask over them (scratch of a build, one per thread;
+/// only grows).
 #[derive(Debug, Clone, Default)]
 struct Around {
     /// `point << 32 | slot` per candidate, for the sort.
     keys: Vec<u64>,
     /// How many candidates there are: the first `len` entries of the arrays
-    /// below; the rest pad them to a multiple of [`LANES`].
+    /// below; the rest pad them to a multiple of [`WORD`].
     len: usize,
     /// Component `c` of the candidates' positions at `x[c·P..(c + 1)·P]`,
     /// `P` the padded length; the padding is `+∞`, never within reach.
@@ -330,8 +423,6 @@ struct Around {
     slot: Vec<u32>,
     /// Their points (padding: 0, never above the point picking).
     point: Vec<u32>,
-    /// The slots [`Around::pick`] keeps, before they are appended.
-    picked: Vec<u32>,
 }
 
 impl Around {
@@ -344,7 +435,7 @@ impl Around {
         }
         self.keys.sort_unstable();
         self.len = self.keys.len();
-        let padded = self.len.next_multiple_of(LANES);
+        let padded = self.len.next_multiple_of(WORD);
         self.x.clear();
         self.x.resize(D * padded, f64::INFINITY);
         for (m, &key) in self.keys.iter().enumerate() {
@@ -359,60 +450,54 @@ impl Around {
         self.point.clear();
         self.point.extend(self.keys.iter().map(|&key| (key >> 32) as u32));
         self.point.resize(padded, 0);
-        if self.picked.len() < padded {
-            self.picked.resize(padded, 0);
-        }
     }
 
-    /// Appends to `entries` the candidate slots `s ≠ k` with
-    /// `|x_s − x_k|² < reach2`, in sorted order, and pushes `[k, s]` to
-    /// `near` for those with `|x_s − x_k|² < near2` and `p_k < p_s`;
-    /// `x_k` and `p_k` are slot `k`'s position and point. Eight candidates
-    /// per turn with AVX-512 (compressed into place), one otherwise: the
-    /// same distances to the bit, so the same lists.
-    fn pick<const D: usize>(&mut self, pick: Pick<D>, entries: &mut Vec<u32>, near: &mut Vec<[u32; 2]>) {
+    /// Appends to `masks` the mask of the candidate slots `s ≠ k` with
+    /// `|x_s − x_k|² < reach2` ([`Candidates`]: one word per [`WORD`]
+    /// candidates) and pushes `[k, s]` to `near` for those with
+    /// `|x_s − x_k|² < near2` and `p_k < p_s`; `x_k` and `p_k` are slot
+    /// `k`'s position and point. Returns how many are in the mask. Eight
+    /// candidates per turn with AVX-512, one otherwise: the same distances
+    /// to the bit, so the same lists.
+    fn pick<const D: usize>(&self, pick: Pick<D>, masks: &mut Vec<u16>, near: &mut Vec<[u32; 2]>) -> usize {
         #[cfg(target_arch = "x86_64")]
         if let Some(v4) = crate::simd::avx512() {
-            return self.pick_wide(v4, pick, entries, near);
+            return pulp::Simd::vectorize(v4, PickWide { v4, around: self, pick, masks, near });
         }
-        self.pick_one_at_a_time(pick, entries, near);
+        self.pick_one_at_a_time(pick, masks, near)
     }
 
     /// [`Around::pick`], one candidate per turn.
-    fn pick_one_at_a_time<const D: usize>(&mut self, pick: Pick<D>, entries: &mut Vec<u32>, near: &mut Vec<[u32; 2]>) {
+    fn pick_one_at_a_time<const D: usize>(
+        &self,
+        pick: Pick<D>,
+        masks: &mut Vec<u16>,
+        near: &mut Vec<[u32; 2]>,
+    ) -> usize {
         let Pick { x_k, k, p_k, reach2, near2 } = pick;
         let padded = self.slot.len();
         let mut kept = 0;
-        for m in 0..self.len {
-            let mut d2 = 0.0;
-            for c in 0..D {
-                let d = self.x[c * padded + m] - x_k[c];
-                d2 += d * d;
+        for w in 0..padded / WORD {
+            let mut word = 0u16;
+            for b in 0..WORD {
+                let m = w * WORD + b;
+                let mut d2 = 0.0;
+                for c in 0..D {
+                    let d = self.x[c * padded + m] - x_k[c];
+                    d2 += d * d;
+                }
+                let s = self.slot[m];
+                // Without a branch: about a third are within reach.
+                word |= (((d2 < reach2) & (s != k)) as u16) << b;
+                // One branch, rarely taken.
+                if (d2 < near2) & (p_k < self.point[m]) {
+                    near.push([k, s]);
+                }
             }
-            let s = self.slot[m];
-            // Written always, kept (`kept` advanced) without a branch:
-            // about a third are within reach.
-            self.picked[kept] = s;
-            kept += ((d2 < reach2) & (s != k)) as usize;
-            // One branch, rarely taken.
-            if (d2 < near2) & (p_k < self.point[m]) {
-                near.push([k, s]);
-            }
+            masks.push(word);
+            kept += word.count_ones() as usize;
         }
-        entries.extend_from_slice(&self.picked[..kept]);
-    }
-
-    /// [`Around::pick`], eight candidates per turn on AVX-512.
-    #[cfg(target_arch = "x86_64")]
-    fn pick_wide<const D: usize>(
-        &mut self,
-        v4: pulp::x86::V4,
-        pick: Pick<D>,
-        entries: &mut Vec<u32>,
-        near: &mut Vec<[u32; 2]>,
-    ) {
-        let kept = pulp::Simd::vectorize(v4, PickWide { v4, around: self, pick, near });
-        entries.extend_from_slice(&self.picked[..kept]);
+        kept
     }
 }
 
@@ -430,24 +515,25 @@ struct Pick<const D: usize> {
 #[cfg(target_arch = "x86_64")]
 struct PickWide<'a, const D: usize> {
     v4: pulp::x86::V4,
-    around: &'a mut Around,
+    around: &'a Around,
     pick: Pick<D>,
+    masks: &'a mut Vec<u16>,
     near: &'a mut Vec<[u32; 2]>,
 }
 
 #[cfg(target_arch = "x86_64")]
 impl<const D: usize> pulp::WithSimd for PickWide<'_, D> {
-    /// How many slots were written to the front of `picked`.
+    /// How many candidates the mask keeps.
     type Output = usize;
 
     /// Per group of eight: `|x_s − x_k|²` summed over the components as the
-    /// one-at-a-time loop sums it, the slots kept compressed to the end of
-    /// those already kept (`vpcompressd`).
+    /// one-at-a-time loop sums it, the comparison's mask the group's byte of
+    /// the mask word.
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
         use pulp::cast;
         use std::arch::x86_64::{__m256i, __m512d};
-        let PickWide { v4, around, pick, near } = self;
+        let PickWide { v4, around, pick, masks, near } = self;
         let Pick { x_k, k, p_k, reach2, near2 } = pick;
         let f = v4.avx512f;
         let padded = around.slot.len();
@@ -457,6 +543,7 @@ impl<const D: usize> pulp::WithSimd for PickWide<'_, D> {
         let (slots, _) = around.slot.as_chunks::<LANES>();
         let (points, _) = around.point.as_chunks::<LANES>();
         let mut kept = 0;
+        let mut word = 0u16;
         for (g, (slot, point)) in slots.iter().zip(points).enumerate() {
             let at = g * LANES;
             let mut r2 = f._mm512_setzero_pd();
@@ -467,9 +554,13 @@ impl<const D: usize> pulp::WithSimd for PickWide<'_, D> {
             }
             let slot: __m256i = cast(*slot);
             let keep = f._mm512_cmplt_pd_mask(r2, reach) & f._mm256_cmpneq_epi32_mask(slot, me);
-            let packed: [u32; LANES] = cast(f._mm256_maskz_compress_epi32(keep, slot));
-            around.picked[kept..kept + LANES].copy_from_slice(&packed);
-            kept += keep.count_ones() as usize;
+            // Two groups to a word (`padded` is a multiple of WORD = 2 · LANES).
+            word |= (keep as u16) << (at % WORD);
+            if at % WORD == LANES {
+                masks.push(word);
+                kept += word.count_ones() as usize;
+                word = 0;
+            }
             let mut closer = f._mm512_cmplt_pd_mask(r2, close) & f._mm256_cmplt_epu32_mask(above, cast(*point));
             while closer != 0 {
                 near.push([k, around.slot[at + closer.trailing_zeros() as usize]]);
@@ -617,33 +708,40 @@ impl<const D: usize> VerletList<D> {
             self.slot_of[i as usize] = k as u32;
         }
         self.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
-        let fill = |around: &mut Around, (b, block): (usize, &mut Block)| {
-            let Block { start, entries, near, full } = block;
-            start.clear();
-            entries.clear();
+        let fill = |scratch: &mut Around, (b, block): (usize, &mut Block)| {
+            let Block { around, cell, mask_start, masks, near, full } = block;
+            around.clear();
+            cell.clear();
+            mask_start.clear();
+            masks.clear();
             near.clear();
             *full = false;
-            start.push(0);
+            mask_start.push(0);
             let end = ((b + 1) * BLOCK).min(n);
             let mut first = b * BLOCK;
+            let mut kept = 0;
             while first < end {
                 // The slots of one cell (within this block) share their candidates.
-                let cell = grid.cell_of[grid.order[first] as usize] as usize;
-                let last = (grid.cell_start[cell + 1] as usize).min(end);
-                around.gather(grid, first);
+                let c = grid.cell_of[grid.order[first] as usize] as usize;
+                let last = (grid.cell_start[c + 1] as usize).min(end);
+                scratch.gather(grid, first);
+                let at = around.len() as u32;
+                around.extend_from_slice(&scratch.slot);
                 for k in first..last {
                     let x_k: [f64; D] = std::array::from_fn(|c| grid.pos[k * D + c]);
                     let pick = Pick { x_k, k: k as u32, p_k: grid.order[k], reach2, near2 };
-                    around.pick(pick, entries, near);
-                    start.push(entries.len() as u32);
-                    if entries.len() > BLOCK * VERLET_MAX_CANDIDATES {
+                    kept += scratch.pick(pick, masks, near);
+                    cell.push(at);
+                    mask_start.push(masks.len() as u32);
+                    if kept.max(around.len() + masks.len() / 2) > BLOCK * VERLET_MAX_CANDIDATES {
                         *full = true;
                         return;
                     }
                 }
                 first = last;
             }
-            trim_spare(entries);
+            trim_spare(around);
+            trim_spare(masks);
             trim_spare(near);
         };
         #[cfg(feature = "parallel")]
@@ -741,10 +839,13 @@ impl<const D: usize> VerletList<D> {
     /// build, `k` excluded, in ascending point index: a superset of those
     /// within `r_c` now.
     #[inline(always)]
-    pub fn candidates(&self, k: usize) -> &[u32] {
+    pub fn candidates(&self, k: usize) -> Candidates<'_> {
         let b = &self.blocks[k >> BLOCK_SHIFT];
         let m = k & (BLOCK - 1);
-        &b.entries[b.start[m] as usize..b.start[m + 1] as usize]
+        let mask = &b.masks[b.mask_start[m] as usize..b.mask_start[m + 1] as usize];
+        let at = b.cell[m] as usize;
+        let (around, _) = b.around[at..at + WORD * mask.len()].as_chunks::<WORD>();
+        Candidates { around, mask }
     }
 
     /// Calls `f(i, j, |x_i − x_j|²)` for every pair `i < j` within `cutoff`
@@ -763,7 +864,7 @@ impl<const D: usize> VerletList<D> {
     fn for_each_partner_within(&self, i: usize, r2: f64, mut f: impl FnMut(usize, f64)) {
         let k = self.slot(i);
         let x_i = self.position(k);
-        for &s in self.candidates(k) {
+        for s in self.candidates(k).iter() {
             let s = s as usize;
             let j = self.point(s);
             let d2 = (self.position(s) - x_i).norm_squared();
@@ -832,8 +933,7 @@ impl<const D: usize> VerletList<D> {
 
     /// Bytes held by the lists, their grid and their copies of the positions.
     pub fn bytes(&self) -> usize {
-        let blocks: usize =
-            self.blocks.iter().map(|b| 4 * (b.start.capacity() + b.entries.capacity()) + 8 * b.near.capacity()).sum();
+        let blocks: usize = self.blocks.iter().map(Block::bytes).sum();
         self.grid.bytes()
             + 4 * self.slot_of.capacity()
             + 8 * D * self.vel.capacity()
@@ -1050,7 +1150,7 @@ mod tests {
             assert_eq!(list.slot(i), k);
             assert_eq!(list.position(k).as_slice(), &x[D * i..D * i + D]);
             assert_eq!(list.tag(k), i as u32 % 3);
-            let c: Vec<usize> = list.candidates(k).iter().map(|&s| list.point(s as usize)).collect();
+            let c: Vec<usize> = list.candidates(k).iter().map(|s| list.point(s as usize)).collect();
             assert!(c.windows(2).all(|w| w[0] < w[1]), "ascending point index");
             assert!(!c.contains(&i));
             from_lists.extend(c.iter().filter(|&&j| j > i).map(|&j| [i as u32, j as u32]));
@@ -1100,13 +1200,18 @@ mod tests {
             let pick =
                 Pick { x_k, k: k as u32, p_k: grid.order[k], reach2: reach * reach, near2: near_reach * near_reach };
             let (mut one, mut one_near) = (vec![7], Vec::new());
-            around.pick_one_at_a_time(pick, &mut one, &mut one_near);
+            let one_kept = around.pick_one_at_a_time(pick, &mut one, &mut one_near);
             let (mut wide, mut wide_near) = (vec![7], Vec::new());
-            around.pick_wide(v4, pick, &mut wide, &mut wide_near);
+            let masks = &mut wide;
+            let wide_kept =
+                pulp::Simd::vectorize(v4, PickWide { v4, around: &around, pick, masks, near: &mut wide_near });
             assert_eq!(one, wide, "slot {k}");
             assert_eq!(one_near, wide_near, "slot {k}");
-            assert!(!one[1..].contains(&(k as u32)));
-            (kept, close) = (kept + one.len() - 1, close + one_near.len());
+            assert_eq!(one_kept, wide_kept);
+            let list = Candidates::new(&around.slot, &one[1..]).unwrap();
+            assert_eq!(list.len(), one_kept);
+            assert!(!list.iter().any(|s| s == k as u32));
+            (kept, close) = (kept + one_kept, close + one_near.len());
         }
         assert!(kept > 10 * n && close > n / 4, "{kept} kept, {close} close");
     }
