@@ -453,7 +453,7 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
     fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
         use crate::neighbors::WORD;
         use pulp::cast;
-        use std::arch::x86_64::{__m512d, __m512i};
+        use std::arch::x86_64::{__m256i, __m512d};
         let ListedPairs { law, v4, mut u, x_i, listed } = self;
         let Listed { candidates, slots, alliance, shaped, failed } = listed;
         let f = v4.avx512f;
@@ -464,14 +464,14 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
         let range2 = f._mm512_set1_pd(law.pair.range * law.pair.range);
         let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_i[c]));
         let infinity = f._mm512_set1_pd(f64::INFINITY);
-        let (failed_tag, own_tag) = (f._mm512_set1_epi64(failed as i64), f._mm512_set1_epi64(alliance as i64));
+        let (failed_tag, own_tag): (__m256i, __m256i) = (cast([failed; GROUP]), cast([alliance; GROUP]));
         // The lanes where φ_a attracts, by [`ControlLaw::attracts`].
         let if_same: u8 = if law.attracts(true, shaped) { 0xff } else { 0 };
         let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
         // The list, a round of up to ROUND slots at a time, compressed out of
         // its words into `buf`, then taken eight at a time.
         const ROUND: usize = 256;
-        let mut buf = [0u32; ROUND + WORD];
+        let mut buf = [0u32; ROUND + WORD + GROUP];
         let (mask, around) = candidates.parts();
         let mut w = 0;
         while w < mask.len() {
@@ -482,25 +482,27 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
                 n += mask[w].count_ones() as usize;
                 w += 1;
             }
-            for group in buf[..n].chunks(GROUP) {
-                let mut x = [[0.0; GROUP]; D];
-                // Lanes past the group's end carry the failed tag: never kept.
-                let mut tag = [failed as u64; GROUP];
-                for (m, &k) in group.iter().enumerate() {
-                    let s = &slots[k as usize];
-                    for c in 0..D {
-                        x[c][m] = s.x[c];
-                    }
-                    tag[m] = s.tag as u64;
-                }
-                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(x[c]), own[c]));
+            // Whole groups: the lanes past the list's end read its first slot
+            // again, and are never kept.
+            let first = buf[0];
+            buf[n..n + GROUP].fill(first);
+            for at in (0..n).step_by(GROUP) {
+                let lanes: u8 = if n - at >= GROUP { 0xff } else { (1u8 << (n - at)) - 1 };
+                let s: [&Slot<D>; GROUP] = std::array::from_fn(|m| &slots[buf[at + m] as usize]);
+                let x = |c: usize| {
+                    f._mm512_setr_pd(
+                        s[0].x[c], s[1].x[c], s[2].x[c], s[3].x[c], s[4].x[c], s[5].x[c], s[6].x[c], s[7].x[c],
+                    )
+                };
+                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(x(c), own[c]));
                 let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
                 for zc in &zc[1..] {
                     r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
                 }
-                let tags: __m512i = cast(tag);
-                let same = f._mm512_cmpeq_epi64_mask(tags, own_tag);
-                let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm512_cmpneq_epi64_mask(tags, failed_tag);
+                let t = |m: usize| s[m].tag as i32;
+                let tags: __m256i = v4.avx._mm256_setr_epi32(t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7));
+                let same = f._mm256_cmpeq_epi32_mask(tags, own_tag);
+                let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm256_cmpneq_epi32_mask(tags, failed_tag) & lanes;
                 let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
                 let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
                     let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));

@@ -41,16 +41,22 @@ use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
-use crate::neighbors::{CellGrid, PAIR_CHUNK, PARALLEL_COPY_MIN, VerletList};
+use crate::neighbors::{CellGrid, PAIR_CHUNK, PARALLEL_COPY_MIN, VerletList, pairs_within_where};
 use crate::obstacle::Obstacles;
 pub use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::shape::{SlotFrame, heading, to_world};
 use crate::slot_graph::SlotGraph;
 use crate::structure::{Structure, TakeoverRule};
-use crate::topology::Topology;
+use crate::topology::{Topology, TopologyMode};
 
 /// Grid tag of a failed agent (no alliance has it): never sensed.
 const FAILED_TAG: u32 = u32::MAX;
+
+/// The tag the neighbour search keeps per agent: its alliance, or
+/// [`FAILED_TAG`] for a failed agent (not sensed).
+fn search_tag<const D: usize>(s: &Structure<D>) -> impl Fn(usize) -> u32 + Sync + '_ {
+    |i| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 }
+}
 
 /// The configuration of a run: law, hierarchy, graph, leader, obstacles,
 /// search, formation, limits, events and communication parameters. It holds
@@ -342,9 +348,7 @@ impl<const D: usize> Model<D> {
     /// the lists are shared.
     fn with_verlet<R>(&self, x: &[f64], f: impl FnOnce(&mut VerletList<D>) -> R) -> Option<R> {
         let p = &self.law.pair;
-        let s = &self.structure;
-        let tag = |i: usize| if s.is_failed(i) { FAILED_TAG } else { s.alliance_of(i) as u32 };
-        self.neighbors.with_verlet(x, self.n(), p.range, p.d_safe, tag, f)
+        self.neighbors.with_verlet(x, self.n(), p.range, p.d_safe, search_tag(&self.structure), f)
     }
 
     /// The leader's message AA `i` uses at `t` (leader in state `l`, frame
@@ -758,8 +762,31 @@ impl<const D: usize> Model<D> {
 
     /// Re-samples the proximity graph at a dwell instant from state `y`.
     pub fn resample_topology(&mut self, y: &[f64]) {
-        let s = &self.structure;
-        self.topology.resample::<D>(&y[..s.len() * D], |i, j| s.alliance_of(i) == s.alliance_of(j));
+        if let TopologyMode::Proximity(_) = self.topology.mode {
+            // The slot-order copy of the graph is rebuilt from the new rows
+            // anyway: freed first, so that it is not held beside the old
+            // rows and the new edges (0.16 GB at 10⁶ agents).
+            *self.neighbors.slot_graph.get_mut().unwrap_or_else(|e| e.into_inner()) = SlotGraph::new();
+        }
+        let n = self.n();
+        let x = &y[..n * D];
+        let (s, p) = (&self.structure, &self.law.pair);
+        let tag = search_tag(s);
+        let neighbors = &self.neighbors;
+        self.topology.resample_by(
+            |i, j| s.alliance_of(i) == s.alliance_of(j),
+            |r_nb, keep, out| {
+                // From the Verlet lists where they hold every pair within
+                // r_nb (the same pairs, without a new grid), else a grid.
+                let listed = r_nb <= p.range
+                    && neighbors
+                        .with_verlet(x, n, p.range, p.d_safe, tag, |list| list.pairs_within_where(r_nb, keep, out))
+                        .is_some();
+                if !listed {
+                    pairs_within_where(&mut CellGrid::<D>::new(), x, n, r_nb, keep, out);
+                }
+            },
+        );
     }
 
     /// `La = L + B` at the current graph, dense row-major.

@@ -926,6 +926,23 @@ impl<const D: usize> VerletList<D> {
         true
     }
 
+    /// Every pair `[i, j]`, `i < j`, closer than `cutoff` (at most the `r_c`
+    /// of the update) at the last update with `keep(i, j)`, ascending, into
+    /// `out` (cleared first): the pairs [`pairs_within_where`] finds at the
+    /// same positions, from the lists instead of a new grid, in parallel
+    /// for large swarms.
+    pub fn pairs_within_where(&self, cutoff: f64, keep: impl Fn(usize, usize) -> bool + Sync, out: &mut Vec<[u32; 2]>) {
+        let r2 = cutoff * cutoff;
+        let partners = |i: usize, buf: &mut Vec<u32>| {
+            self.for_each_partner_within(i, r2, |j, _| {
+                if keep(i, j) {
+                    buf.push(j as u32);
+                }
+            })
+        };
+        collect_pairs(self.len(), partners, out);
+    }
+
     /// How many times the lists were built.
     pub fn builds(&self) -> u64 {
         self.builds
@@ -967,11 +984,7 @@ pub fn pairs_within_into<const D: usize>(
 }
 
 /// The pairs of [`pairs_within`] for which `keep(i, j)` holds, into `out`
-/// (cleared first), in two passes over blocks of agents: one counts each
-/// block's pairs, one writes them where they go. `out` is then allocated
-/// once at its final length (exactly, if it was empty), with no per-agent
-/// or per-thread buffers beside it (at 10⁶ agents the list is 15 million
-/// pairs, 126 MB).
+/// (cleared first; [`collect_pairs`]).
 pub fn pairs_within_where<const D: usize>(
     grid: &mut CellGrid<D>,
     x: &[f64],
@@ -982,20 +995,37 @@ pub fn pairs_within_where<const D: usize>(
 ) {
     grid.rebuild(x, n, cutoff);
     let grid = &*grid;
-    // The kept partners `j > i` of agent `i`, ascending, into `buf`.
+    collect_pairs(
+        n,
+        |i, buf| {
+            grid.for_each_within(x, i, cutoff, |j, _| {
+                if j > i && keep(i, j) {
+                    buf.push(j as u32);
+                }
+            });
+            buf.sort_unstable();
+        },
+        out,
+    );
+}
+
+/// Every pair `[i, j]` of `n` points, `i` ascending and then `j`, where
+/// `partners(i, buf)` pushes the partners `j > i` of `i` in ascending order
+/// into `buf` (empty at the call), into `out` (cleared first), in two passes
+/// over blocks of points (in parallel for large `n`): one counts each
+/// block's pairs, one writes them where they go. `out` is then allocated
+/// once at its final length (exactly, if it was empty), with no per-point
+/// or per-thread buffers beside it (at 10⁶ agents the communication graph
+/// is 15 million pairs, 126 MB).
+fn collect_pairs(n: usize, partners: impl Fn(usize, &mut Vec<u32>) + Sync, out: &mut Vec<[u32; 2]>) {
     let partners = |i: usize, buf: &mut Vec<u32>| {
         buf.clear();
-        grid.for_each_within(x, i, cutoff, |j, _| {
-            if j > i && keep(i, j) {
-                buf.push(j as u32);
-            }
-        });
-        buf.sort_unstable();
+        partners(i, buf);
     };
-    let agents = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
+    let points = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
     let count = |b: usize| {
         let mut buf = Vec::new();
-        agents(b)
+        points(b)
             .map(|i| {
                 partners(i, &mut buf);
                 buf.len()
@@ -1004,7 +1034,7 @@ pub fn pairs_within_where<const D: usize>(
     };
     let fill = |b: usize, slots: &mut [[u32; 2]]| {
         let (mut buf, mut p) = (Vec::new(), 0);
-        for i in agents(b) {
+        for i in points(b) {
             partners(i, &mut buf);
             for (slot, &j) in slots[p..].iter_mut().zip(&buf) {
                 *slot = [i as u32, j];
@@ -1088,6 +1118,32 @@ mod tests {
         brute.retain(|&[i, j]| keep(i as usize, j as usize));
         assert_eq!(out, brute);
         assert!(out.capacity() <= out.len() + out.len() / 4);
+    }
+
+    #[test]
+    fn filtered_pairs_from_the_lists_equal_those_of_a_grid() {
+        // 5,000 points (five blocks), the lists built at r_c = 1.6, then
+        // every point moved by less than the trigger (no new build): the
+        // pairs within r_nb = 1.2 and 1.6 at the new positions.
+        let n = 5000;
+        let mut x = cloud::<2>(8, n, 60.0);
+        let mut list = VerletList::<2>::new();
+        assert!(list.update(&x, n, 1.6, 0.2, 0.4, |_| 0));
+        let mut u = Uniform::new(9);
+        for c in x.iter_mut() {
+            *c += 0.13 * (u.unit() - 0.5);
+        }
+        assert!(list.update(&x, n, 1.6, 0.2, 0.4, |_| 0));
+        assert_eq!(list.builds(), 1);
+        let keep = |i: usize, j: usize| !(i + 2 * j).is_multiple_of(3);
+        for cutoff in [1.2, 1.6] {
+            let mut from_lists = vec![[9, 9]; 3];
+            list.pairs_within_where(cutoff, keep, &mut from_lists);
+            let mut from_grid = Vec::new();
+            pairs_within_where(&mut CellGrid::<2>::new(), &x, n, cutoff, keep, &mut from_grid);
+            assert!(from_grid.len() > 5_000, "{} pairs", from_grid.len());
+            assert_eq!(from_lists, from_grid);
+        }
     }
 
     #[test]

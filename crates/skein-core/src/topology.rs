@@ -279,6 +279,22 @@ impl Topology {
     /// tells whether two agents share an alliance. Counts a switch when the
     /// active edge set changes (not at the first sampling). No-op in fixed mode.
     pub fn resample<const D: usize>(&mut self, x: &[f64], same_alliance: impl Fn(usize, usize) -> bool + Sync) {
+        let n = self.n;
+        self.resample_by(same_alliance, |r_nb, keep, out| {
+            pairs_within_where(&mut CellGrid::<D>::new(), x, n, r_nb, keep, out)
+        });
+    }
+
+    /// [`Topology::resample`] with the pairs found by `find(r_nb, keep,
+    /// out)`: every pair `[i, j]`, `i < j`, closer than `r_nb` with
+    /// `keep(i, j)`, ascending, into `out` (as [`pairs_within_where`] finds
+    /// them; a caller with Verlet lists at the same positions may use
+    /// [`crate::neighbors::VerletList::pairs_within_where`]).
+    pub fn resample_by(
+        &mut self,
+        same_alliance: impl Fn(usize, usize) -> bool + Sync,
+        find: impl FnOnce(f64, &(dyn Fn(usize, usize) -> bool + Sync), &mut Vec<[u32; 2]>),
+    ) {
         let TopologyMode::Proximity(p) = self.mode else { return };
         // The old edge list goes before the new one is made: the rows still
         // hold the old graph for the comparison below, so the two lists
@@ -287,7 +303,7 @@ impl Topology {
         let failed = &self.failed;
         let keep = |i: usize, j: usize| !failed[i] && !failed[j] && (!p.within_alliance || same_alliance(i, j));
         let mut edges = Vec::new();
-        pairs_within_where(&mut CellGrid::<D>::new(), x, self.n, p.r_nb, keep, &mut edges);
+        find(p.r_nb, &keep, &mut edges);
         let changed = self.active_edges_by_rows().ne(edges.iter().copied());
         self.edges = edges;
         self.rebuild_adjacency();
