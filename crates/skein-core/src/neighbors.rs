@@ -984,7 +984,9 @@ pub fn pairs_within_into<const D: usize>(
 }
 
 /// The pairs of [`pairs_within`] for which `keep(i, j)` holds, into `out`
-/// (cleared first; [`collect_pairs`]).
+/// (cleared first), in two passes over blocks of agents: one counts each
+/// block's pairs, one writes them where they go, so that `out` is allocated
+/// once at its final length.
 pub fn pairs_within_where<const D: usize>(
     grid: &mut CellGrid<D>,
     x: &[f64],
