@@ -25,8 +25,10 @@
 //! `3^D` cells around it), and filters each point's list from them in that
 //! order, eight candidates per turn with AVX-512. The lists are held that
 //! way too ([`Candidates`]): each cell's candidates once, and per point a
-//! mask with one bit per candidate of its cell, about 20 bytes per point in
-//! a gathered swarm where a list of 4-byte slots took 300.
+//! mask with one bit per candidate of its cell. In a gathered 2-D swarm
+//! (about 24 points per cell, 216 candidates per cell, 75 per point) that
+//! is about 75 bytes per point (its mask 28, its share of the cell's
+//! candidates 37) where a list of 4-byte slots took 300.
 //!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
@@ -272,7 +274,8 @@ const BLOCK: usize = 1 << BLOCK_SHIFT;
 /// gets no list ([`VerletList::update`] returns `false`, the caller uses a
 /// [`CellGrid`]), so that the lists never take O(N²) memory: at most
 /// `4 · 256` bytes per point. A swarm at the presets' density keeps about
-/// 30 and stores about 12 words per point (about 75 and 20 once gathered).
+/// 30 candidates per point and stores about 13 words per point for them
+/// (about 75 and 18 once gathered).
 pub const VERLET_MAX_CANDIDATES: usize = 256;
 
 /// Points from which the per-evaluation copies into slot order
