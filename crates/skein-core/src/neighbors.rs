@@ -306,7 +306,7 @@ impl<const D: usize> Default for Slot<D> {
 /// its cell's candidates ([`Candidates`]): every slot of a cell has the same
 /// `3^D` cells around it, so their candidates are stored once per cell (its
 /// part in this block) and each slot keeps one bit per candidate, about a
-/// tenth of the memory of its list of slots.
+/// quarter of the memory of its list of slots in a gathered swarm.
 #[derive(Debug, Clone, Default)]
 struct Block {
     /// The candidates of each cell, one after another: the slots of the
@@ -361,19 +361,13 @@ impl<'a> Candidates<'a> {
     /// The slots in the list, in order.
     #[inline]
     pub fn iter(&self) -> impl Iterator<Item = u32> + 'a {
-        self.words().flat_map(|(word, slots)| Bits(word).map(move |b| slots[b]))
+        self.mask.iter().zip(self.around).flat_map(|(&word, slots)| Bits(word).map(move |b| slots[b]))
     }
 
     /// The mask words and the [`WORD`] candidates each selects from.
     #[inline]
     pub fn parts(&self) -> (&'a [u16], &'a [[u32; WORD]]) {
         (self.mask, self.around)
-    }
-
-    /// Each mask word with the [`WORD`] candidates it selects from.
-    #[inline]
-    pub fn words(&self) -> impl Iterator<Item = (u16, &'a [u32; WORD])> + 'a {
-        self.mask.iter().copied().zip(self.around)
     }
 
     /// How many slots are in the list.
