@@ -50,7 +50,7 @@
 //! vehicle.
 
 use crate::math::Vector;
-use crate::neighbors::{Candidates, Slot};
+use crate::neighbors::{Candidates, CellCandidates};
 use crate::obstacle::Obstacles;
 use crate::potential::{LeaderPotential, PairPotential, select_min};
 
@@ -349,27 +349,26 @@ impl ControlLaw {
     }
 
     /// [`ControlLaw::add_pair_term`] over the agents a Verlet list names
-    /// ([`Listed`]; [`Sensed::attract`] by [`ControlLaw::attracts`] on the
-    /// tags), with the same bits. With AVX-512 the candidates are tested
-    /// eight at a time and those within range compressed into the chunk by
-    /// one instruction per component, instead of one candidate per loop
-    /// turn; the chunks hold the same pairs in the same order.
+    /// ([`Listed`]: the candidates of the agent's cell its mask selects;
+    /// [`Sensed::attract`] by [`ControlLaw::attracts`] on the tags), with the
+    /// same bits. With AVX-512 the candidates are read eight at a time from
+    /// the cell's copy (plain vector loads: every agent of the cell reads
+    /// the same copy), and those in the mask and within range compressed into
+    /// the chunk by one instruction per component, instead of one candidate
+    /// per loop turn; the chunks hold the same pairs in the same order.
     #[inline]
-    pub fn add_listed_pair_term<const D: usize>(
-        &self,
-        u: Vector<D>,
-        x_i: &Vector<D>,
-        listed: Listed<'_, D>,
-    ) -> Vector<D> {
+    pub fn add_listed_pair_term<const D: usize>(&self, u: Vector<D>, x_i: &Vector<D>, listed: Listed<'_>) -> Vector<D> {
         #[cfg(target_arch = "x86_64")]
         if let Some(v4) = crate::simd::avx512() {
             return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
         }
-        let Listed { candidates, slots, alliance, shaped, failed } = listed;
-        let sensed = candidates.iter().filter_map(|c| {
-            let s = &slots[c as usize];
-            (s.tag != failed)
-                .then_some(Sensed { x: Vector::<D>::from(s.x), attract: self.attracts(s.tag == alliance, shaped) })
+        let Listed { mask, cell, alliance, shaped } = listed;
+        let words = mask.len().min(cell.len() / crate::neighbors::WORD);
+        let xs: [&[f64]; D] = std::array::from_fn(|c| cell.component(c));
+        let tags = cell.tags();
+        let sensed = Candidates::selected(&mask[..words]).map(|m| Sensed {
+            x: Vector::<D>::from_fn(|c, _| xs[c][m]),
+            attract: self.attracts(tags[m] == alliance, shaped),
         });
         self.add_pair_term(u, x_i, sensed)
     }
@@ -403,19 +402,19 @@ impl ControlLaw {
 }
 
 /// The sensed agents of one agent as the Verlet lists hold them
-/// ([`ControlLaw::add_listed_pair_term`]).
+/// ([`ControlLaw::add_listed_pair_term`]): a mask over the candidates of
+/// its cell.
 #[derive(Debug, Clone, Copy)]
-pub struct Listed<'a, const D: usize> {
-    /// The points sensed, in the order summed (indices into `slots`).
-    pub candidates: Candidates<'a>,
-    /// Every point's position and tag.
-    pub slots: &'a [Slot<D>],
+pub struct Listed<'a> {
+    /// Bit `b` of word `w`: candidate `WORD·w + b` of `cell` is sensed
+    /// ([`crate::neighbors::WORD`]); the sum runs in candidate order.
+    pub mask: &'a [u16],
+    /// The positions and tags of the cell's candidates (`+∞`: not sensed).
+    pub cell: &'a CellCandidates,
     /// The sensing agent's tag: φ_a attracts towards points with the same.
     pub alliance: u32,
     /// Whether the sensing agent's alliance flies a shape.
     pub shaped: bool,
-    /// The tag of points that are not sensed (failed agents).
-    pub failed: u32,
 }
 
 /// Candidates tested per turn of the AVX-512 candidate loop: one vector.
@@ -434,28 +433,28 @@ struct ListedPairs<'a, const D: usize> {
     v4: pulp::x86::V4,
     u: Vector<D>,
     x_i: &'a Vector<D>,
-    listed: Listed<'a, D>,
+    listed: Listed<'a>,
 }
 
 #[cfg(target_arch = "x86_64")]
 impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
     type Output = Vector<D>;
 
-    /// The list compressed out of its mask words (`vpcompressd`, sixteen
-    /// candidates per word) into a buffer, 256 or a few more at a time, then
-    /// eight per turn from it: their positions and tags copied into vectors,
+    /// Eight of the cell's candidates per turn, for every half word of the
+    /// mask with a bit set: their positions and tags loaded as vectors,
     /// `z = x_j − x_i` and `|z|²` (summed as [`Vector::norm_squared`] sums
-    /// it), the lanes within range and not failed kept and compressed to the
-    /// front, written at the chunk's end. A chunk of [`PAIR_CHUNK`] pairs
-    /// goes to the kernel as soon as it is full and the overflow moves to the
-    /// front: the chunks of [`ControlLaw::add_pair_term`], pair for pair.
+    /// it), the lanes in the mask and within range kept and compressed to
+    /// the front, written at the chunk's end (a candidate not sensed is at
+    /// `+∞`, never within range). A chunk of [`PAIR_CHUNK`] pairs goes to the
+    /// kernel as soon as it is full and the overflow moves to the front: the
+    /// chunks of [`ControlLaw::add_pair_term`], pair for pair.
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
         use crate::neighbors::WORD;
         use pulp::cast;
         use std::arch::x86_64::{__m256i, __m512d};
         let ListedPairs { law, v4, mut u, x_i, listed } = self;
-        let Listed { candidates, slots, alliance, shaped, failed } = listed;
+        let Listed { mask, cell, alliance, shaped } = listed;
         let f = v4.avx512f;
         let mut z = [[0.0; LISTED_CHUNK]; D];
         let mut z2 = [0.0; LISTED_CHUNK];
@@ -464,45 +463,29 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
         let range2 = f._mm512_set1_pd(law.pair.range * law.pair.range);
         let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_i[c]));
         let infinity = f._mm512_set1_pd(f64::INFINITY);
-        let (failed_tag, own_tag): (__m256i, __m256i) = (cast([failed; GROUP]), cast([alliance; GROUP]));
+        let own_tag: __m256i = cast([alliance; GROUP]);
         // The lanes where φ_a attracts, by [`ControlLaw::attracts`].
         let if_same: u8 = if law.attracts(true, shaped) { 0xff } else { 0 };
         let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
-        // The list, a round of up to ROUND slots at a time, compressed out of
-        // its words into `buf`, then taken eight at a time.
-        const ROUND: usize = 256;
-        let mut buf = [0u32; ROUND + WORD + GROUP];
-        let (mask, around) = candidates.parts();
-        let mut w = 0;
-        while w < mask.len() {
-            let mut n = 0;
-            while w < mask.len() && n <= ROUND {
-                let packed: [u32; WORD] = cast(f._mm512_maskz_compress_epi32(mask[w], cast(around[w])));
-                buf[n..n + WORD].copy_from_slice(&packed);
-                n += mask[w].count_ones() as usize;
-                w += 1;
-            }
-            // Whole groups: the lanes past the list's end read its first slot
-            // again, and are never kept.
-            let first = buf[0];
-            buf[n..n + GROUP].fill(first);
-            for at in (0..n).step_by(GROUP) {
-                let lanes: u8 = if n - at >= GROUP { 0xff } else { (1u8 << (n - at)) - 1 };
-                let s: [&Slot<D>; GROUP] = std::array::from_fn(|m| &slots[buf[at + m] as usize]);
-                let x = |c: usize| {
-                    f._mm512_setr_pd(
-                        s[0].x[c], s[1].x[c], s[2].x[c], s[3].x[c], s[4].x[c], s[5].x[c], s[6].x[c], s[7].x[c],
-                    )
-                };
-                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(x(c), own[c]));
+        let xs: [&[[f64; GROUP]]; D] = std::array::from_fn(|c| cell.component(c).as_chunks::<GROUP>().0);
+        let tags = cell.tags().as_chunks::<GROUP>().0;
+        // Mask words past the cell's candidates select nothing.
+        let words = mask.len().min(cell.len() / WORD);
+        for (w, &word) in mask[..words].iter().enumerate() {
+            for h in 0..WORD / GROUP {
+                let lanes = (word >> (GROUP * h)) as u8;
+                if lanes == 0 {
+                    continue;
+                }
+                let g = w * (WORD / GROUP) + h;
+                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(xs[c][g]), own[c]));
                 let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
                 for zc in &zc[1..] {
                     r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
                 }
-                let t = |m: usize| s[m].tag as i32;
-                let tags: __m256i = v4.avx._mm256_setr_epi32(t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7));
-                let same = f._mm256_cmpeq_epi32_mask(tags, own_tag);
-                let keep = f._mm512_cmplt_pd_mask(r2, range2) & f._mm256_cmpneq_epi32_mask(tags, failed_tag) & lanes;
+                let t: __m256i = cast(tags[g]);
+                let same = f._mm256_cmpeq_epi32_mask(t, own_tag);
+                let keep = f._mm512_cmplt_pd_mask(r2, range2) & lanes;
                 let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
                 let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
                     let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));
@@ -627,14 +610,14 @@ mod tests {
         assert_relative_eq!(u[1], lead_y + 10.0 + 10.0, max_relative = 1e-14);
     }
 
-    /// The listed pair term (on AVX-512: the list compressed out of its
-    /// mask, then eight candidates per turn, compressed) against the
-    /// iterator form over the same agents: the same bits, for lists from
-    /// empty to several chunks and rounds long, masks from empty to full,
-    /// failed and cross-alliance candidates mixed in, shaped or not, both
+    /// The listed pair term (on AVX-512: eight of the cell's candidates per
+    /// turn, those in the mask and in range compressed) against the iterator
+    /// form over the same agents: the same bits, for lists from empty to
+    /// several chunks long, masks from empty to full, failed, padding and
+    /// cross-alliance candidates mixed in, shaped or not, both
     /// rules between alliances, in 2-D and 3-D.
     fn listed_equals_iterated<const D: usize>(seed: u64) {
-        use crate::neighbors::WORD;
+        use crate::neighbors::{Slot, WORD};
         let mut r = crate::initial::Uniform::new(seed);
         let (lo, hi) = (Vector::<D>::repeat(-12.0), Vector::<D>::repeat(12.0));
         let slots: Vec<Slot<D>> = (0..400)
@@ -650,7 +633,10 @@ mod tests {
         for between in [BetweenAlliances::Repulsive, BetweenAlliances::Full] {
             let law = law(between);
             for &(words, density) in &cases {
-                let around: Vec<u32> = (0..WORD * words).map(|_| (r.unit() * 400.0) as u32).collect();
+                // A twentieth no slot (a cell's padding).
+                let around: Vec<u32> = (0..WORD * words)
+                    .map(|_| if r.unit() < 0.05 { u32::MAX } else { (r.unit() * 400.0) as u32 })
+                    .collect();
                 let mask: Vec<u16> =
                     (0..words).map(|_| (0..WORD).map(|b| ((r.unit() < density) as u16) << b).sum()).collect();
                 let candidates = Candidates::new(&around, &mask).unwrap();
@@ -658,14 +644,16 @@ mod tests {
                     (0..WORD * words).filter(|&m| mask[m / WORD] >> (m % WORD) & 1 == 1).map(|m| around[m]).collect();
                 assert_eq!(candidates.iter().collect::<Vec<_>>(), list);
                 assert_eq!(candidates.len(), list.len());
+                let mut cell = CellCandidates::new();
+                cell.fill(&around, &slots, u32::MAX);
                 let x_i = r.in_box(&Vector::<D>::repeat(-4.0), &Vector::<D>::repeat(4.0));
                 let u0 = r.in_box(&lo, &hi);
                 for (alliance, shaped) in [(0, false), (1, true), (2, false)] {
-                    let listed = Listed { candidates, slots: &slots, alliance, shaped, failed: u32::MAX };
-                    let sensed = list.iter().filter(|&&c| slots[c as usize].tag != u32::MAX).map(|&c| {
-                        let s = &slots[c as usize];
-                        Sensed { x: Vector::<D>::from(s.x), attract: law.attracts(s.tag == alliance, shaped) }
-                    });
+                    let listed = Listed { mask: &mask, cell: &cell, alliance, shaped };
+                    let sensed =
+                        list.iter().filter_map(|&c| slots.get(c as usize)).filter(|s| s.tag != u32::MAX).map(|s| {
+                            Sensed { x: Vector::<D>::from(s.x), attract: law.attracts(s.tag == alliance, shaped) }
+                        });
                     let want = law.add_pair_term(u0, &x_i, sensed);
                     let got = law.add_listed_pair_term(u0, &x_i, listed);
                     let bits = |v: Vector<D>| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();

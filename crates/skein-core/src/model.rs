@@ -32,6 +32,7 @@
 //! (feature `parallel`, rayon) with results bit-identical for any number of
 //! threads.
 
+use std::cell::RefCell;
 use std::sync::Mutex;
 
 use crate::comm::{Comm, CommConfig, Network, Received};
@@ -41,7 +42,9 @@ use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
 use crate::leader::{Leader, LeaderState};
 use crate::math::{Vector, vector_at};
-use crate::neighbors::{CellGrid, PAIR_CHUNK, PARALLEL_COPY_MIN, VerletList, pairs_within_where};
+use crate::neighbors::{
+    CellCandidates, CellGrid, CellKey, PAIR_CHUNK, PARALLEL_COPY_MIN, VerletList, pairs_within_where,
+};
 use crate::obstacle::Obstacles;
 pub use crate::parallel::PARALLEL_MIN_AGENTS;
 use crate::shape::{SlotFrame, heading, to_world};
@@ -620,13 +623,6 @@ impl<const D: usize> Model<D> {
                     return;
                 }
                 let shaped = s.is_shaped(a_tag as usize);
-                let listed = Listed {
-                    candidates: list.candidates(k),
-                    slots: list.slots(),
-                    alliance: a_tag,
-                    shaped,
-                    failed: FAILED_TAG,
-                };
                 let own = match plain {
                     // The same numbers, read in slot order.
                     true => {
@@ -635,7 +631,16 @@ impl<const D: usize> Model<D> {
                     false => self.own_state(i, x, v, frame),
                 };
                 let msg = self.leader_input(comm, i, t, l, frame);
-                let u_pairs = self.law.add_listed_pair_term(l.u, &own.x, listed);
+                // The agents of a cell, which run one after another on a
+                // thread, share the copy of its candidates.
+                let u_pairs = CELL.with_borrow_mut(|(key, cell)| {
+                    if *key != Some(list.cell_key(k)) {
+                        list.copy_cell(k, FAILED_TAG, cell);
+                        *key = Some(list.cell_key(k));
+                    }
+                    let listed = Listed { mask: list.mask(k), cell, alliance: a_tag, shaped };
+                    self.law.add_listed_pair_term(l.u, &own.x, listed)
+                });
                 let u = if plain {
                     let (row, on) = graph.row(k);
                     let neighbors = row.iter().zip(on).filter(|(_, on)| **on).map(|(&c, _)| NeighborMessage {
@@ -905,6 +910,12 @@ impl<const D: usize> Model<D> {
         }
         records.push(Record::Takeover { t, alliance: a, old, new });
     }
+}
+
+thread_local! {
+    /// The copy of the candidates of the cell whose agents this thread is
+    /// computing ([`Model::controls`] by the Verlet lists), and its key.
+    static CELL: RefCell<(Option<CellKey>, CellCandidates)> = RefCell::new((None, CellCandidates::new()));
 }
 
 /// Calls `f(i, u_i)` for every agent's `D` numbers of `u`, in parallel for

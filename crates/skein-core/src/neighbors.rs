@@ -28,7 +28,10 @@
 //! mask with one bit per candidate of its cell. In a gathered 2-D swarm
 //! (about 24 points per cell, 216 candidates per cell, 75 per point) that
 //! is about 75 bytes per point (its mask 28, its share of the cell's
-//! candidates 37) where a list of 4-byte slots took 300.
+//! candidates 37) where a list of 4-byte slots took 300. The pair loop
+//! copies a cell's candidates' positions side by side once
+//! ([`CellCandidates`]) and every point of the cell reads its list from
+//! that copy as contiguous vectors.
 //!
 //! ## References
 //! - M. P. Allen, D. J. Tildesley, *Computer Simulation of Liquids*, 2nd ed.,
@@ -364,6 +367,13 @@ impl<'a> Candidates<'a> {
         self.mask.iter().zip(self.around).flat_map(|(&word, slots)| Bits(word).map(move |b| slots[b]))
     }
 
+    /// The candidates a mask selects, in order: `WORD·w + b` for every set
+    /// bit `b` of word `w`.
+    #[inline]
+    pub fn selected(mask: &[u16]) -> impl Iterator<Item = usize> + '_ {
+        mask.iter().enumerate().flat_map(|(w, &word)| Bits(word).map(move |b| WORD * w + b))
+    }
+
     /// The mask words and the [`WORD`] candidates each selects from.
     #[inline]
     pub fn parts(&self) -> (&'a [u16], &'a [[u32; WORD]]) {
@@ -596,6 +606,88 @@ pub struct VerletList<const D: usize> {
     vel: Vec<[f64; D]>,
     blocks: Vec<Block>,
     builds: u64,
+    /// Changes at every update (unique in the process), for [`CellKey`].
+    stamp: u64,
+}
+
+/// The next [`VerletList`] stamp: every update in the process gets its own.
+static STAMPS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+/// Names one cell of one update of a [`VerletList`] ([`VerletList::cell_key`]):
+/// two slots have the same key exactly when they share their cell's
+/// candidates and positions, so a [`CellCandidates`] copied for one serves
+/// the other. No two updates in the process share a key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellKey {
+    stamp: u64,
+    block: u32,
+    at: u32,
+}
+
+/// The candidates of one cell side by side, as the pair loop reads them
+/// ([`VerletList::copy_cell`], [`crate::control::Listed`]): component `c`
+/// of their positions at `x[c·P..(c + 1)·P]` and their tags, `P` =
+/// [`CellCandidates::len`], a multiple of [`WORD`]. Every point of the cell
+/// reads them as contiguous vectors instead of gathering each candidate from
+/// the slots. The padding and the points that are not sensed (failed
+/// agents) are at `+∞`, beyond every range, so no pair term counts them.
+#[derive(Debug, Clone, Default)]
+pub struct CellCandidates {
+    len: usize,
+    x: Vec<f64>,
+    tag: Vec<u32>,
+}
+
+impl CellCandidates {
+    /// An empty copy; [`CellCandidates::fill`] or [`VerletList::copy_cell`] fills it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Copies the points `around` (slots of `slots`; `u32::MAX` or any
+    /// slot past the end: none), padded to a multiple of [`WORD`]; those
+    /// tagged `unsensed` are put at `+∞`. Allocates only when it grows.
+    pub fn fill<const D: usize>(&mut self, around: &[u32], slots: &[Slot<D>], unsensed: u32) {
+        let p = around.len().next_multiple_of(WORD);
+        self.len = p;
+        self.x.clear();
+        self.x.resize(D * p, f64::INFINITY);
+        self.tag.clear();
+        self.tag.resize(p, unsensed);
+        for (m, &s) in around.iter().enumerate() {
+            if let Some(s) = slots.get(s as usize)
+                && s.tag != unsensed
+            {
+                for c in 0..D {
+                    self.x[c * p + m] = s.x[c];
+                }
+                self.tag[m] = s.tag;
+            }
+        }
+    }
+
+    /// How many candidates, padding included (a multiple of [`WORD`]).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Component `c` of every candidate's position (`+∞`: not sensed);
+    /// empty for a `c` the copy does not have.
+    #[inline(always)]
+    pub fn component(&self, c: usize) -> &[f64] {
+        self.x.get(c * self.len..(c + 1) * self.len).unwrap_or(&[])
+    }
+
+    /// Every candidate's tag.
+    #[inline(always)]
+    pub fn tags(&self) -> &[u32] {
+        &self.tag[..self.len]
+    }
 }
 
 impl<const D: usize> VerletList<D> {
@@ -620,6 +712,7 @@ impl<const D: usize> VerletList<D> {
         skin: f64,
         tag: impl Fn(usize) -> u32 + Sync,
     ) -> bool {
+        self.stamp = STAMPS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let near_cutoff = near_cutoff.min(cutoff);
         let same =
             self.valid && n == self.n && cutoff == self.cutoff && near_cutoff == self.near_cutoff && skin == self.skin;
@@ -938,6 +1031,31 @@ impl<const D: usize> VerletList<D> {
             })
         };
         collect_pairs(self.len(), partners, out);
+    }
+
+    /// The key of slot `k`'s cell at this update: slots with the same key
+    /// have the same [`CellCandidates`].
+    #[inline(always)]
+    pub fn cell_key(&self, k: usize) -> CellKey {
+        let b = &self.blocks[k >> BLOCK_SHIFT];
+        CellKey { stamp: self.stamp, block: (k >> BLOCK_SHIFT) as u32, at: b.cell[k & (BLOCK - 1)] }
+    }
+
+    /// Copies the candidates of slot `k`'s cell into `out`, those tagged
+    /// `unsensed` at `+∞` ([`CellCandidates::fill`]); slot `k`'s list is
+    /// then the bits of [`VerletList::mask`] over them.
+    pub fn copy_cell(&self, k: usize, unsensed: u32, out: &mut CellCandidates) {
+        let (_, around) = self.candidates(k).parts();
+        out.fill(around.as_flattened(), &self.slots, unsensed);
+    }
+
+    /// Slot `k`'s list as a mask over its cell's candidates: bit `b` of
+    /// word `w` for candidate `WORD·w + b` ([`Candidates`]).
+    #[inline(always)]
+    pub fn mask(&self, k: usize) -> &[u16] {
+        let b = &self.blocks[k >> BLOCK_SHIFT];
+        let m = k & (BLOCK - 1);
+        &b.masks[b.mask_start[m] as usize..b.mask_start[m + 1] as usize]
     }
 
     /// How many times the lists were built.

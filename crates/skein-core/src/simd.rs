@@ -19,15 +19,15 @@
 //!
 //! **Two loops written for AVX-512 alone.** The loop that fills the
 //! kernel's chunks from an agent's Verlet list
-//! ([`crate::control::ControlLaw::add_listed_pair_term`]) compresses the
-//! list out of its mask over the cell's candidates (`vpcompressd`, sixteen
-//! per instruction), tests eight candidates per turn and compresses those
-//! within range into the chunk (`vcompresspd`, an instruction AVX2 lacks)
-//! where [`avx512`] gives the token; elsewhere it runs one candidate per
-//! turn. The Verlet lists' build ([`crate::neighbors::VerletList`]) tests
-//! eight of a cell's candidates per turn and keeps the comparison's mask as
-//! the point's list. Both forms keep the same pairs in the same order, so
-//! the chunks, the lists and the bits are the same (tested).
+//! ([`crate::control::ControlLaw::add_listed_pair_term`]) reads eight of
+//! the candidates of the agent's cell per turn from their copy
+//! ([`crate::neighbors::CellCandidates`]) and compresses those in its mask
+//! and within range into the chunk (`vcompresspd`, an instruction AVX2
+//! lacks) where [`avx512`] gives the token; elsewhere it runs one candidate
+//! per turn. The Verlet lists' build ([`crate::neighbors::VerletList`])
+//! tests eight of a cell's candidates per turn and keeps the comparison's
+//! mask as the point's list. Both forms keep the same pairs in the same
+//! order, so the chunks, the lists and the bits are the same (tested).
 //!
 //! [`set_level`] caps the width for the whole process (to compare them, or
 //! to measure one); [`level`] says which one runs.
