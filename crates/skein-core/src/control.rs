@@ -557,7 +557,7 @@ impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
             for g in 0..padded / PAIR_LANES {
                 for l in 0..PAIR_LANES {
                     let k = g * PAIR_LANES + l;
-                    acc[l] += z[c][k] * w[k];
+                    acc[l] = z[c][k].mul_add(w[k], acc[l]);
                 }
             }
             f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);

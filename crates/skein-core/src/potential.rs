@@ -27,8 +27,9 @@
 //!
 //! **The hot loop** ([`PairPotential::pair_weight`]) evaluates the whole pair
 //! term `φ_a'(d) n_ij = w z` with `w = φ_a'(d)/s`, `s = sqrt(1 + σ|z|²)`, on
-//! one square root and one division, and the bump as a minimax polynomial;
-//! it agrees with [`PairPotential::action`] to a few units in the last place.
+//! one square root and one division, and the bump as a minimax polynomial
+//! (Horner's rule in fused multiply-adds); it agrees with
+//! [`PairPotential::action`] to a few units in the last place.
 //!
 //! **Leader potential** (a **\[choice\]**): `"sigma"` (the paper's),
 //! `φ_l(z) = ½ k_l z²` on `z = ‖e‖_σ`, quartic at its minimum; or
@@ -327,30 +328,32 @@ impl PairPotential {
     /// division. With `q = s + 1`, `p = s q` and
     /// `m = max(z2 − r_0 q, (z_c − r_0) q) = q (max(d, z_c) − r_0)`, the one
     /// reciprocal `1/(p m)` gives `1/s`, `d` and `1/(max(d, z_c) − r_0)`;
-    /// the bump is a minimax polynomial (`BUMP_POLY`). Agrees with
+    /// the bump is a minimax polynomial (`BUMP_POLY`, by Horner's rule).
+    /// Products that are added at once are fused (`f64::mul_add`, one
+    /// rounding, the same bits at every SIMD width). Agrees with
     /// `action(d)/s` to a few units in the last place (tested), the
     /// collision cap included.
     #[inline(always)]
     pub fn pair_weight(&self, z2: f64) -> f64 {
-        let s = (1.0 + self.sigma * z2).sqrt();
+        let s = self.sigma.mul_add(z2, 1.0).sqrt();
         let q = s + 1.0;
         let p = s * q;
-        let m = select_max(z2 - self.r0 * q, self.cap_gap * q);
+        let m = select_max((-self.r0).mul_add(q, z2), self.cap_gap * q);
         let r = 1.0 / (p * m);
         let inv_p = r * m;
         let inv_s = q * inv_p;
         let d = z2 * (s * inv_p);
         let zc = select_max(d, self.z_cap);
         let b = q * (p * r);
-        let f = self.k * (self.a2 - b * b);
+        let f = self.k * (-b).mul_add(b, self.a2);
         // u = ½ − t with t = (zc/r_2 − h)/(1 − h), clamped to [−½, ½].
-        let u = select_max(select_min(self.bump_u0 - zc * self.bump_u1, 0.5), -0.5);
+        let u = select_max(select_min((-zc).mul_add(self.bump_u1, self.bump_u0), 0.5), -0.5);
         let u2 = u * u;
         let mut acc = BUMP_POLY[7];
         for c in BUMP_POLY[..7].iter().rev() {
-            acc = acc * u2 + c;
+            acc = acc.mul_add(u2, *c);
         }
-        let rho = if zc < self.h_r2 { 1.0 } else { 0.5 + u * acc };
+        let rho = if zc < self.h_r2 { 1.0 } else { u.mul_add(acc, 0.5) };
         let phi = if d < self.r2 { f * rho } else { 0.0 };
         phi * inv_s
     }

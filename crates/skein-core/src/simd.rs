@@ -12,10 +12,14 @@
 //!
 //! **The same bits at every width.** Each lane computes what the scalar code
 //! computes, operation for operation: IEEE-754 addition, multiplication,
-//! division and square root are correctly rounded at every width, Rust never
-//! contracts `a * b + c` into a fused multiply-add, and the partial sums stay
-//! [`crate::control`]'s four interleaved ones whatever the vector width. A
-//! trajectory is therefore bit-identical for every [`Level`] (tested).
+//! division, square root and fused multiply-add are correctly rounded at
+//! every width, Rust never contracts `a * b + c` by itself (the kernel asks
+//! for its fused multiply-adds with `f64::mul_add`), and the partial sums
+//! stay [`crate::control`]'s four interleaved ones whatever the vector
+//! width. A trajectory is therefore bit-identical for every [`Level`]
+//! (tested). A fused multiply-add is one instruction on AVX2 and AVX-512
+//! (and on aarch64); at the SSE2 level it is a call to the C library's
+//! `fma`, correctly rounded too but slower (docs/performance.md).
 //!
 //! **Two loops written for AVX-512 alone.** The loop that fills the
 //! kernel's chunks from an agent's Verlet list
