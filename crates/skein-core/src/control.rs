@@ -357,7 +357,12 @@ impl ControlLaw {
     /// the chunk by one instruction per component, instead of one candidate
     /// per loop turn; the chunks hold the same pairs in the same order.
     #[inline]
-    pub fn add_listed_pair_term<const D: usize>(&self, u: Vector<D>, x_i: &Vector<D>, listed: Listed<'_>) -> Vector<D> {
+    pub fn add_listed_pair_term<const D: usize>(
+        &self,
+        u: Vector<D>,
+        x_i: &Vector<D>,
+        listed: Listed<'_, D>,
+    ) -> Vector<D> {
         #[cfg(target_arch = "x86_64")]
         if let Some(v4) = crate::simd::avx512() {
             return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
@@ -405,12 +410,12 @@ impl ControlLaw {
 /// ([`ControlLaw::add_listed_pair_term`]): a mask over the candidates of
 /// its cell.
 #[derive(Debug, Clone, Copy)]
-pub struct Listed<'a> {
+pub struct Listed<'a, const D: usize> {
     /// Bit `b` of word `w`: candidate `WORD·w + b` of `cell` is sensed
     /// ([`crate::neighbors::WORD`]); the sum runs in candidate order.
     pub mask: &'a [u16],
     /// The positions and tags of the cell's candidates (`+∞`: not sensed).
-    pub cell: &'a CellCandidates,
+    pub cell: &'a CellCandidates<D>,
     /// The sensing agent's tag: φ_a attracts towards points with the same.
     pub alliance: u32,
     /// Whether the sensing agent's alliance flies a shape.
@@ -433,7 +438,7 @@ struct ListedPairs<'a, const D: usize> {
     v4: pulp::x86::V4,
     u: Vector<D>,
     x_i: &'a Vector<D>,
-    listed: Listed<'a>,
+    listed: Listed<'a, D>,
 }
 
 #[cfg(target_arch = "x86_64")]

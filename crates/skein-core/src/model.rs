@@ -32,6 +32,7 @@
 //! (feature `parallel`, rayon) with results bit-identical for any number of
 //! threads.
 
+use std::any::Any;
 use std::cell::RefCell;
 use std::sync::Mutex;
 
@@ -633,12 +634,13 @@ impl<const D: usize> Model<D> {
                 let msg = self.leader_input(comm, i, t, l, frame);
                 // The agents of a cell, which run one after another on a
                 // thread, share the copy of its candidates.
-                let u_pairs = CELL.with_borrow_mut(|(key, cell)| {
-                    if *key != Some(list.cell_key(k)) {
-                        list.copy_cell(k, FAILED_TAG, cell);
-                        *key = Some(list.cell_key(k));
+                let u_pairs = with_cell_copy(|copy: &mut CellCopy<D>| {
+                    let key = Some(list.cell_key(k));
+                    if copy.0 != key {
+                        list.copy_cell(k, FAILED_TAG, &mut copy.1);
+                        copy.0 = key;
                     }
-                    let listed = Listed { mask: list.mask(k), cell, alliance: a_tag, shaped };
+                    let listed = Listed { mask: list.mask(k), cell: &copy.1, alliance: a_tag, shaped };
                     self.law.add_listed_pair_term(l.u, &own.x, listed)
                 });
                 let u = if plain {
@@ -912,10 +914,27 @@ impl<const D: usize> Model<D> {
     }
 }
 
+/// A copy of a cell's candidates and the key of the cell it holds.
+type CellCopy<const D: usize> = (Option<CellKey>, CellCandidates<D>);
+
 thread_local! {
-    /// The copy of the candidates of the cell whose agents this thread is
-    /// computing ([`Model::controls`] by the Verlet lists), and its key.
-    static CELL: RefCell<(Option<CellKey>, CellCandidates)> = RefCell::new((None, CellCandidates::new()));
+    /// The [`CellCopy`] of the cell whose agents this thread is computing
+    /// ([`Model::controls`] by the Verlet lists), for the `D` it last ran.
+    static CELL_COPY: RefCell<Option<Box<dyn Any>>> = const { RefCell::new(None) };
+}
+
+/// `f` on this thread's [`CellCopy`] for dimension `D` (a new one where
+/// the thread last ran another `D`).
+fn with_cell_copy<const D: usize, R>(f: impl FnOnce(&mut CellCopy<D>) -> R) -> R {
+    CELL_COPY.with_borrow_mut(|held| match held.as_mut().and_then(|c| c.downcast_mut::<CellCopy<D>>()) {
+        Some(copy) => f(copy),
+        None => {
+            let mut copy: CellCopy<D> = (None, CellCandidates::new());
+            let out = f(&mut copy);
+            *held = Some(Box::new(copy));
+            out
+        }
+    })
 }
 
 /// Calls `f(i, u_i)` for every agent's `D` numbers of `u`, in parallel for

@@ -631,14 +631,20 @@ pub struct CellKey {
 /// reads them as contiguous vectors instead of gathering each candidate from
 /// the slots. The padding and the points that are not sensed (failed
 /// agents) are at `+∞`, beyond every range, so no pair term counts them.
-#[derive(Debug, Clone, Default)]
-pub struct CellCandidates {
+#[derive(Debug, Clone)]
+pub struct CellCandidates<const D: usize> {
     len: usize,
     x: Vec<f64>,
     tag: Vec<u32>,
 }
 
-impl CellCandidates {
+impl<const D: usize> Default for CellCandidates<D> {
+    fn default() -> Self {
+        Self { len: 0, x: Vec::new(), tag: Vec::new() }
+    }
+}
+
+impl<const D: usize> CellCandidates<D> {
     /// An empty copy; [`CellCandidates::fill`] or [`VerletList::copy_cell`] fills it.
     pub fn new() -> Self {
         Self::default()
@@ -647,7 +653,7 @@ impl CellCandidates {
     /// Copies the points `around` (slots of `slots`; `u32::MAX` or any
     /// slot past the end: none), padded to a multiple of [`WORD`]; those
     /// tagged `unsensed` are put at `+∞`. Allocates only when it grows.
-    pub fn fill<const D: usize>(&mut self, around: &[u32], slots: &[Slot<D>], unsensed: u32) {
+    pub fn fill(&mut self, around: &[u32], slots: &[Slot<D>], unsensed: u32) {
         let p = around.len().next_multiple_of(WORD);
         self.len = p;
         self.x.clear();
@@ -676,8 +682,8 @@ impl CellCandidates {
         self.len == 0
     }
 
-    /// Component `c` of every candidate's position (`+∞`: not sensed);
-    /// empty for a `c` the copy does not have.
+    /// Component `c < D` of every candidate's position (`+∞`: not
+    /// sensed), [`CellCandidates::len`] numbers; empty for `c ≥ D`.
     #[inline(always)]
     pub fn component(&self, c: usize) -> &[f64] {
         self.x.get(c * self.len..(c + 1) * self.len).unwrap_or(&[])
@@ -1044,7 +1050,7 @@ impl<const D: usize> VerletList<D> {
     /// Copies the candidates of slot `k`'s cell into `out`, those tagged
     /// `unsensed` at `+∞` ([`CellCandidates::fill`]); slot `k`'s list is
     /// then the bits of [`VerletList::mask`] over them.
-    pub fn copy_cell(&self, k: usize, unsensed: u32, out: &mut CellCandidates) {
+    pub fn copy_cell(&self, k: usize, unsensed: u32, out: &mut CellCandidates<D>) {
         let (_, around) = self.candidates(k).parts();
         out.fill(around.as_flattened(), &self.slots, unsensed);
     }
