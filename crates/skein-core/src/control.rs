@@ -368,10 +368,9 @@ impl ControlLaw {
             return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
         }
         let Listed { mask, cell, alliance, shaped } = listed;
-        let words = mask.len().min(cell.len() / crate::neighbors::WORD);
         let xs: [&[f64]; D] = std::array::from_fn(|c| cell.component(c));
         let tags = cell.tags();
-        let sensed = Candidates::selected(&mask[..words]).map(|m| Sensed {
+        let sensed = Candidates::selected(cell.selectable(mask)).map(|m| Sensed {
             x: Vector::<D>::from_fn(|c, _| xs[c][m]),
             attract: self.attracts(tags[m] == alliance, shaped),
         });
@@ -474,9 +473,7 @@ impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
         let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
         let xs: [&[[f64; GROUP]]; D] = std::array::from_fn(|c| cell.component(c).as_chunks::<GROUP>().0);
         let tags = cell.tags().as_chunks::<GROUP>().0;
-        // Mask words past the cell's candidates select nothing.
-        let words = mask.len().min(cell.len() / WORD);
-        for (w, &word) in mask[..words].iter().enumerate() {
+        for (w, &word) in cell.selectable(mask).iter().enumerate() {
             for h in 0..WORD / GROUP {
                 let lanes = (word >> (GROUP * h)) as u8;
                 if lanes == 0 {

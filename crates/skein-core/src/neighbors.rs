@@ -694,6 +694,13 @@ impl<const D: usize> CellCandidates<D> {
     pub fn tags(&self) -> &[u32] {
         &self.tag[..self.len]
     }
+
+    /// The words of `mask` that select among these candidates: a mask
+    /// longer than the copy selects nothing past its end.
+    #[inline(always)]
+    pub fn selectable<'m>(&self, mask: &'m [u16]) -> &'m [u16] {
+        &mask[..mask.len().min(self.len / WORD)]
+    }
 }
 
 impl<const D: usize> VerletList<D> {
@@ -890,12 +897,6 @@ impl<const D: usize> VerletList<D> {
         Vector::<D>::from(self.slots[k].x)
     }
 
-    /// The position and tag of every slot at the last update.
-    #[inline(always)]
-    pub fn slots(&self) -> &[Slot<D>] {
-        &self.slots
-    }
-
     /// Copies the `D`-vectors `v` of the points (`N·D` numbers, point order)
     /// into slot order, for [`VerletList::velocity`]: a caller that visits
     /// points in slot order then reads them from memory next to their
@@ -937,9 +938,8 @@ impl<const D: usize> VerletList<D> {
     #[inline(always)]
     pub fn candidates(&self, k: usize) -> Candidates<'_> {
         let b = &self.blocks[k >> BLOCK_SHIFT];
-        let m = k & (BLOCK - 1);
-        let mask = &b.masks[b.mask_start[m] as usize..b.mask_start[m + 1] as usize];
-        let at = b.cell[m] as usize;
+        let mask = self.mask(k);
+        let at = b.cell[k & (BLOCK - 1)] as usize;
         let (around, _) = b.around[at..at + WORD * mask.len()].as_chunks::<WORD>();
         Candidates { around, mask }
     }
