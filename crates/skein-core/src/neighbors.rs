@@ -1010,15 +1010,24 @@ impl<const D: usize> VerletList<D> {
             return false;
         }
         let r2 = cutoff * cutoff;
-        for b in &self.blocks {
-            for &[a, s] in &b.near {
-                let (a, s) = (a as usize, s as usize);
-                if (self.position(a) - self.position(s)).norm_squared() <= r2 {
-                    out.push([self.point(a) as u32, self.point(s) as u32]);
-                }
+        let close = |&[a, s]: &[u32; 2]| (self.position(a as usize) - self.position(s as usize)).norm_squared() <= r2;
+        // Most updates find none: look for one on every thread first, and
+        // collect (in one pass, in order) only where there is one.
+        let closer = |b: &Block| b.near.iter().any(close);
+        #[cfg(feature = "parallel")]
+        let any = {
+            use rayon::prelude::*;
+            self.blocks.par_iter().any(closer)
+        };
+        #[cfg(not(feature = "parallel"))]
+        let any = self.blocks.iter().any(closer);
+        if any {
+            for b in &self.blocks {
+                let pairs = b.near.iter().filter(|p| close(p));
+                out.extend(pairs.map(|&[a, s]| [self.point(a as usize) as u32, self.point(s as usize) as u32]));
             }
+            out.sort_unstable();
         }
-        out.sort_unstable();
         true
     }
 

@@ -247,8 +247,9 @@ fn bench_prints_and_writes_its_table() {
     assert_eq!(keys, [(100, 1, 200), (100, 2, 200), (1000, 1, 20), (1000, 2, 20)]);
     for r in &rows {
         let n = r["n"].as_f64().unwrap();
-        // Semi-implicit Euler: the state (4 numbers) and its four workspace vectors (y, y_prev, y_tmp, f).
-        assert_eq!(r["bytes_per_agent"].as_f64(), Some(160.0));
+        // Semi-implicit Euler: the state (4 numbers) and its three workspace vectors (y, y_prev,
+        // and f, which becomes the new state in place).
+        assert_eq!(r["bytes_per_agent"].as_f64(), Some(128.0));
         // Density 1 agent/m², range 2.5: about π·2.5² ≈ 19.6 others within range inside the box,
         // fewer at its borders.
         let density = r["pairs_per_agent"].as_f64().unwrap();

@@ -148,3 +148,21 @@ pub trait Integrator: Send {
     /// at [`Integrator::t`]. Nothing, for every integrator that computes.
     fn take_reported(&mut self, _out: &mut Vec<crate::events::Reported>) {}
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// README's bytes of state and workspace per agent of a 2-D swarm (4
+    /// numbers of state each): 128 with semi-implicit Euler (`y`, `y_prev`
+    /// and `f`), 256 with RK4, 448 with Dormand–Prince.
+    #[test]
+    fn state_and_workspace_bytes_per_agent_in_2d() {
+        let agents = 1000;
+        let n = 4 * agents;
+        let per_agent = |i: &dyn Integrator| (8 * n + i.workspace_bytes()) / agents;
+        assert_eq!(per_agent(&SemiImplicitEuler::new(n, 0.01)), 128);
+        assert_eq!(per_agent(&Rk4::new(n, 0.01)), 256);
+        assert_eq!(per_agent(&Dopri5::new(n, Dopri5Options::default())), 448);
+    }
+}

@@ -28,6 +28,61 @@ use super::{IntegrateError, Integrator, OdeSystem, Stats};
 /// absorbed into that step.
 const ABSORB: f64 = 1e-9;
 
+/// States with at least this many positions are updated in parallel
+/// (feature `parallel`), in chunks of [`UPDATE_CHUNK`]: the same operations
+/// on every component, so the same bits.
+const PARALLEL_UPDATE_MIN: usize = 1 << 15;
+
+/// Positions per parallel task of the update.
+#[cfg(feature = "parallel")]
+const UPDATE_CHUNK: usize = 1 << 13;
+
+/// `p ← p0 + h p` (`p` holds the acceleration `a`), then `q ← q0 + h p`.
+fn advance(h: f64, q: &mut [f64], p: &mut [f64], q0: &[f64], p0: &[f64]) {
+    for ((q, p), (q0, p0)) in q.iter_mut().zip(p).zip(q0.iter().zip(p0)) {
+        *p = p0 + h * *p;
+        *q = q0 + h * *p;
+    }
+}
+
+/// [`advance`] in chunks of [`UPDATE_CHUNK`] positions on rayon's threads.
+#[cfg(feature = "parallel")]
+fn advance_in_parallel(h: f64, q: &mut [f64], p: &mut [f64], q0: &[f64], p0: &[f64]) {
+    use rayon::prelude::*;
+    let c = UPDATE_CHUNK;
+    (q.par_chunks_mut(c), p.par_chunks_mut(c))
+        .into_par_iter()
+        .zip((q0.par_chunks(c), p0.par_chunks(c)))
+        .for_each(|((q, p), (q0, p0))| advance(h, q, p, q0, p0));
+}
+
+#[cfg(not(feature = "parallel"))]
+fn advance_in_parallel(h: f64, q: &mut [f64], p: &mut [f64], q0: &[f64], p0: &[f64]) {
+    advance(h, q, p, q0, p0);
+}
+
+/// The first index of `y` that is not finite: the first chunk of
+/// [`UPDATE_CHUNK`] with one (all chunks tested in parallel if `parallel`,
+/// each without a branch per number), then its first.
+fn first_non_finite(y: &[f64], parallel: bool) -> Option<usize> {
+    const CHUNK: usize = 1 << 13;
+    let finite = |c: &[f64]| c.iter().fold(true, |all, x| all & x.is_finite());
+    #[cfg(feature = "parallel")]
+    let chunk = if parallel {
+        use rayon::prelude::*;
+        y.par_chunks(CHUNK).position_first(|c| !finite(c))
+    } else {
+        y.chunks(CHUNK).position(|c| !finite(c))
+    };
+    #[cfg(not(feature = "parallel"))]
+    let chunk = {
+        let _ = parallel;
+        y.chunks(CHUNK).position(|c| !finite(c))
+    };
+    let start = chunk? * CHUNK;
+    y[start..].iter().position(|x| !x.is_finite()).map(|i| start + i)
+}
+
 /// The semi-implicit Euler method with fixed step `dt` (`semi-implicit-euler`).
 ///
 /// `p_n+1 = p_n + h a(t_n, q_n, p_n)`, then `q_n+1 = q_n + h p_n+1`: one
@@ -55,7 +110,7 @@ pub struct SemiImplicitEuler {
     t_prev: f64,
     y: Vec<f64>,
     y_prev: Vec<f64>,
-    y_tmp: Vec<f64>,
+    /// The right-hand side, turned into the step's new state in place.
     f: Vec<f64>,
     stats: Stats,
 }
@@ -66,17 +121,7 @@ impl SemiImplicitEuler {
     pub fn new(n: usize, dt: f64) -> SemiImplicitEuler {
         debug_assert!(n.is_multiple_of(2), "semi-implicit Euler needs a [q; p] state of even length, got {n}");
         let v = || vec![0.0; n];
-        SemiImplicitEuler {
-            dt,
-            n,
-            t: 0.0,
-            t_prev: 0.0,
-            y: v(),
-            y_prev: v(),
-            y_tmp: v(),
-            f: v(),
-            stats: Stats::default(),
-        }
+        SemiImplicitEuler { dt, n, t: 0.0, t_prev: 0.0, y: v(), y_prev: v(), f: v(), stats: Stats::default() }
     }
 
     /// The fixed step size.
@@ -84,25 +129,27 @@ impl SemiImplicitEuler {
         self.dt
     }
 
-    /// One step of size `h` from `(t0, y0)` into `y_tmp`; the first non-finite
-    /// index of the new state on failure.
-    fn trial(sys: &dyn OdeSystem, t0: f64, h: f64, y0: &[f64], y_tmp: &mut [f64], f: &mut [f64]) -> Result<(), usize> {
+    /// One step of size `h` from `(t0, y0)`: the right-hand side into `f`,
+    /// then the new state over it in place (`p_n+1` over `a`, `q_n+1` over
+    /// the first half, which is never read), so the step needs no third
+    /// state vector; the first non-finite index of the new state on failure.
+    fn trial(sys: &dyn OdeSystem, t0: f64, h: f64, y0: &[f64], f: &mut [f64]) -> Result<(), usize> {
         let n = y0.len();
         let m = n / 2;
         sys.rhs(t0, y0, f);
-        for i in 0..m {
-            let p = y0[m + i] + h * f[m + i];
-            y_tmp[m + i] = p;
-            y_tmp[i] = y0[i] + h * p;
+        let (q, p) = f.split_at_mut(m);
+        let (q0, p0) = (&y0[..m], &y0[m..2 * m]);
+        let parallel = cfg!(feature = "parallel") && m >= PARALLEL_UPDATE_MIN;
+        if parallel {
+            advance_in_parallel(h, q, &mut p[..m], q0, p0);
+        } else {
+            advance(h, q, &mut p[..m], q0, p0);
         }
         // Unpaired last component of an odd-length state: explicit Euler.
         for i in 2 * m..n {
-            y_tmp[i] = y0[i] + h * f[i];
+            f[i] = y0[i] + h * f[i];
         }
-        match y_tmp.iter().position(|x| !x.is_finite()) {
-            Some(i) => Err(i),
-            None => Ok(()),
-        }
+        first_non_finite(f, parallel).map_or(Ok(()), Err)
     }
 }
 
@@ -138,10 +185,10 @@ impl Integrator for SemiImplicitEuler {
             (dt, t + dt)
         };
         self.stats.rhs_evaluations += 1;
-        Self::trial(sys, t, h, &self.y, &mut self.y_tmp, &mut self.f)
-            .map_err(|index| IntegrateError::NonFinite { t, index })?;
+        Self::trial(sys, t, h, &self.y, &mut self.f).map_err(|index| IntegrateError::NonFinite { t, index })?;
+        // y_prev ← y, y ← the new state; the old y_prev is the next step's f.
         std::mem::swap(&mut self.y_prev, &mut self.y);
-        std::mem::swap(&mut self.y, &mut self.y_tmp);
+        std::mem::swap(&mut self.y, &mut self.f);
         self.t_prev = t;
         self.t = t_end;
         self.stats.steps_accepted += 1;
@@ -158,9 +205,9 @@ impl Integrator for SemiImplicitEuler {
         }
         let t_new = t_new.min(self.t);
         self.stats.rhs_evaluations += 1;
-        Self::trial(sys, t0, t_new - t0, &self.y_prev, &mut self.y_tmp, &mut self.f)
+        Self::trial(sys, t0, t_new - t0, &self.y_prev, &mut self.f)
             .map_err(|index| IntegrateError::NonFinite { t: t0, index })?;
-        std::mem::swap(&mut self.y, &mut self.y_tmp);
+        std::mem::swap(&mut self.y, &mut self.f);
         self.t = t_new;
         Ok(())
     }
@@ -198,7 +245,7 @@ impl Integrator for SemiImplicitEuler {
     }
 
     fn workspace_bytes(&self) -> usize {
-        8 * (self.y.capacity() + self.y_prev.capacity() + self.y_tmp.capacity() + self.f.capacity())
+        8 * (self.y.capacity() + self.y_prev.capacity() + self.f.capacity())
     }
 
     fn stats(&self) -> Stats {
@@ -381,5 +428,62 @@ mod tests {
         let mut integ = SemiImplicitEuler::new(2, 0.0);
         integ.reset(&sys, 0.0, &[1.0, 0.0]);
         assert!(matches!(integ.step(&sys, 1.0), Err(IntegrateError::StepTooSmall { .. })));
+    }
+
+    /// `m` uncoupled oscillators `q̈_i = −ω_i² q_i` (`ω_i² = 1 + i mod 7`), and
+    /// a NaN in the acceleration of oscillator `nan` if it is `Some`.
+    struct Oscillators {
+        m: usize,
+        nan: Option<usize>,
+    }
+    impl OdeSystem for Oscillators {
+        fn len(&self) -> usize {
+            2 * self.m
+        }
+        fn rhs(&self, _t: f64, y: &[f64], dydt: &mut [f64]) {
+            let m = self.m;
+            for i in 0..m {
+                dydt[i] = y[m + i];
+                dydt[m + i] = -((1 + i % 7) as f64) * y[i];
+            }
+            if let Some(i) = self.nan {
+                dydt[m + i] = f64::NAN;
+            }
+        }
+    }
+
+    #[test]
+    fn a_large_state_follows_the_update_formula_in_parallel_chunks() {
+        // Above PARALLEL_UPDATE_MIN, and not a multiple of the chunk: every
+        // component has the bits of the formula by hand.
+        let m = PARALLEL_UPDATE_MIN + 3 * 1000 + 7;
+        let sys = Oscillators { m, nan: None };
+        let h = 0.01;
+        let y0: Vec<f64> = (0..2 * m).map(|k| ((k * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
+        let mut integ = SemiImplicitEuler::new(2 * m, h);
+        integ.reset(&sys, 0.0, &y0);
+        integ.step(&sys, 1.0).unwrap();
+        for i in 0..m {
+            let p1 = y0[m + i] + h * (-((1 + i % 7) as f64) * y0[i]);
+            assert_eq!(integ.y()[m + i], p1, "p of oscillator {i}");
+            assert_eq!(integ.y()[i], y0[i] + h * p1, "q of oscillator {i}");
+        }
+        assert_eq!(integ.workspace_bytes(), 3 * 8 * 2 * m);
+    }
+
+    #[test]
+    fn a_large_state_names_its_first_non_finite_component() {
+        let m = PARALLEL_UPDATE_MIN + 5;
+        // At the start, across a chunk boundary and at the end: p_i goes NaN,
+        // and q_i with it, so the first bad index is q_i's, i.
+        for nan in [0, (1 << 13) - 1, 1 << 13, m - 1] {
+            let sys = Oscillators { m, nan: Some(nan) };
+            let y0 = vec![0.5; 2 * m];
+            let mut integ = SemiImplicitEuler::new(2 * m, 0.01);
+            integ.reset(&sys, 0.0, &y0);
+            assert_eq!(integ.step(&sys, 1.0), Err(IntegrateError::NonFinite { t: 0.0, index: nan }), "NaN at {nan}");
+            assert_eq!(integ.y(), y0.as_slice());
+            assert_eq!(integ.t(), 0.0);
+        }
     }
 }
