@@ -120,6 +120,9 @@ pub struct PairPotential {
     /// `s_m` of `[h r_2, r_2]` (each interval by Gauss–Legendre), for cubic
     /// Hermite interpolation of φ_a on the bump interval.
     table: Vec<f64>,
+    /// `φ_a'(s_m) Δ` at the same nodes (`Δ` their spacing): the Hermite
+    /// slopes, evaluated once instead of twice per pair and sample.
+    slopes: Vec<f64>,
     nodes: [f64; QUADRATURE_POINTS],
     weights: [f64; QUADRATURE_POINTS],
 }
@@ -216,6 +219,7 @@ impl PairPotential {
             f_hr2: 0.0,
             q: 0.0,
             table: Vec::new(),
+            slopes: Vec::new(),
             nodes,
             weights,
         };
@@ -230,6 +234,7 @@ impl PairPotential {
         }
         p.q = -table[0];
         p.table = table;
+        p.slopes = (0..=BUMP_TABLE).map(|m| p.raw_action(h * r2 + m as f64 * step) * step).collect();
         p.potential_cap = p.raw_potential(z_cap);
         p.potential_r1 = p.raw_potential(r1);
         Ok(p)
@@ -286,7 +291,7 @@ impl PairPotential {
     }
 
     /// φ_a on `[h r_2, r_2)` by cubic Hermite interpolation of the table,
-    /// with the exact slopes φ_a' at the nodes: error O(Δ⁴ max|φ_a⁗|),
+    /// with the exact slopes φ_a' at the nodes (tabulated): error O(Δ⁴ max|φ_a⁗|),
     /// below 1e-12 of |φ_a(r_1)| for the tested parameters.
     fn bump_potential(&self, z: f64) -> f64 {
         let a = self.h * self.r2;
@@ -294,9 +299,8 @@ impl PairPotential {
         let u = ((z - a) / step).clamp(0.0, BUMP_TABLE as f64);
         let m = (u.floor() as usize).min(BUMP_TABLE - 1);
         let t = u - m as f64;
-        let (s0, s1) = (a + m as f64 * step, a + (m + 1) as f64 * step);
         let (g0, g1) = (self.table[m], self.table[m + 1]);
-        let (d0, d1) = (self.raw_action(s0) * step, self.raw_action(s1) * step);
+        let (d0, d1) = (self.slopes[m], self.slopes[m + 1]);
         let (t2, t3) = (t * t, t * t * t);
         g0 * (2.0 * t3 - 3.0 * t2 + 1.0) + d0 * (t3 - 2.0 * t2 + t) + g1 * (-2.0 * t3 + 3.0 * t2) + d1 * (t3 - t2)
     }
