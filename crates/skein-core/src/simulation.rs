@@ -403,11 +403,8 @@ impl<const D: usize> Simulation<D> {
         }
         // So do communication instants at t = 0 (beacons of phase 0, sensing, outages).
         if sim.comm_next_time() <= 0.0 {
-            sim.buf.copy_from_slice(sim.integrator.y());
-            sim.apply_comm(0.0);
-            let buf = std::mem::take(&mut sim.buf);
-            sim.reset(0.0, &buf);
-            sim.buf = buf;
+            sim.apply_comm(0.0, false);
+            sim.restart(0.0);
         }
         Ok((sim, Ok(())))
     }
@@ -422,13 +419,22 @@ impl<const D: usize> Simulation<D> {
         self.integrator.reset(&sys, t, y);
     }
 
+    /// [`Simulation::reset`] at the integrator's own state.
+    fn restart(&mut self, t: f64) {
+        let sys = Dynamics { model: &self.model, comm: self.comm.as_ref() };
+        self.integrator.restart(&sys, t);
+    }
+
     fn comm_next_time(&self) -> f64 {
         self.comm.as_ref().map_or(f64::INFINITY, |c| c.next_time())
     }
 
-    fn apply_comm(&mut self, t: f64) {
+    /// The communication instants due at `t`, at the state in `buf` if
+    /// `from_buf` (after events), else at the integrator's.
+    fn apply_comm(&mut self, t: f64, from_buf: bool) {
         if let Some(c) = &mut self.comm {
-            c.apply(t, &self.buf, self.model.network());
+            let y = if from_buf { &self.buf } else { self.integrator.y() };
+            c.apply(t, y, self.model.network());
         }
     }
 
@@ -477,23 +483,30 @@ impl<const D: usize> Simulation<D> {
                 self.model.topology.toggle(e);
             }
         }
-        self.buf.copy_from_slice(self.integrator.y());
         // What waits for the stop time to be raised stays pending.
         self.pending = Pending { crossing: false, ..if below { Pending::default() } else { p } };
+        // Only events change the state: they work on a copy in `buf`, and
+        // the integrator restarts from it. Otherwise (switches, a
+        // re-sampling, communication) it restarts where it stands, with no
+        // copy of the state.
         if event {
+            self.buf.copy_from_slice(self.integrator.y());
             self.apply_due_events(t)?;
         }
         if dwell {
-            let buf = std::mem::take(&mut self.buf);
-            self.model.resample_topology(&buf);
-            self.buf = buf;
+            let y = if event { &self.buf } else { self.integrator.y() };
+            self.model.resample_topology(y);
         }
         if comm {
-            self.apply_comm(t);
+            self.apply_comm(t, event);
         }
-        let buf = std::mem::take(&mut self.buf);
-        self.reset(t, &buf);
-        self.buf = buf;
+        if event {
+            let buf = std::mem::take(&mut self.buf);
+            self.reset(t, &buf);
+            self.buf = buf;
+        } else {
+            self.restart(t);
+        }
         Ok(())
     }
 

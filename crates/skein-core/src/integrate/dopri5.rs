@@ -385,6 +385,15 @@ impl Integrator for Dopri5 {
         self.fsal_valid = false;
     }
 
+    fn restart(&mut self, sys: &dyn OdeSystem, t: f64) {
+        debug_assert_eq!(sys.len(), self.n, "system length differs from the integrator's");
+        self.y_prev.copy_from_slice(&self.y);
+        self.t = t;
+        self.t_prev = t;
+        self.h_last = 0.0;
+        self.fsal_valid = false;
+    }
+
     fn step(&mut self, sys: &dyn OdeSystem, t_stop: f64) -> Result<(), IntegrateError> {
         if t_stop <= self.t || t_stop.is_nan() {
             return Ok(());

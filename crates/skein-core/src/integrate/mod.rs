@@ -100,6 +100,14 @@ pub trait Integrator: Send {
     /// Starts (or restarts after a discontinuity) at `(t, y)`; discards FSAL data.
     fn reset(&mut self, sys: &dyn OdeSystem, t: f64, y: &[f64]);
 
+    /// [`Integrator::reset`] at time `t` and the current state, `reset(sys,
+    /// t, y())`, without a copy of the state from outside: the restart after
+    /// a graph switch, which leaves the state as it is.
+    fn restart(&mut self, sys: &dyn OdeSystem, t: f64) {
+        let y = self.y().to_vec();
+        self.reset(sys, t, &y);
+    }
+
     /// Takes one accepted step from [`Integrator::t`] that ends no later than
     /// `t_stop`; a step that reaches `t_stop` ends on it exactly.
     fn step(&mut self, sys: &dyn OdeSystem, t_stop: f64) -> Result<(), IntegrateError>;
@@ -152,6 +160,43 @@ pub trait Integrator: Send {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_models::HarmonicOscillator;
+
+    /// `restart(t)` is `reset(t, y())`: the same time, state and dense
+    /// output, and the same bits in the steps after it, for every method.
+    #[test]
+    fn restart_is_a_reset_at_the_current_state() {
+        let sys = HarmonicOscillator::new(1.3);
+        let methods: [fn() -> Box<dyn Integrator>; 3] = [
+            || Box::new(SemiImplicitEuler::new(2, 0.1)),
+            || Box::new(Rk4::new(2, 0.1)),
+            || Box::new(Dopri5::new(2, Dopri5Options::default())),
+        ];
+        for make in methods {
+            let (mut restarted, mut reset) = (make(), make());
+            for i in [&mut restarted, &mut reset] {
+                i.reset(&sys, 0.0, &[1.0, 0.2]);
+                i.step(&sys, 1.0).unwrap();
+                i.step(&sys, 1.0).unwrap();
+            }
+            let t = reset.t();
+            let y = reset.y().to_vec();
+            restarted.restart(&sys, t);
+            reset.reset(&sys, t, &y);
+            for _ in 0..5 {
+                assert_eq!((restarted.t(), restarted.t_prev()), (reset.t(), reset.t_prev()), "{}", reset.name());
+                assert_eq!(restarted.y(), reset.y(), "{}", reset.name());
+                let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+                let mid = 0.5 * (reset.t_prev() + reset.t());
+                restarted.interpolate(mid, &mut a);
+                reset.interpolate(mid, &mut b);
+                assert_eq!(a, b, "{}", reset.name());
+                restarted.step(&sys, 3.0).unwrap();
+                reset.step(&sys, 3.0).unwrap();
+            }
+            assert_eq!(restarted.stats(), reset.stats(), "{}", reset.name());
+        }
+    }
 
     /// README's bytes of state and workspace per agent of a 2-D swarm (4
     /// numbers of state each): 128 with semi-implicit Euler (`y`, `y_prev`

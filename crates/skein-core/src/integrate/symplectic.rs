@@ -168,6 +168,13 @@ impl Integrator for SemiImplicitEuler {
         self.t_prev = t;
     }
 
+    fn restart(&mut self, sys: &dyn OdeSystem, t: f64) {
+        debug_assert_eq!(sys.len(), self.n, "system length differs from the integrator's");
+        self.y_prev.copy_from_slice(&self.y);
+        self.t = t;
+        self.t_prev = t;
+    }
+
     fn step(&mut self, sys: &dyn OdeSystem, t_stop: f64) -> Result<(), IntegrateError> {
         let t = self.t;
         if t_stop <= t || t_stop.is_nan() {
