@@ -376,13 +376,8 @@ impl Integrator for Dopri5 {
     /// # Panics
     /// If `y.len()` differs from the `n` given to [`Dopri5::new`].
     fn reset(&mut self, sys: &dyn OdeSystem, t: f64, y: &[f64]) {
-        debug_assert_eq!(sys.len(), self.n, "system length differs from the integrator's");
         self.y.copy_from_slice(y);
-        self.y_prev.copy_from_slice(y);
-        self.t = t;
-        self.t_prev = t;
-        self.h_last = 0.0;
-        self.fsal_valid = false;
+        self.restart(sys, t);
     }
 
     fn restart(&mut self, sys: &dyn OdeSystem, t: f64) {
