@@ -33,8 +33,8 @@ const ABSORB: f64 = 1e-9;
 /// on every component, so the same bits.
 const PARALLEL_UPDATE_MIN: usize = 1 << 15;
 
-/// Positions per parallel task of the update.
-#[cfg(feature = "parallel")]
+/// Positions per parallel task of the update, and numbers per chunk of
+/// the test for a non-finite one.
 const UPDATE_CHUNK: usize = 1 << 13;
 
 /// `p ← p0 + h p` (`p` holds the acceleration `a`), then `q ← q0 + h p`.
@@ -65,21 +65,20 @@ fn advance_in_parallel(h: f64, q: &mut [f64], p: &mut [f64], q0: &[f64], p0: &[f
 /// [`UPDATE_CHUNK`] with one (all chunks tested in parallel if `parallel`,
 /// each without a branch per number), then its first.
 fn first_non_finite(y: &[f64], parallel: bool) -> Option<usize> {
-    const CHUNK: usize = 1 << 13;
     let finite = |c: &[f64]| c.iter().fold(true, |all, x| all & x.is_finite());
     #[cfg(feature = "parallel")]
     let chunk = if parallel {
         use rayon::prelude::*;
-        y.par_chunks(CHUNK).position_first(|c| !finite(c))
+        y.par_chunks(UPDATE_CHUNK).position_first(|c| !finite(c))
     } else {
-        y.chunks(CHUNK).position(|c| !finite(c))
+        y.chunks(UPDATE_CHUNK).position(|c| !finite(c))
     };
     #[cfg(not(feature = "parallel"))]
     let chunk = {
         let _ = parallel;
-        y.chunks(CHUNK).position(|c| !finite(c))
+        y.chunks(UPDATE_CHUNK).position(|c| !finite(c))
     };
-    let start = chunk? * CHUNK;
+    let start = chunk? * UPDATE_CHUNK;
     y[start..].iter().position(|x| !x.is_finite()).map(|i| start + i)
 }
 
@@ -480,7 +479,7 @@ mod tests {
         let m = PARALLEL_UPDATE_MIN + 5;
         // At the start, across a chunk boundary and at the end: p_i goes NaN,
         // and q_i with it, so the first bad index is q_i's, i.
-        for nan in [0, (1 << 13) - 1, 1 << 13, m - 1] {
+        for nan in [0, UPDATE_CHUNK - 1, UPDATE_CHUNK, m - 1] {
             let sys = Oscillators { m, nan: Some(nan) };
             let y0 = vec![0.5; 2 * m];
             let mut integ = SemiImplicitEuler::new(2 * m, 0.01);
