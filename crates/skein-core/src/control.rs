@@ -355,17 +355,26 @@ impl ControlLaw {
     /// the cell's copy (plain vector loads: every agent of the cell reads
     /// the same copy), and those in the mask and within range compressed into
     /// the chunk by one instruction per component, instead of one candidate
-    /// per loop turn; the chunks hold the same pairs in the same order.
+    /// per loop turn; with AVX2 four at a time, compressed by a permutation
+    /// (`CandidateGroups`). The chunks hold the same pairs in the same
+    /// order. `chunk`: scratch, any [`PairChunk`] (one per thread).
     #[inline]
     pub fn add_listed_pair_term<const D: usize>(
         &self,
         u: Vector<D>,
         x_i: &Vector<D>,
         listed: Listed<'_, D>,
+        chunk: &mut PairChunk<D>,
     ) -> Vector<D> {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = crate::simd::avx512() {
-            return pulp::Simd::vectorize(v4, ListedPairs { law: self, v4, u, x_i, listed });
+        match crate::simd::wide() {
+            crate::simd::Wide::Avx512(width) => {
+                return pulp::Simd::vectorize(width, ListedPairs { law: self, width, u, x_i, listed, chunk });
+            }
+            crate::simd::Wide::Avx2(width) => {
+                return pulp::Simd::vectorize(width, ListedPairs { law: self, width, u, x_i, listed, chunk });
+            }
+            crate::simd::Wide::None => {}
         }
         let Listed { mask, cell, alliance, shaped } = listed;
         let xs: [&[f64]; D] = std::array::from_fn(|c| cell.component(c));
@@ -421,96 +430,252 @@ pub struct Listed<'a, const D: usize> {
     pub shaped: bool,
 }
 
-/// Candidates tested per turn of the AVX-512 candidate loop: one vector.
-#[cfg(target_arch = "x86_64")]
-const GROUP: usize = 8;
+/// The chunk of the wide candidate loops: [`PAIR_CHUNK`] pairs and room for
+/// one more group of the widest (8 candidates).
+const LISTED_CHUNK: usize = PAIR_CHUNK + 8;
 
-/// The chunk of the AVX-512 candidate loop: [`PAIR_CHUNK`] pairs and room
-/// for one more group.
+/// What the wide candidate loops test a group of candidates against.
 #[cfg(target_arch = "x86_64")]
-const LISTED_CHUNK: usize = PAIR_CHUNK + GROUP;
+struct Sensing<const D: usize> {
+    /// The sensing agent's position.
+    x_i: [f64; D],
+    /// The interaction range, squared.
+    range2: f64,
+    /// The sensing agent's tag.
+    alliance: u32,
+    /// [`ControlLaw::attracts`] towards a candidate with the same tag, and
+    /// with another.
+    if_same: bool,
+    if_other: bool,
+}
 
-/// The arguments of [`ControlLaw::add_listed_pair_term`] on AVX-512.
+/// The chunk [`ControlLaw::add_listed_pair_term`] fills with pairs for the
+/// kernel (`z`, `|z|²` and `clip` per pair, as the kernel reads them):
+/// scratch, kept by the caller from one agent to the next so that no call
+/// clears a kilobyte first.
+#[derive(Debug, Clone)]
+pub struct PairChunk<const D: usize> {
+    z: [[f64; LISTED_CHUNK]; D],
+    z2: [f64; LISTED_CHUNK],
+    clip: [f64; LISTED_CHUNK],
+}
+
+impl<const D: usize> Default for PairChunk<D> {
+    fn default() -> Self {
+        Self { z: [[0.0; LISTED_CHUNK]; D], z2: [0.0; LISTED_CHUNK], clip: [0.0; LISTED_CHUNK] }
+    }
+}
+
+impl<const D: usize> PairChunk<D> {
+    /// An empty chunk.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// One width of [`ControlLaw::add_listed_pair_term`]'s candidate loop:
+/// tests a group of a cell's candidates as one vector and compresses those
+/// in the mask and within range to the end of the chunk, in order.
 #[cfg(target_arch = "x86_64")]
-struct ListedPairs<'a, const D: usize> {
+trait CandidateGroups: pulp::Simd {
+    /// Candidates per group: the `f64` lanes of one vector.
+    const GROUP: usize;
+
+    /// Group `g` (candidates `GROUP·g ..`) of the cell's components `xs`
+    /// and `tags`: `z = x_j − x_i`, `|z|²` (summed as
+    /// [`Vector::norm_squared`] sums it) and `clip` (`+∞` where φ_a
+    /// attracts, else 0), of the lanes whose bit of `lanes` is set and with
+    /// `|z|² < range²` (a candidate not sensed is at `+∞`, never within
+    /// range), written to `chunk` from pair `len` on, in order. Returns how
+    /// many; the chunk's numbers past them are left undefined.
+    fn put_group<const D: usize>(
+        self,
+        sensing: &Sensing<D>,
+        xs: &[&[f64]; D],
+        tags: &[u32],
+        g: usize,
+        lanes: u8,
+        chunk: &mut PairChunk<D>,
+        len: usize,
+    ) -> usize;
+}
+
+/// AVX-512: eight candidates per group, compressed by `vcompresspd`.
+#[cfg(target_arch = "x86_64")]
+impl CandidateGroups for pulp::x86::V4 {
+    const GROUP: usize = 8;
+
+    #[inline(always)]
+    fn put_group<const D: usize>(
+        self,
+        s: &Sensing<D>,
+        xs: &[&[f64]; D],
+        tags: &[u32],
+        g: usize,
+        lanes: u8,
+        chunk: &mut PairChunk<D>,
+        len: usize,
+    ) -> usize {
+        use pulp::cast;
+        use std::arch::x86_64::{__m256i, __m512d};
+        let f = self.avx512f;
+        let zc: [__m512d; D] =
+            std::array::from_fn(|c| f._mm512_sub_pd(cast(xs[c].as_chunks::<8>().0[g]), f._mm512_set1_pd(s.x_i[c])));
+        let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
+        for zc in &zc[1..] {
+            r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
+        }
+        let t: __m256i = cast(tags.as_chunks::<8>().0[g]);
+        let same = f._mm256_cmpeq_epi32_mask(t, cast([s.alliance; 8]));
+        let keep = f._mm512_cmplt_pd_mask(r2, f._mm512_set1_pd(s.range2)) & lanes;
+        let (if_same, if_other) = (0u8.wrapping_sub(s.if_same as u8), 0u8.wrapping_sub(s.if_other as u8));
+        let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), f._mm512_set1_pd(f64::INFINITY));
+        let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
+            let packed: [f64; 8] = cast(f._mm512_maskz_compress_pd(keep, v));
+            to[len..len + 8].copy_from_slice(&packed);
+        };
+        for (to, &v) in chunk.z.iter_mut().zip(&zc) {
+            put(to, v);
+        }
+        put(&mut chunk.z2, r2);
+        put(&mut chunk.clip, attract);
+        keep.count_ones() as usize
+    }
+}
+
+/// For each 4-bit mask, the 32-bit lanes that move the `f64` lanes it
+/// selects to the front of a vector in order (`vpermd`): AVX2's stand-in
+/// for a compress instruction. The lanes after them repeat lane 0.
+#[cfg(target_arch = "x86_64")]
+const LEFT_PACK: [[u32; 8]; 16] = {
+    let mut table = [[0u32; 8]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let mut to = 0;
+        let mut lane = 0;
+        while lane < 4 {
+            if mask >> lane & 1 == 1 {
+                table[mask][2 * to] = 2 * lane as u32;
+                table[mask][2 * to + 1] = 2 * lane as u32 + 1;
+                to += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
+
+/// AVX2: four candidates per group, compressed by a permutation from
+/// [`LEFT_PACK`].
+#[cfg(target_arch = "x86_64")]
+impl CandidateGroups for pulp::x86::V3 {
+    const GROUP: usize = 4;
+
+    #[inline(always)]
+    fn put_group<const D: usize>(
+        self,
+        s: &Sensing<D>,
+        xs: &[&[f64]; D],
+        tags: &[u32],
+        g: usize,
+        lanes: u8,
+        chunk: &mut PairChunk<D>,
+        len: usize,
+    ) -> usize {
+        use pulp::cast;
+        use std::arch::x86_64::{__m128i, __m256d, __m256i};
+        let (avx, avx2) = (self.avx, self.avx2);
+        let zc: [__m256d; D] =
+            std::array::from_fn(|c| avx._mm256_sub_pd(cast(xs[c].as_chunks::<4>().0[g]), avx._mm256_set1_pd(s.x_i[c])));
+        let mut r2 = avx._mm256_mul_pd(zc[0], zc[0]);
+        for zc in &zc[1..] {
+            r2 = avx._mm256_add_pd(r2, avx._mm256_mul_pd(*zc, *zc));
+        }
+        // `_CMP_LT_OQ`: false for NaN, as `<` is.
+        let within = avx._mm256_movemask_pd(avx._mm256_cmp_pd::<0x11>(r2, avx._mm256_set1_pd(s.range2)));
+        let keep = within as u8 & lanes;
+        // The tags compared as 32-bit lanes, widened to the 64-bit lanes'
+        // masks; `clip` the bits of +∞ where φ_a attracts.
+        let t: __m128i = cast(tags.as_chunks::<4>().0[g]);
+        let same = avx2._mm256_cvtepi32_epi64(self.sse2._mm_cmpeq_epi32(t, cast([s.alliance; 4])));
+        let all = |on: bool| -> __m256i { cast([0u64.wrapping_sub(on as u64); 4]) };
+        let attract = avx2._mm256_or_si256(
+            avx2._mm256_and_si256(same, all(s.if_same)),
+            avx2._mm256_andnot_si256(same, all(s.if_other)),
+        );
+        let clip = avx2._mm256_and_si256(attract, cast([f64::INFINITY.to_bits(); 4]));
+        let order: __m256i = cast(LEFT_PACK[keep as usize]);
+        let put = |to: &mut [f64; LISTED_CHUNK], v: __m256i| {
+            let packed: [f64; 4] = cast(avx2._mm256_permutevar8x32_epi32(v, order));
+            to[len..len + 4].copy_from_slice(&packed);
+        };
+        for (to, &v) in chunk.z.iter_mut().zip(&zc) {
+            put(to, cast(v));
+        }
+        put(&mut chunk.z2, cast(r2));
+        put(&mut chunk.clip, clip);
+        keep.count_ones() as usize
+    }
+}
+
+/// The arguments of [`ControlLaw::add_listed_pair_term`] on a wide level.
+#[cfg(target_arch = "x86_64")]
+struct ListedPairs<'a, W, const D: usize> {
     law: &'a ControlLaw,
-    v4: pulp::x86::V4,
+    width: W,
     u: Vector<D>,
     x_i: &'a Vector<D>,
     listed: Listed<'a, D>,
+    chunk: &'a mut PairChunk<D>,
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<const D: usize> pulp::WithSimd for ListedPairs<'_, D> {
+impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D> {
     type Output = Vector<D>;
 
-    /// Eight of the cell's candidates per turn, for every half word of the
-    /// mask with a bit set: their positions and tags loaded as vectors,
-    /// `z = x_j − x_i` and `|z|²` (summed as [`Vector::norm_squared`] sums
-    /// it), the lanes in the mask and within range kept and compressed to
-    /// the front, written at the chunk's end (a candidate not sensed is at
-    /// `+∞`, never within range). A chunk of [`PAIR_CHUNK`] pairs goes to the
-    /// kernel as soon as it is full and the overflow moves to the front: the
-    /// chunks of [`ControlLaw::add_pair_term`], pair for pair.
+    /// [`CandidateGroups::GROUP`] of the cell's candidates per turn, for
+    /// every group of the mask with a bit set. A chunk of [`PAIR_CHUNK`]
+    /// pairs goes to the kernel as soon as it is full and the overflow
+    /// moves to the front: the chunks of [`ControlLaw::add_pair_term`],
+    /// pair for pair.
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
         use crate::neighbors::WORD;
-        use pulp::cast;
-        use std::arch::x86_64::{__m256i, __m512d};
-        let ListedPairs { law, v4, mut u, x_i, listed } = self;
+        let ListedPairs { law, width, mut u, x_i, listed, chunk } = self;
         let Listed { mask, cell, alliance, shaped } = listed;
-        let f = v4.avx512f;
-        let mut z = [[0.0; LISTED_CHUNK]; D];
-        let mut z2 = [0.0; LISTED_CHUNK];
-        let mut clip = [0.0; LISTED_CHUNK];
+        let sensing = Sensing {
+            x_i: std::array::from_fn(|c| x_i[c]),
+            range2: law.pair.range * law.pair.range,
+            alliance,
+            if_same: law.attracts(true, shaped),
+            if_other: law.attracts(false, shaped),
+        };
+        let xs: [&[f64]; D] = std::array::from_fn(|c| cell.component(c));
+        let tags = cell.tags();
+        let per_word = WORD / W::GROUP;
+        let group_bits = (1u32 << W::GROUP) - 1;
         let mut len = 0;
-        let range2 = f._mm512_set1_pd(law.pair.range * law.pair.range);
-        let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_i[c]));
-        let infinity = f._mm512_set1_pd(f64::INFINITY);
-        let own_tag: __m256i = cast([alliance; GROUP]);
-        // The lanes where φ_a attracts, by [`ControlLaw::attracts`].
-        let if_same: u8 = if law.attracts(true, shaped) { 0xff } else { 0 };
-        let if_other: u8 = if law.attracts(false, shaped) { 0xff } else { 0 };
-        let xs: [&[[f64; GROUP]]; D] = std::array::from_fn(|c| cell.component(c).as_chunks::<GROUP>().0);
-        let tags = cell.tags().as_chunks::<GROUP>().0;
         for (w, &word) in cell.selectable(mask).iter().enumerate() {
-            for h in 0..WORD / GROUP {
-                let lanes = (word >> (GROUP * h)) as u8;
+            for h in 0..per_word {
+                let lanes = (word as u32 >> (W::GROUP * h) & group_bits) as u8;
                 if lanes == 0 {
                     continue;
                 }
-                let g = w * (WORD / GROUP) + h;
-                let zc: [__m512d; D] = std::array::from_fn(|c| f._mm512_sub_pd(cast(xs[c][g]), own[c]));
-                let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
-                for zc in &zc[1..] {
-                    r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
-                }
-                let t: __m256i = cast(tags[g]);
-                let same = f._mm256_cmpeq_epi32_mask(t, own_tag);
-                let keep = f._mm512_cmplt_pd_mask(r2, range2) & lanes;
-                let attract = f._mm512_maskz_mov_pd((same & if_same) | (!same & if_other), infinity);
-                let put = |to: &mut [f64; LISTED_CHUNK], v: __m512d| {
-                    let packed: [f64; GROUP] = cast(f._mm512_maskz_compress_pd(keep, v));
-                    to[len..len + GROUP].copy_from_slice(&packed);
-                };
-                for (to, &v) in z.iter_mut().zip(&zc) {
-                    put(to, v);
-                }
-                put(&mut z2, r2);
-                put(&mut clip, attract);
-                len += keep.count_ones() as usize;
+                len += width.put_group(&sensing, &xs, tags, w * per_word + h, lanes, chunk, len);
                 if len >= PAIR_CHUNK {
-                    u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len: PAIR_CHUNK }
-                        .with_simd(v4);
+                    let PairChunk { z, z2, clip } = &mut *chunk;
+                    u += PairForces { pair: &law.pair, z, z2, clip, len: PAIR_CHUNK }.with_simd(width);
                     len -= PAIR_CHUNK;
-                    for a in z.iter_mut().chain([&mut z2, &mut clip]) {
+                    for a in z.iter_mut().chain([z2, clip]) {
                         a.copy_within(PAIR_CHUNK..PAIR_CHUNK + len, 0);
                     }
                 }
             }
         }
         if len > 0 {
-            u += PairForces { pair: &law.pair, z: &mut z, z2: &mut z2, clip: &clip, len }.with_simd(v4);
+            let PairChunk { z, z2, clip } = &mut *chunk;
+            u += PairForces { pair: &law.pair, z, z2, clip, len }.with_simd(width);
         }
         u
     }
@@ -612,8 +777,9 @@ mod tests {
         assert_relative_eq!(u[1], lead_y + 10.0 + 10.0, max_relative = 1e-14);
     }
 
-    /// The listed pair term (on AVX-512: eight of the cell's candidates per
-    /// turn, those in the mask and in range compressed) against the iterator
+    /// The listed pair term (a vector of the cell's candidates per turn on
+    /// AVX2 and AVX-512, those in the mask and in range compressed; one
+    /// per turn at the SSE2 level) against the iterator
     /// form over the same agents: the same bits, for lists from empty to
     /// several chunks long, masks from empty to full, failed, padding and
     /// cross-alliance candidates mixed in, shaped or not, both
@@ -632,6 +798,8 @@ mod tests {
             .collect();
         let sizes = [0, 1, 2, 3, 5, 10, 25, 40].into_iter();
         let cases: Vec<(usize, f64)> = sizes.flat_map(|w| [0.0, 0.1, 0.35, 0.8, 1.0].map(|d| (w, d))).collect();
+        // One chunk for every call, as a thread keeps it.
+        let mut chunk = PairChunk::new();
         for between in [BetweenAlliances::Repulsive, BetweenAlliances::Full] {
             let law = law(between);
             for &(words, density) in &cases {
@@ -657,7 +825,7 @@ mod tests {
                             Sensed { x: Vector::<D>::from(s.x), attract: law.attracts(s.tag == alliance, shaped) }
                         });
                     let want = law.add_pair_term(u0, &x_i, sensed);
-                    let got = law.add_listed_pair_term(u0, &x_i, listed);
+                    let got = law.add_listed_pair_term(u0, &x_i, listed, &mut chunk);
                     let bits = |v: Vector<D>| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
                     let n = list.len();
                     assert_eq!(bits(got), bits(want), "{between:?}, {n} of {words} words, alliance {alliance}");
@@ -668,10 +836,17 @@ mod tests {
 
     #[test]
     fn the_listed_pair_term_has_the_bits_of_the_iterated_one() {
-        for seed in 0..4 {
-            listed_equals_iterated::<2>(seed);
-            listed_equals_iterated::<3>(seed);
+        // At every level this processor runs: the one-at-a-time loop, four
+        // candidates per turn (AVX2) and eight (AVX-512).
+        let _cap = crate::simd::tests::LEVEL.lock().unwrap_or_else(|e| e.into_inner());
+        for level in crate::simd::available() {
+            crate::simd::set_level(Some(level)).unwrap();
+            for seed in 0..4 {
+                listed_equals_iterated::<2>(seed);
+                listed_equals_iterated::<3>(seed);
+            }
         }
+        crate::simd::set_level(None).unwrap();
     }
 
     #[test]

@@ -37,7 +37,9 @@ use std::cell::RefCell;
 use std::sync::Mutex;
 
 use crate::comm::{Comm, CommConfig, Network, Received};
-use crate::control::{AgentInputs, AgentState, ControlLaw, LeaderMessage, Limits, Listed, NeighborMessage, Sensed};
+use crate::control::{
+    AgentInputs, AgentState, ControlLaw, LeaderMessage, Limits, Listed, NeighborMessage, PairChunk, Sensed,
+};
 use crate::error::ModelError;
 use crate::events::{Action, Event, Record};
 use crate::integrate::OdeSystem;
@@ -641,7 +643,7 @@ impl<const D: usize> Model<D> {
                         copy.0 = key;
                     }
                     let listed = Listed { mask: list.mask(k), cell: &copy.1, alliance: a_tag, shaped };
-                    self.law.add_listed_pair_term(l.u, &own.x, listed)
+                    self.law.add_listed_pair_term(l.u, &own.x, listed, &mut copy.2)
                 });
                 let u = if plain {
                     let (row, on) = graph.row(k);
@@ -914,8 +916,9 @@ impl<const D: usize> Model<D> {
     }
 }
 
-/// A copy of a cell's candidates and the key of the cell it holds.
-type CellCopy<const D: usize> = (Option<CellKey>, CellCandidates<D>);
+/// A copy of a cell's candidates, the key of the cell it holds, and the
+/// pair term's chunk (scratch).
+type CellCopy<const D: usize> = (Option<CellKey>, CellCandidates<D>, PairChunk<D>);
 
 thread_local! {
     /// The [`CellCopy`] of the cell whose agents this thread is computing
@@ -929,7 +932,7 @@ fn with_cell_copy<const D: usize, R>(f: impl FnOnce(&mut CellCopy<D>) -> R) -> R
     CELL_COPY.with_borrow_mut(|held| match held.as_mut().and_then(|c| c.downcast_mut::<CellCopy<D>>()) {
         Some(copy) => f(copy),
         None => {
-            let mut copy: CellCopy<D> = (None, CellCandidates::new());
+            let mut copy: CellCopy<D> = (None, CellCandidates::new(), PairChunk::new());
             let out = f(&mut copy);
             *held = Some(Box::new(copy));
             out

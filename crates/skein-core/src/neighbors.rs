@@ -23,7 +23,7 @@
 //! the skin and whenever the lists were built. A build sorts the candidates
 //! once per cell, not once per point (every point of a cell has the same
 //! `3^D` cells around it), and filters each point's list from them in that
-//! order, eight candidates per turn with AVX-512. The lists are held that
+//! order, eight candidates per turn with AVX-512, four with AVX2. The lists are held that
 //! way too ([`Candidates`]): each cell's candidates once, and per point a
 //! mask with one bit per candidate of its cell. In a gathered 2-D swarm
 //! (about 24 points per cell, 216 candidates per cell, 75 per point) that
@@ -407,9 +407,6 @@ impl Iterator for Bits {
     }
 }
 
-/// Candidates tested per turn by [`Around::pick`]: one AVX-512 vector of `f64`.
-const LANES: usize = 8;
-
 /// The points of the `3^D` cells around one cell, sorted by point index,
 /// with their positions side by side: every point of the cell has the same
 /// candidates, so a build sorts them once per cell instead of once per
@@ -464,12 +461,18 @@ impl Around {
     /// candidates) and pushes `[k, s]` to `near` for those with
     /// `|x_s − x_k|² < near2` and `p_k < p_s`; `x_k` and `p_k` are slot
     /// `k`'s position and point. Returns how many are in the mask. Eight
-    /// candidates per turn with AVX-512, one otherwise: the same distances
-    /// to the bit, so the same lists.
+    /// candidates per turn with AVX-512, four with AVX2, one otherwise
+    /// ([`PickGroups`]): the same distances to the bit, so the same lists.
     fn pick<const D: usize>(&self, pick: Pick<D>, masks: &mut Vec<u16>, near: &mut Vec<[u32; 2]>) -> usize {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v4) = crate::simd::avx512() {
-            return pulp::Simd::vectorize(v4, PickWide { v4, around: self, pick, masks, near });
+        match crate::simd::wide() {
+            crate::simd::Wide::Avx512(width) => {
+                return pulp::Simd::vectorize(width, PickWide { width, around: self, pick, masks, near });
+            }
+            crate::simd::Wide::Avx2(width) => {
+                return pulp::Simd::vectorize(width, PickWide { width, around: self, pick, masks, near });
+            }
+            crate::simd::Wide::None => {}
         }
         self.pick_one_at_a_time(pick, masks, near)
     }
@@ -518,10 +521,72 @@ struct Pick<const D: usize> {
     near2: f64,
 }
 
-/// [`Around::pick`] on AVX-512.
+/// One width of [`Around::pick`]: tests a group of candidates as one vector.
 #[cfg(target_arch = "x86_64")]
-struct PickWide<'a, const D: usize> {
-    v4: pulp::x86::V4,
+trait PickGroups: pulp::Simd {
+    /// Candidates per group: the `f64` lanes of one vector (a divisor of
+    /// [`WORD`]).
+    const GROUP: usize;
+
+    /// For candidates `at .. at + GROUP` of `around` (`at` a multiple of
+    /// `GROUP`), `|x_s − x_k|²` summed over the components as the
+    /// one-at-a-time loop sums it, and one bit per candidate: those with
+    /// `|x_s − x_k|² < reach2` and `s ≠ k`, and those with `|x_s − x_k|² <
+    /// near2`.
+    fn test_group<const D: usize>(self, around: &Around, pick: &Pick<D>, at: usize) -> (u16, u16);
+}
+
+#[cfg(target_arch = "x86_64")]
+impl PickGroups for pulp::x86::V4 {
+    const GROUP: usize = 8;
+
+    #[inline(always)]
+    fn test_group<const D: usize>(self, around: &Around, pick: &Pick<D>, at: usize) -> (u16, u16) {
+        use pulp::cast;
+        use std::arch::x86_64::__m256i;
+        let f = self.avx512f;
+        let padded = around.slot.len();
+        let mut r2 = f._mm512_setzero_pd();
+        for c in 0..D {
+            let xc = around.x[c * padded..(c + 1) * padded].as_chunks::<8>().0[at / 8];
+            let d = f._mm512_sub_pd(cast(xc), f._mm512_set1_pd(pick.x_k[c]));
+            r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(d, d));
+        }
+        let slot: __m256i = cast(around.slot.as_chunks::<8>().0[at / 8]);
+        let keep = f._mm512_cmplt_pd_mask(r2, f._mm512_set1_pd(pick.reach2))
+            & f._mm256_cmpneq_epi32_mask(slot, cast([pick.k; 8]));
+        (keep as u16, f._mm512_cmplt_pd_mask(r2, f._mm512_set1_pd(pick.near2)) as u16)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl PickGroups for pulp::x86::V3 {
+    const GROUP: usize = 4;
+
+    #[inline(always)]
+    fn test_group<const D: usize>(self, around: &Around, pick: &Pick<D>, at: usize) -> (u16, u16) {
+        use pulp::cast;
+        use std::arch::x86_64::__m128i;
+        let avx = self.avx;
+        let padded = around.slot.len();
+        let mut r2 = avx._mm256_setzero_pd();
+        for c in 0..D {
+            let xc = around.x[c * padded..(c + 1) * padded].as_chunks::<4>().0[at / 4];
+            let d = avx._mm256_sub_pd(cast(xc), avx._mm256_set1_pd(pick.x_k[c]));
+            r2 = avx._mm256_add_pd(r2, avx._mm256_mul_pd(d, d));
+        }
+        // `_CMP_LT_OQ`: false for NaN, as `<` is.
+        let below = |r: f64| avx._mm256_movemask_pd(avx._mm256_cmp_pd::<0x11>(r2, avx._mm256_set1_pd(r))) as u16;
+        let slot: __m128i = cast(around.slot.as_chunks::<4>().0[at / 4]);
+        let me = self.sse._mm_movemask_ps(cast(self.sse2._mm_cmpeq_epi32(slot, cast([pick.k; 4])))) as u16;
+        (below(pick.reach2) & !me & 0xf, below(pick.near2))
+    }
+}
+
+/// [`Around::pick`] on a wide level.
+#[cfg(target_arch = "x86_64")]
+struct PickWide<'a, W, const D: usize> {
+    width: W,
     around: &'a Around,
     pick: Pick<D>,
     masks: &'a mut Vec<u16>,
@@ -529,48 +594,32 @@ struct PickWide<'a, const D: usize> {
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<const D: usize> pulp::WithSimd for PickWide<'_, D> {
+impl<W: PickGroups, const D: usize> pulp::WithSimd for PickWide<'_, W, D> {
     /// How many candidates the mask keeps.
     type Output = usize;
 
-    /// Per group of eight: `|x_s − x_k|²` summed over the components as the
-    /// one-at-a-time loop sums it, the comparison's mask the group's byte of
-    /// the mask word.
+    /// [`PickGroups::GROUP`] candidates per turn, the group's bits of the
+    /// mask word from the comparison; the close pairs, rare, tested for
+    /// `p_k < p_s` one by one.
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> usize {
-        use pulp::cast;
-        use std::arch::x86_64::{__m256i, __m512d};
-        let PickWide { v4, around, pick, masks, near } = self;
-        let Pick { x_k, k, p_k, reach2, near2 } = pick;
-        let f = v4.avx512f;
-        let padded = around.slot.len();
-        let own: [__m512d; D] = std::array::from_fn(|c| f._mm512_set1_pd(x_k[c]));
-        let (reach, close) = (f._mm512_set1_pd(reach2), f._mm512_set1_pd(near2));
-        let (me, above): (__m256i, __m256i) = (cast([k; LANES]), cast([p_k; LANES]));
-        let (slots, _) = around.slot.as_chunks::<LANES>();
-        let (points, _) = around.point.as_chunks::<LANES>();
+        let PickWide { width, around, pick, masks, near } = self;
         let mut kept = 0;
         let mut word = 0u16;
-        for (g, (slot, point)) in slots.iter().zip(points).enumerate() {
-            let at = g * LANES;
-            let mut r2 = f._mm512_setzero_pd();
-            for (c, own) in own.iter().enumerate() {
-                let xc: [f64; LANES] = std::array::from_fn(|m| around.x[c * padded + at + m]);
-                let d = f._mm512_sub_pd(cast(xc), *own);
-                r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(d, d));
-            }
-            let slot: __m256i = cast(*slot);
-            let keep = f._mm512_cmplt_pd_mask(r2, reach) & f._mm256_cmpneq_epi32_mask(slot, me);
-            // Two groups to a word (`padded` is a multiple of WORD = 2 · LANES).
-            word |= (keep as u16) << (at % WORD);
-            if at % WORD == LANES {
+        for at in (0..around.slot.len()).step_by(W::GROUP) {
+            let (keep, mut closer) = width.test_group(around, &pick, at);
+            // `padded` is a multiple of WORD, which GROUP divides.
+            word |= keep << (at % WORD);
+            if at % WORD == WORD - W::GROUP {
                 masks.push(word);
                 kept += word.count_ones() as usize;
                 word = 0;
             }
-            let mut closer = f._mm512_cmplt_pd_mask(r2, close) & f._mm256_cmplt_epu32_mask(above, cast(*point));
             while closer != 0 {
-                near.push([k, around.slot[at + closer.trailing_zeros() as usize]]);
+                let m = at + closer.trailing_zeros() as usize;
+                if pick.p_k < around.point[m] {
+                    near.push([pick.k, around.slot[m]]);
+                }
                 closer &= closer - 1;
             }
         }
@@ -1362,12 +1411,22 @@ mod tests {
         }
     }
 
-    /// The two forms of [`Around::pick`] keep the same slots and close pairs
-    /// over every point of a cloud with coincident points and pairs exactly
-    /// at either radius.
+    /// The wide forms of [`Around::pick`] (AVX2 and AVX-512, those this
+    /// processor runs) keep the slots and close pairs of the one-at-a-time
+    /// form over every point of a cloud with coincident points and pairs
+    /// exactly at either radius.
     #[cfg(target_arch = "x86_64")]
-    fn both_pickers_agree<const D: usize>(seed: u64) {
-        let Some(v4) = pulp::x86::V4::try_new() else { return };
+    fn wide_pickers_agree<const D: usize>(seed: u64) {
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            pickers_agree::<_, D>(seed, v3);
+        }
+        if let Some(v4) = pulp::x86::V4::try_new() {
+            pickers_agree::<_, D>(seed, v4);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    fn pickers_agree<W: PickGroups, const D: usize>(seed: u64, width: W) {
         let (n, reach, near_reach) = (700, 1.5, 0.6);
         let mut x = cloud::<D>(seed, n, 9.0);
         for m in 0..20 {
@@ -1392,7 +1451,7 @@ mod tests {
             let (mut wide, mut wide_near) = (vec![7], Vec::new());
             let masks = &mut wide;
             let wide_kept =
-                pulp::Simd::vectorize(v4, PickWide { v4, around: &around, pick, masks, near: &mut wide_near });
+                pulp::Simd::vectorize(width, PickWide { width, around: &around, pick, masks, near: &mut wide_near });
             assert_eq!(one, wide, "slot {k}");
             assert_eq!(one_near, wide_near, "slot {k}");
             assert_eq!(one_kept, wide_kept);
@@ -1406,10 +1465,10 @@ mod tests {
 
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_wide_picker_keeps_what_the_one_at_a_time_picker_keeps() {
+    fn the_wide_pickers_keep_what_the_one_at_a_time_picker_keeps() {
         for seed in 0..3 {
-            both_pickers_agree::<2>(seed);
-            both_pickers_agree::<3>(seed);
+            wide_pickers_agree::<2>(seed);
+            wide_pickers_agree::<3>(seed);
         }
     }
 

@@ -21,17 +21,20 @@
 //! (and on aarch64); at the SSE2 level it is a call to the C library's
 //! `fma`, correctly rounded too but slower (docs/performance.md).
 //!
-//! **Two loops written for AVX-512 alone.** The loop that fills the
-//! kernel's chunks from an agent's Verlet list
-//! ([`crate::control::ControlLaw::add_listed_pair_term`]) reads eight of
+//! **Two loops written per width.** The loop that fills the kernel's
+//! chunks from an agent's Verlet list
+//! ([`crate::control::ControlLaw::add_listed_pair_term`]) reads a vector of
 //! the candidates of the agent's cell per turn from their copy
-//! ([`crate::neighbors::CellCandidates`]) and compresses those in its mask
-//! and within range into the chunk (`vcompresspd`, an instruction AVX2
-//! lacks) where [`avx512`] gives the token; elsewhere it runs one candidate
-//! per turn. The Verlet lists' build ([`crate::neighbors::VerletList`])
-//! tests eight of a cell's candidates per turn and keeps the comparison's
-//! mask as the point's list. Both forms keep the same pairs in the same
-//! order, so the chunks, the lists and the bits are the same (tested).
+//! ([`crate::neighbors::CellCandidates`]), eight with AVX-512 and four with
+//! AVX2, and compresses those in its mask and within range into the chunk:
+//! `vcompresspd` on AVX-512, a permutation from a table of the 16 masks of
+//! four lanes on AVX2, which has no compress instruction. The Verlet lists'
+//! build ([`crate::neighbors::VerletList`]) tests a vector of a cell's
+//! candidates per turn and keeps the comparison's mask as the point's
+//! list. [`wide`] gives the token of the level that runs; at the SSE2
+//! level both run one candidate per turn. Every form keeps the same pairs
+//! in the same order, so the chunks, the lists and the bits are the same
+//! (tested at every level the processor has).
 //!
 //! [`set_level`] caps the width for the whole process (to compare them, or
 //! to measure one); [`level`] says which one runs.
@@ -134,14 +137,27 @@ fn tokens() -> (Option<pulp::x86::V3>, Option<pulp::x86::V4>) {
     *TOKENS.get_or_init(|| (pulp::x86::V3::try_new(), pulp::x86::V4::try_new()))
 }
 
-/// The AVX-512 token where [`level`] is [`Level::Avx512`], for code written
-/// for that width alone (it must give the bits of the others).
+/// The token of the level [`level`] runs, for code written per width (it
+/// must give the bits of the others).
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+pub enum Wide {
+    /// [`Level::Avx512`].
+    Avx512(pulp::x86::V4),
+    /// [`Level::Avx2`].
+    Avx2(pulp::x86::V3),
+    /// [`Level::Sse2`]: the plain loops.
+    None,
+}
+
+/// [`Wide`] for [`level`].
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub fn avx512() -> Option<pulp::x86::V4> {
-    match level() {
-        Level::Avx512 => tokens().1,
-        _ => None,
+pub fn wide() -> Wide {
+    match (level(), tokens()) {
+        (Level::Avx512, (_, Some(v4))) => Wide::Avx512(v4),
+        (Level::Avx2, (Some(v3), _)) => Wide::Avx2(v3),
+        _ => Wide::None,
     }
 }
 
@@ -158,11 +174,15 @@ pub fn dispatch<Op: WithSimd>(op: Op) -> Op::Output {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// Held by the unit tests that set the level, so that each sees its own.
+    pub(crate) static LEVEL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
     #[test]
     fn names_and_the_cap() {
+        let _cap = LEVEL.lock().unwrap_or_else(|e| e.into_inner());
         for l in Level::ALL {
             assert_eq!(Level::parse(l.as_str()), Some(l));
         }

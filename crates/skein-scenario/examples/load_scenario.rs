@@ -35,7 +35,11 @@ fn run<const D: usize>(built: Built<D>) -> Result<Last, String> {
 }
 
 fn main() -> Result<(), String> {
-    let arg = std::env::args().nth(1);
+    load_and_run(std::env::args().nth(1))
+}
+
+/// The example on `arg` (a file or a preset's name; `None`: the default).
+fn load_and_run(arg: Option<String>) -> Result<(), String> {
     let (text, origin) = match arg {
         Some(a) if std::path::Path::new(&a).is_file() => {
             (std::fs::read_to_string(&a).map_err(|e| format!("reading {a}: {e}"))?, a)
@@ -66,6 +70,8 @@ fn main() -> Result<(), String> {
 mod tests {
     #[test]
     fn the_example_runs() {
-        super::main().unwrap();
+        // Not `main`: the test binary's own arguments (`--quiet` under
+        // `cargo test -q`) are not the example's.
+        super::load_and_run(None).unwrap();
     }
 }
