@@ -393,6 +393,9 @@ impl Fleet {
             flown
         };
         // Every agent over h, in parallel from PARALLEL_MIN_AGENTS on (the fold is order-free).
+        // The closure holds the parallel branch's early return; without the
+        // feature it is called where it is declared.
+        #[cfg_attr(not(feature = "parallel"), allow(clippy::redundant_closure_call))]
         let flown = (|| {
             #[cfg(feature = "parallel")]
             if n >= PARALLEL_MIN_AGENTS {
