@@ -434,9 +434,13 @@ pub struct Listed<'a, const D: usize> {
 /// one more group of the widest (8 candidates).
 const LISTED_CHUNK: usize = PAIR_CHUNK + 8;
 
-/// What the wide candidate loops test a group of candidates against.
+/// What the wide candidate loops test a group of candidates against, and
+/// the cell's candidates.
 #[cfg(target_arch = "x86_64")]
-struct Sensing<const D: usize> {
+struct Sensing<'a, const D: usize> {
+    /// The candidates' components ([`CellCandidates::component`]) and tags.
+    xs: [&'a [f64]; D],
+    tags: &'a [u32],
     /// The sensing agent's position.
     x_i: [f64; D],
     /// The interaction range, squared.
@@ -454,6 +458,7 @@ struct Sensing<const D: usize> {
 /// scratch, kept by the caller from one agent to the next so that no call
 /// clears a kilobyte first.
 #[derive(Debug, Clone)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))] // read by the wide loops only
 pub struct PairChunk<const D: usize> {
     z: [[f64; LISTED_CHUNK]; D],
     z2: [f64; LISTED_CHUNK],
@@ -481,8 +486,8 @@ trait CandidateGroups: pulp::Simd {
     /// Candidates per group: the `f64` lanes of one vector.
     const GROUP: usize;
 
-    /// Group `g` (candidates `GROUP·g ..`) of the cell's components `xs`
-    /// and `tags`: `z = x_j − x_i`, `|z|²` (summed as
+    /// Group `g` (candidates `GROUP·g ..`) of the cell's candidates: `z =
+    /// x_j − x_i`, `|z|²` (summed as
     /// [`Vector::norm_squared`] sums it) and `clip` (`+∞` where φ_a
     /// attracts, else 0), of the lanes whose bit of `lanes` is set and with
     /// `|z|² < range²` (a candidate not sensed is at `+∞`, never within
@@ -490,9 +495,7 @@ trait CandidateGroups: pulp::Simd {
     /// many; the chunk's numbers past them are left undefined.
     fn put_group<const D: usize>(
         self,
-        sensing: &Sensing<D>,
-        xs: &[&[f64]; D],
-        tags: &[u32],
+        s: &Sensing<D>,
         g: usize,
         lanes: u8,
         chunk: &mut PairChunk<D>,
@@ -509,8 +512,6 @@ impl CandidateGroups for pulp::x86::V4 {
     fn put_group<const D: usize>(
         self,
         s: &Sensing<D>,
-        xs: &[&[f64]; D],
-        tags: &[u32],
         g: usize,
         lanes: u8,
         chunk: &mut PairChunk<D>,
@@ -520,12 +521,12 @@ impl CandidateGroups for pulp::x86::V4 {
         use std::arch::x86_64::{__m256i, __m512d};
         let f = self.avx512f;
         let zc: [__m512d; D] =
-            std::array::from_fn(|c| f._mm512_sub_pd(cast(xs[c].as_chunks::<8>().0[g]), f._mm512_set1_pd(s.x_i[c])));
+            std::array::from_fn(|c| f._mm512_sub_pd(cast(s.xs[c].as_chunks::<8>().0[g]), f._mm512_set1_pd(s.x_i[c])));
         let mut r2 = f._mm512_mul_pd(zc[0], zc[0]);
         for zc in &zc[1..] {
             r2 = f._mm512_add_pd(r2, f._mm512_mul_pd(*zc, *zc));
         }
-        let t: __m256i = cast(tags.as_chunks::<8>().0[g]);
+        let t: __m256i = cast(s.tags.as_chunks::<8>().0[g]);
         let same = f._mm256_cmpeq_epi32_mask(t, cast([s.alliance; 8]));
         let keep = f._mm512_cmplt_pd_mask(r2, f._mm512_set1_pd(s.range2)) & lanes;
         let (if_same, if_other) = (0u8.wrapping_sub(s.if_same as u8), 0u8.wrapping_sub(s.if_other as u8));
@@ -576,8 +577,6 @@ impl CandidateGroups for pulp::x86::V3 {
     fn put_group<const D: usize>(
         self,
         s: &Sensing<D>,
-        xs: &[&[f64]; D],
-        tags: &[u32],
         g: usize,
         lanes: u8,
         chunk: &mut PairChunk<D>,
@@ -586,8 +585,9 @@ impl CandidateGroups for pulp::x86::V3 {
         use pulp::cast;
         use std::arch::x86_64::{__m128i, __m256d, __m256i};
         let (avx, avx2) = (self.avx, self.avx2);
-        let zc: [__m256d; D] =
-            std::array::from_fn(|c| avx._mm256_sub_pd(cast(xs[c].as_chunks::<4>().0[g]), avx._mm256_set1_pd(s.x_i[c])));
+        let zc: [__m256d; D] = std::array::from_fn(|c| {
+            avx._mm256_sub_pd(cast(s.xs[c].as_chunks::<4>().0[g]), avx._mm256_set1_pd(s.x_i[c]))
+        });
         let mut r2 = avx._mm256_mul_pd(zc[0], zc[0]);
         for zc in &zc[1..] {
             r2 = avx._mm256_add_pd(r2, avx._mm256_mul_pd(*zc, *zc));
@@ -597,7 +597,7 @@ impl CandidateGroups for pulp::x86::V3 {
         let keep = within as u8 & lanes;
         // The tags compared as 32-bit lanes, widened to the 64-bit lanes'
         // masks; `clip` the bits of +∞ where φ_a attracts.
-        let t: __m128i = cast(tags.as_chunks::<4>().0[g]);
+        let t: __m128i = cast(s.tags.as_chunks::<4>().0[g]);
         let same = avx2._mm256_cvtepi32_epi64(self.sse2._mm_cmpeq_epi32(t, cast([s.alliance; 4])));
         let all = |on: bool| -> __m256i { cast([0u64.wrapping_sub(on as u64); 4]) };
         let attract = avx2._mm256_or_si256(
@@ -645,14 +645,14 @@ impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D
         let ListedPairs { law, width, mut u, x_i, listed, chunk } = self;
         let Listed { mask, cell, alliance, shaped } = listed;
         let sensing = Sensing {
+            xs: std::array::from_fn(|c| cell.component(c)),
+            tags: cell.tags(),
             x_i: std::array::from_fn(|c| x_i[c]),
             range2: law.pair.range * law.pair.range,
             alliance,
             if_same: law.attracts(true, shaped),
             if_other: law.attracts(false, shaped),
         };
-        let xs: [&[f64]; D] = std::array::from_fn(|c| cell.component(c));
-        let tags = cell.tags();
         let per_word = WORD / W::GROUP;
         let group_bits = (1u32 << W::GROUP) - 1;
         let mut len = 0;
@@ -662,7 +662,7 @@ impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D
                 if lanes == 0 {
                     continue;
                 }
-                len += width.put_group(&sensing, &xs, tags, w * per_word + h, lanes, chunk, len);
+                len += width.put_group(&sensing, w * per_word + h, lanes, chunk, len);
                 if len >= PAIR_CHUNK {
                     let PairChunk { z, z2, clip } = &mut *chunk;
                     u += PairForces { pair: &law.pair, z, z2, clip, len: PAIR_CHUNK }.with_simd(width);
