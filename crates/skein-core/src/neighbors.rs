@@ -23,9 +23,9 @@
 //! the skin and whenever the lists were built. A build sorts the candidates
 //! once per cell, not once per point (every point of a cell has the same
 //! `3^D` cells around it), and filters each point's list from them in that
-//! order, eight candidates per turn with AVX-512, four with AVX2. The lists are held that
-//! way too ([`Candidates`]): each cell's candidates once, and per point a
-//! mask with one bit per candidate of its cell. In a gathered 2-D swarm
+//! order, eight candidates per turn with AVX-512, four with AVX2. The lists
+//! are held that way too ([`Candidates`]): each cell's candidates once, and
+//! per point a mask with one bit per candidate of its cell. In a gathered 2-D swarm
 //! (about 24 points per cell, 216 candidates per cell, 75 per point) that
 //! is about 75 bytes per point (its mask 28, its share of the cell's
 //! candidates 37) where a list of 4-byte slots took 300. The pair loop
