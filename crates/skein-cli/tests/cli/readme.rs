@@ -22,7 +22,7 @@
 //!   wall times, speed-ups, RHS/s, pair interactions/s, MB and peak RSS in
 //!   README's Benchmark section and docs/performance.md (`skein bench`,
 //!   `cargo bench -p skein-cli --bench paper_fig4|rhs|tracker|viewer|scale`,
-//!   `cargo bench -p skein-core --bench spectrum`); the swarm presets' wall
+//!   `cargo bench -p skein-core --bench spectrum|pair_term`); the swarm presets' wall
 //!   times and memory (`skein run --preset swarm-100k|swarm-1m`, their
 //!   `summary.json`); the run times in docs/presets.md, docs/hierarchy.md and
 //!   docs/communication.md (`wall_time_s`, `wall ms`); the peak RSS of
