@@ -279,7 +279,14 @@ impl ControlLaw {
         clip: &[f64; PAIR_CHUNK],
         len: usize,
     ) -> Vector<D> {
-        crate::simd::dispatch(PairForces { pair: &self.pair, z, z2, clip, len })
+        let forces = PairForces { pair: &self.pair, z, z2, clip, len };
+        #[cfg(target_arch = "x86_64")]
+        match crate::simd::wide() {
+            crate::simd::Wide::Avx512(width) => return pulp::Simd::vectorize(width, PairForcesAt { forces, width }),
+            crate::simd::Wide::Avx2(width) => return pulp::Simd::vectorize(width, PairForcesAt { forces, width }),
+            crate::simd::Wide::None => {}
+        }
+        crate::simd::dispatch(forces)
     }
 
     /// The control input `u_i` of eq. 13 for one agent, with its shape
@@ -631,7 +638,7 @@ struct ListedPairs<'a, W, const D: usize> {
 }
 
 #[cfg(target_arch = "x86_64")]
-impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D> {
+impl<W: CandidateGroups + PairWeights, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D> {
     type Output = Vector<D>;
 
     /// [`CandidateGroups::GROUP`] of the cell's candidates per turn, for
@@ -665,7 +672,7 @@ impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D
                 len += width.put_group(&sensing, w * per_word + h, lanes, chunk, len);
                 if len >= PAIR_CHUNK {
                     let PairChunk { z, z2, clip } = &mut *chunk;
-                    u += PairForces { pair: &law.pair, z, z2, clip, len: PAIR_CHUNK }.with_simd(width);
+                    u += PairForces { pair: &law.pair, z, z2, clip, len: PAIR_CHUNK }.sum(width);
                     len -= PAIR_CHUNK;
                     for a in z.iter_mut().chain([z2, clip]) {
                         a.copy_within(PAIR_CHUNK..PAIR_CHUNK + len, 0);
@@ -675,7 +682,7 @@ impl<W: CandidateGroups, const D: usize> pulp::WithSimd for ListedPairs<'_, W, D
         }
         if len > 0 {
             let PairChunk { z, z2, clip } = &mut *chunk;
-            u += PairForces { pair: &law.pair, z, z2, clip, len }.with_simd(width);
+            u += PairForces { pair: &law.pair, z, z2, clip, len }.sum(width);
         }
         u
     }
@@ -692,13 +699,14 @@ struct PairForces<'a, const D: usize, const N: usize = PAIR_CHUNK> {
     len: usize,
 }
 
-impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
-    type Output = Vector<D>;
-
-    /// Plain loops over the lanes, vectorised by the compiler for the target
-    /// features of `S` (the same operations in the same order at every width).
+impl<const D: usize, const N: usize> PairForces<'_, D, N> {
+    /// The chunk's sum: its pairs padded to a multiple of 8 with `z = 0`,
+    /// their weights by `width` ([`PairWeights`]), then each component in
+    /// [`PAIR_LANES`] interleaved partial sums. Plain loops apart from the
+    /// weights, vectorised by the compiler for the target features of the
+    /// caller (the same operations in the same order at every width).
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+    fn sum(self, width: impl PairWeights) -> Vector<D> {
         let PairForces { pair: p, z, z2, clip, len } = self;
         // A multiple of PAD (8 ≥ the widest vector, 2·PAIR_LANES), at most
         // PAIR_CHUNK: the loops below then vectorise with no remainder at
@@ -715,9 +723,7 @@ impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
             }
         }
         let mut w = [0.0; PAIR_CHUNK];
-        for k in 0..padded {
-            w[k] = select_min(p.pair_weight(z2[k]), clip[k]);
-        }
+        width.pair_weights(p, &z2[..padded], &clip[..padded], &mut w[..padded]);
         let mut f = Vector::<D>::zeros();
         for c in 0..D {
             let mut acc = [0.0; PAIR_LANES];
@@ -730,6 +736,73 @@ impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
             f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
         f
+    }
+}
+
+impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
+    type Output = Vector<D>;
+
+    /// [`PairForces::sum`] with the plain loop's weights.
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+        self.sum(Plain)
+    }
+}
+
+/// [`PairForces`] with the weights of one width, run by
+/// [`pulp::Simd::vectorize`].
+#[cfg(target_arch = "x86_64")]
+struct PairForcesAt<'a, W, const D: usize> {
+    forces: PairForces<'a, D>,
+    width: W,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<W: PairWeights, const D: usize> pulp::WithSimd for PairForcesAt<'_, W, D> {
+    type Output = Vector<D>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
+        self.forces.sum(self.width)
+    }
+}
+
+/// How one SIMD width computes a chunk's pair weights
+/// `w[k] = min(pair_weight(z2[k]), clip[k])` ([`PairPotential::pair_weight`]),
+/// a multiple of 8 of them; every width gives the same bits.
+trait PairWeights: Copy {
+    fn pair_weights(self, p: &PairPotential, z2: &[f64], clip: &[f64], w: &mut [f64]);
+}
+
+/// The plain loop over [`PairPotential::pair_weight`], vectorised by the
+/// compiler where it runs.
+#[derive(Debug, Clone, Copy)]
+struct Plain;
+
+impl PairWeights for Plain {
+    #[inline(always)]
+    fn pair_weights(self, p: &PairPotential, z2: &[f64], clip: &[f64], w: &mut [f64]) {
+        for ((w, &z2), &clip) in w.iter_mut().zip(z2).zip(clip) {
+            *w = select_min(p.pair_weight(z2), clip);
+        }
+    }
+}
+
+/// AVX-512: the plain loop, which the compiler vectorises eight lanes wide.
+#[cfg(target_arch = "x86_64")]
+impl PairWeights for pulp::x86::V4 {
+    #[inline(always)]
+    fn pair_weights(self, p: &PairPotential, z2: &[f64], clip: &[f64], w: &mut [f64]) {
+        Plain.pair_weights(p, z2, clip, w);
+    }
+}
+
+/// AVX2: four lanes at a time, written out ([`PairPotential::pair_weights_avx2`]).
+#[cfg(target_arch = "x86_64")]
+impl PairWeights for pulp::x86::V3 {
+    #[inline(always)]
+    fn pair_weights(self, p: &PairPotential, z2: &[f64], clip: &[f64], w: &mut [f64]) {
+        p.pair_weights_avx2(self, z2, clip, w);
     }
 }
 

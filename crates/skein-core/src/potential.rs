@@ -63,8 +63,9 @@ pub const DEFAULT_H: f64 = 0.2;
 /// polynomial of degree 15 of `½ sin(π u) = ½ (1 + cos(π t)) − ½` (Remez
 /// exchange in 50-digit arithmetic, levelled error 4.5e-17; 2.4e-16 at
 /// most with its double Horner evaluation against the exact bump, on
-/// 200,001 points of `[0, 1]`). Plain multiply and add: the same bits on
-/// every platform.
+/// 200,001 points of `[0, 1]`). Evaluated by [`bump_sum`] (Estrin's
+/// scheme, fused multiply-adds: the same bits on every platform), within
+/// 4e-16 of the bump (tested).
 const BUMP_POLY: [f64; 8] = [
     1.570796326794895,
     -2.5838563900246925,
@@ -328,15 +329,17 @@ impl PairPotential {
     /// The weight `w = φ_a'(d)/s` of the pair term `φ_a'(d) n_ij = w z` of a
     /// pair at relative position `z` with `|z|² = z2 < range²`, where
     /// `s = sqrt(1 + σ|z|²)` and `d = ‖z‖_σ = |z|²/(s + 1)`: the hot loop of
-    /// the right-hand side, branch-free and with one square root and one
-    /// division. With `q = s + 1`, `p = s q` and
-    /// `m = max(z2 − r_0 q, (z_c − r_0) q) = q (max(d, z_c) − r_0)`, the one
-    /// reciprocal `1/(p m)` gives `1/s`, `d` and `1/(max(d, z_c) − r_0)`;
-    /// the bump is a minimax polynomial (`BUMP_POLY`, by Horner's rule).
+    /// the right-hand side, branch-free, with one square root and two
+    /// divisions. With `q = s + 1`, `p = s q` and
+    /// `m = max(z2 − r_0 q, (z_c − r_0) q) = q (max(d, z_c) − r_0)`, the
+    /// reciprocal `1/(p m)` gives `1/s` and `1/(max(d, z_c) − r_0)`; `d`
+    /// has its own division, so that the bump, a minimax polynomial
+    /// (`bump_sum`, by Estrin's scheme), need not wait for the reciprocal.
     /// Products that are added at once are fused (`f64::mul_add`, one
-    /// rounding, the same bits at every SIMD width). Agrees with
-    /// `action(d)/s` to a few units in the last place (tested), the
-    /// collision cap included.
+    /// rounding, the same bits at every SIMD width;
+    /// `pair_weights_avx2` is the same operations on four
+    /// lanes). Agrees with `action(d)/s` to a few units in the last place
+    /// (tested), the collision cap included.
     #[inline(always)]
     pub fn pair_weight(&self, z2: f64) -> f64 {
         let s = self.sigma.mul_add(z2, 1.0).sqrt();
@@ -344,22 +347,62 @@ impl PairPotential {
         let p = s * q;
         let m = select_max((-self.r0).mul_add(q, z2), self.cap_gap * q);
         let r = 1.0 / (p * m);
-        let inv_p = r * m;
-        let inv_s = q * inv_p;
-        let d = z2 * (s * inv_p);
+        let inv_s = q * (r * m);
+        let d = z2 / q;
         let zc = select_max(d, self.z_cap);
         let b = q * (p * r);
         let f = self.k * (-b).mul_add(b, self.a2);
         // u = ½ − t with t = (zc/r_2 − h)/(1 − h), clamped to [−½, ½].
         let u = select_max(select_min((-zc).mul_add(self.bump_u1, self.bump_u0), 0.5), -0.5);
-        let u2 = u * u;
-        let mut acc = BUMP_POLY[7];
-        for c in BUMP_POLY[..7].iter().rev() {
-            acc = acc.mul_add(u2, *c);
-        }
-        let rho = if zc < self.h_r2 { 1.0 } else { u.mul_add(acc, 0.5) };
+        let rho = if zc < self.h_r2 { 1.0 } else { u.mul_add(bump_sum(u * u), 0.5) };
         let phi = if d < self.r2 { f * rho } else { 0.0 };
         phi * inv_s
+    }
+
+    /// `w[k] = min(pair_weight(z2[k]), clip[k])` for every `k` (a multiple
+    /// of 4 of them), written for AVX2 four lanes at a time: each lane
+    /// runs [`PairPotential::pair_weight`]'s operations in its order (the
+    /// selects as `maxpd`, `minpd`, a blend and a mask, which pick as the
+    /// scalar `if`s do, NaN included), so the bits are the same. The
+    /// compiler does not vectorise the scalar form for AVX2 with the bump
+    /// by Estrin's scheme.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(crate) fn pair_weights_avx2(&self, simd: pulp::x86::V3, z2: &[f64], clip: &[f64], w: &mut [f64]) {
+        use pulp::cast;
+        use std::arch::x86_64::{__m256d, _CMP_LT_OQ};
+        let (avx, fma) = (simd.avx, simd.fma);
+        let all = |v: f64| avx._mm256_set1_pd(v);
+        let (one, half) = (all(1.0), all(0.5));
+        let [c0, c1, c2, c3, c4, c5, c6, c7] = BUMP_POLY.map(all);
+        let (z2s, clips, ws) = (z2.as_chunks::<4>().0, clip.as_chunks::<4>().0, w.as_chunks_mut::<4>().0);
+        for ((z2, clip), w) in z2s.iter().zip(clips).zip(ws) {
+            let z2: __m256d = cast(*z2);
+            let s = avx._mm256_sqrt_pd(fma._mm256_fmadd_pd(all(self.sigma), z2, one));
+            let q = avx._mm256_add_pd(s, one);
+            let p = avx._mm256_mul_pd(s, q);
+            let m =
+                avx._mm256_max_pd(fma._mm256_fmadd_pd(all(-self.r0), q, z2), avx._mm256_mul_pd(all(self.cap_gap), q));
+            let r = avx._mm256_div_pd(one, avx._mm256_mul_pd(p, m));
+            let inv_s = avx._mm256_mul_pd(q, avx._mm256_mul_pd(r, m));
+            let d = avx._mm256_div_pd(z2, q);
+            let zc = avx._mm256_max_pd(d, all(self.z_cap));
+            let b = avx._mm256_mul_pd(q, avx._mm256_mul_pd(p, r));
+            let f = avx._mm256_mul_pd(all(self.k), fma._mm256_fnmadd_pd(b, b, all(self.a2)));
+            let u = fma._mm256_fnmadd_pd(zc, all(self.bump_u1), all(self.bump_u0));
+            let u = avx._mm256_max_pd(avx._mm256_min_pd(u, half), all(-0.5));
+            // bump_sum(u²), as written there.
+            let x = avx._mm256_mul_pd(u, u);
+            let x2 = avx._mm256_mul_pd(x, x);
+            let lo = fma._mm256_fmadd_pd(fma._mm256_fmadd_pd(c3, x, c2), x2, fma._mm256_fmadd_pd(c1, x, c0));
+            let hi = fma._mm256_fmadd_pd(fma._mm256_fmadd_pd(c7, x, c6), x2, fma._mm256_fmadd_pd(c5, x, c4));
+            let sum = fma._mm256_fmadd_pd(hi, avx._mm256_mul_pd(x2, x2), lo);
+            let flat = avx._mm256_cmp_pd::<_CMP_LT_OQ>(zc, all(self.h_r2));
+            let rho = avx._mm256_blendv_pd(fma._mm256_fmadd_pd(u, sum, half), one, flat);
+            let within = avx._mm256_cmp_pd::<_CMP_LT_OQ>(d, all(self.r2));
+            let phi = avx._mm256_and_pd(within, avx._mm256_mul_pd(f, rho));
+            *w = cast(avx._mm256_min_pd(avx._mm256_mul_pd(phi, inv_s), cast(*clip)));
+        }
     }
 
     /// The repulsive part `min(φ_a'(z), 0)`, used between alliances.
@@ -390,6 +433,19 @@ pub(crate) fn select_max(a: f64, b: f64) -> f64 {
 #[inline(always)]
 pub(crate) fn select_min(a: f64, b: f64) -> f64 {
     if a < b { a } else { b }
+}
+
+/// `Σ_k c_k x^k` of [`BUMP_POLY`] at `x = u²`, by Estrin's scheme:
+/// `(c_0 + c_1 x) + x² (c_2 + c_3 x) + x⁴ ((c_4 + c_5 x) + x² (c_6 + c_7 x))`,
+/// fused. Three multiply-adds deep after `x⁴` instead of Horner's seven:
+/// the pair weight's longest chain of dependent operations.
+#[inline(always)]
+fn bump_sum(x: f64) -> f64 {
+    let c = &BUMP_POLY;
+    let x2 = x * x;
+    let lo = c[3].mul_add(x, c[2]).mul_add(x2, c[1].mul_add(x, c[0]));
+    let hi = c[7].mul_add(x, c[6]).mul_add(x2, c[5].mul_add(x, c[4]));
+    hi.mul_add(x2 * x2, lo)
 }
 
 /// Nodes and weights of Gauss–Legendre quadrature on [−1, 1], by Newton's
@@ -581,11 +637,16 @@ mod tests {
 
     #[test]
     fn bump_polynomial_is_the_bump_to_rounding() {
-        // ρ_h at the bump's start, middle and end, and against the cosine form.
+        // ρ_h at the bump's start, middle and end, and against the cosine
+        // form, as the pair weight evaluates it (Estrin's scheme, fused);
+        // plain Horner's rule agrees with it to two units in the last place.
         let rho = |t: f64| {
             let u = 0.5 - t;
-            let acc = BUMP_POLY[..7].iter().rev().fold(BUMP_POLY[7], |a, c| a * u * u + c);
-            0.5 + u * acc
+            let horner = BUMP_POLY[..7].iter().rev().fold(BUMP_POLY[7], |a, c| a * u * u + c);
+            let estrin = u.mul_add(bump_sum(u * u), 0.5);
+            let diff = (estrin - (0.5 + u * horner)).abs();
+            assert!(diff <= 2.5e-16, "t = {t}: {diff:e}");
+            estrin
         };
         assert!((rho(0.0) - 1.0).abs() < 2e-16);
         assert_eq!(rho(0.5), 0.5);
