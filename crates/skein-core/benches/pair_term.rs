@@ -95,9 +95,10 @@ fn main() {
     for level in levels {
         simd::set_level(Some(level)).expect("an available level");
         for (agents, &size) in cells.iter().zip(&sizes) {
-            let pairs: usize = agents.iter().map(|a| a.sensed.len()).sum();
-            let listed: u32 = agents.iter().map(|a| a.mask.iter().map(|w| w.count_ones()).sum::<u32>()).sum();
-            let (pairs, listed) = (pairs as f64 / AGENTS as f64, listed as f64 / AGENTS as f64);
+            let per_agent = |count: usize| count as f64 / AGENTS as f64;
+            let pairs = per_agent(agents.iter().map(|a| a.sensed.len()).sum());
+            let listed =
+                per_agent(agents.iter().map(|a| a.mask.iter().map(|w| w.count_ones() as usize).sum::<usize>()).sum());
             let calls = CALLS * 32 / size / if level == simd::Level::Sse2 { 8 } else { 1 };
             for form in ["listed", "iterated"] {
                 let mut u = Vector::<2>::zeros();
@@ -106,8 +107,8 @@ fn main() {
                     let a = &agents[k % AGENTS];
                     u = match form {
                         "listed" => {
-                            let listed = Listed { mask: &a.mask, cell: &a.cell, alliance: 0, shaped: false };
-                            law.add_listed_pair_term(u, black_box(&x_i), listed, &mut chunk)
+                            let list = Listed { mask: &a.mask, cell: &a.cell, alliance: 0, shaped: false };
+                            law.add_listed_pair_term(u, black_box(&x_i), list, &mut chunk)
                         }
                         _ => law.add_pair_term(u, black_box(&x_i), a.sensed.iter().copied()),
                     };
