@@ -286,7 +286,9 @@ impl ControlLaw {
             crate::simd::Wide::Avx2(width) => return pulp::Simd::vectorize(width, PairForcesAt { forces, width }),
             crate::simd::Wide::None => {}
         }
-        crate::simd::dispatch(forces)
+        // SSE2, x86-64's baseline, or another architecture: no target
+        // features to enable.
+        forces.sum(Plain)
     }
 
     /// The control input `u_i` of eq. 13 for one agent, with its shape
@@ -736,16 +738,6 @@ impl<const D: usize, const N: usize> PairForces<'_, D, N> {
             f[c] = (acc[0] + acc[1]) + (acc[2] + acc[3]);
         }
         f
-    }
-}
-
-impl<const D: usize, const N: usize> pulp::WithSimd for PairForces<'_, D, N> {
-    type Output = Vector<D>;
-
-    /// [`PairForces::sum`] with the plain loop's weights.
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _: S) -> Vector<D> {
-        self.sum(Plain)
     }
 }
 
