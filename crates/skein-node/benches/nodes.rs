@@ -82,7 +82,7 @@ impl Topology {
 }
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    skein_node::ports::free_ports(1).unwrap()
 }
 
 /// Publish → receive latency between two sessions on loopback.

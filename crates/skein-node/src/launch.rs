@@ -156,7 +156,9 @@ pub struct LaunchOptions {
     /// No progress bar.
     pub quiet: bool,
     /// Node `k` (0: the recorder, `id`: agent `id`) listens on
-    /// `base_port + k`; `None`: free ports the OS picks.
+    /// `base_port + k` (with [`LaunchOptions::routers`], the routers on the
+    /// ports after the nodes'); `None`: a block of free ports outside the
+    /// kernel's ephemeral range ([`crate::ports`]).
     pub base_port: Option<u16>,
     /// Authenticate every message with this key folder
     /// ([`crate::keys::generate`]); the drop counters of every node go into
@@ -196,10 +198,10 @@ pub fn load_scenario(path: &Path) -> Result<(Scenario, BuiltModel)> {
     Ok((v.scenario, v.built))
 }
 
-/// A free TCP port on loopback (the OS's pick; released before use).
-fn free_port() -> Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
-    Ok(l.local_addr()?.port())
+/// Ports `first..`: `nodes` for the nodes, then `routers` for the routers.
+fn block(first: u16, nodes: usize, routers: usize) -> (Vec<u16>, Vec<u16>) {
+    let port = |k: usize| first + k as u16;
+    ((0..nodes).map(port).collect(), (nodes..nodes + routers).map(port).collect())
 }
 
 /// The swarm name of a scenario: `[network] swarm`, else its name with
@@ -260,14 +262,25 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     };
     let swarm = swarm_name(&scenario);
     let names = if opts.realtime.is_some() { realtime_names(n) } else { lockstep_names(n) };
-    // Node k listens on ports[k]: 0 the recorder, id agent id, n + 1 the leader.
+    // Node k listens on ports[k]: 0 the recorder, id agent id, n + 1 the
+    // leader; with --routers, alliance a's router on router_ports[a].
     let count = names.len();
-    let ports: Vec<u16> = match opts.base_port {
-        Some(p) if p as usize + count > u16::MAX as usize => {
-            bail!("--base-port {p}: {count} nodes need ports up to {}", p as usize + count)
+    let alliance_of = alliances_of(&built);
+    let router_count = if opts.routers { alliance_of.iter().max().map_or(0, |a| a + 1) } else { 0 };
+    let (ports, router_ports): (Vec<u16>, Vec<u16>) = match opts.base_port {
+        Some(p) if p as usize + count + router_count > u16::MAX as usize => {
+            let what = if router_count > 0 {
+                format!("{count} nodes and {router_count} routers")
+            } else {
+                format!("{count} nodes")
+            };
+            bail!("--base-port {p}: {what} need ports up to {}", p as usize + count + router_count)
         }
-        Some(p) => (0..count as u16).map(|k| p + k).collect(),
-        None => (0..count).map(|_| free_port()).collect::<Result<_>>()?,
+        Some(p) => block(p, count, router_count),
+        None => {
+            let first = crate::ports::free_ports((count + router_count) as u16).context("choosing the nodes' ports")?;
+            block(first, count, router_count)
+        }
     };
     let protocol = match (&opts.tls, opts.udp) {
         (Some(_), _) => "quic",
@@ -307,14 +320,7 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     }
     // The routers (one per alliance) first: a client cannot open before
     // its router is up.
-    let alliance_of = alliances_of(&built);
     let mut routers = Children(Vec::new());
-    let router_ports: Vec<u16> = if opts.routers {
-        let count = alliance_of.iter().max().map_or(0, |a| a + 1);
-        (0..count).map(|_| free_port()).collect::<Result<_>>()?
-    } else {
-        Vec::new()
-    };
     let router_ep = |a: usize| format!("tcp/127.0.0.1:{}", router_ports[a]);
     if by_scenario {
         // The scenario's routers, each placed by its own entry.

@@ -35,6 +35,7 @@ pub mod launch;
 pub mod lockstep;
 pub mod node;
 pub mod placement;
+pub mod ports;
 pub mod realtime;
 pub mod tls;
 pub mod vehicle;

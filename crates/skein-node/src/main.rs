@@ -162,8 +162,9 @@ enum Cmd {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Node k listens on tcp/127.0.0.1:(BASE_PORT + k): 0 the recorder, k agent k
-        /// (default: free ports); an observer can then join the mesh.
+        /// Node k listens on tcp/127.0.0.1:(BASE_PORT + k): 0 the recorder, k agent k,
+        /// then the leader and the routers (default: a free block outside the
+        /// kernel's ephemeral port range); an observer can then join the mesh.
         #[arg(long)]
         base_port: Option<u16>,
         /// Authenticate every message with the key folder of `skein-node keys gen`.

@@ -209,6 +209,12 @@ pub struct AgentReport {
     /// Lateness of the tick computations (wall ms): median, 99th
     /// percentile and largest.
     pub late_ms: [f64; 3],
+    /// Age `t − t_j` of the oldest state (a neighbour's or, for an AA, the
+    /// leader's) the control used at a tick, in simulated seconds: the
+    /// beacon interval plus the network's delay, in the units of the
+    /// latency at which the simulator's radio sweep loses consensus
+    /// (docs/communication.md). Median, 99th percentile and largest.
+    pub state_age_s: [f64; 3],
     /// States published.
     pub published: u64,
     /// Payloads received.
@@ -229,13 +235,16 @@ impl AgentReport {
     /// A one-line summary.
     pub fn line(&self) -> String {
         format!(
-            "{} ticks, {} missed, lateness p50 {:.3} ms p99 {:.3} ms max {:.3} ms, {} published, {} received \
-             ({} rejected), held {} ticks, elected {} times{}",
+            "{} ticks, {} missed, lateness p50 {:.3} ms p99 {:.3} ms max {:.3} ms, oldest state used p50 {:.3} s \
+             p99 {:.3} s max {:.3} s, {} published, {} received ({} rejected), held {} ticks, elected {} times{}",
             self.ticks,
             self.missed,
             self.late_ms[0],
             self.late_ms[1],
             self.late_ms[2],
+            self.state_age_s[0],
+            self.state_age_s[1],
+            self.state_age_s[2],
             self.published,
             self.received,
             self.rejected,
@@ -367,7 +376,7 @@ pub fn agent_dim<const D: usize>(
     let mut gone = vec![false; n];
     let mut leader: Option<Heard<D>> = None;
     let mut report = AgentReport::default();
-    let mut late = Vec::new();
+    let mut samples = TickSamples::default();
     let mut seq = 0u64;
     let mut next_beacon = 0.0;
     let mut holding = false;
@@ -463,7 +472,7 @@ pub fn agent_dim<const D: usize>(
                         Ok(Message::Clock(c)) if c.command == "stop" => {
                             log("stop on the clock key".into());
                             report.t_end = now;
-                            return finish(report, late);
+                            return finish(report, samples);
                         }
                         Ok(_) => {}
                         Err(e) => {
@@ -520,7 +529,7 @@ pub fn agent_dim<const D: usize>(
             log(format!("leaving at t = {t:.3} on {why}; the vehicle holds"));
             report.left = true;
             report.t_end = t;
-            return finish(report, late);
+            return finish(report, samples);
         }
         let state = vehicle.state(t).map_err(|e| anyhow!("agent-{me}: {e}"))?;
         let (x_i, v_i) = (Vector::<D>::from(state.position), Vector::<D>::from(state.velocity));
@@ -604,6 +613,10 @@ pub fn agent_dim<const D: usize>(
                 log(format!("t = {t:.3}: messages again: the controller flies"));
                 holding = false;
             }
+            // The age of the oldest state the control uses.
+            let of_neighbors = model.topology.neighbors(agent).filter_map(|j| held[j]).map(|h| t - h.sent);
+            let of_leader = leader.filter(|_| leader_input.is_some()).map(|h| t - h.sent);
+            samples.state_age_s.push(of_neighbors.chain(of_leader).fold(0.0, f64::max));
             let own = model.agent_state(agent, t, &y);
             let inputs = AgentInputs { own, sensed: &sensed, neighbors: &neighbors, leader: leader_input };
             let u = model.agent_control(agent, t, &inputs);
@@ -619,7 +632,7 @@ pub fn agent_dim<const D: usize>(
             }
         }
         let lateness = (clock.now() - t) / clock.speed;
-        late.push(lateness * 1e3);
+        samples.late_ms.push(lateness * 1e3);
         if lateness > dt / clock.speed {
             report.missed += 1;
         }
@@ -632,11 +645,21 @@ pub fn agent_dim<const D: usize>(
     let (x, v) = (Vector::<D>::from(state.position), Vector::<D>::from(state.velocity));
     publish(&mut endpoint, &model, last + 1, stage::LEAVING, t_end, &x, &v)?;
     vehicle.hold(t_end).map_err(|e| anyhow!("agent-{me}: {e}"))?;
-    finish(report, late)
+    finish(report, samples)
 }
 
-fn finish(mut report: AgentReport, mut late: Vec<f64>) -> Result<AgentReport> {
-    report.late_ms = quantiles(&mut late);
+/// What a run samples at each tick, for the report's quantiles.
+#[derive(Debug, Default)]
+struct TickSamples {
+    /// Lateness of the tick computation (wall ms).
+    late_ms: Vec<f64>,
+    /// Age of the oldest state the control used (simulated s).
+    state_age_s: Vec<f64>,
+}
+
+fn finish(mut report: AgentReport, mut samples: TickSamples) -> Result<AgentReport> {
+    report.late_ms = quantiles(&mut samples.late_ms);
+    report.state_age_s = quantiles(&mut samples.state_age_s);
     Ok(report)
 }
 

@@ -1,6 +1,8 @@
 //! `skein-node launch` on the real-time clock: one process per agent and a
 //! leader process over Zenoh on loopback, each node on its own control
-//! timer (`--speed 5`: five simulated seconds per second). The runs
+//! timer, faster than real time (`--speed`: simulated seconds per wall
+//! second; [`HIERARCHY_12_SPEED`] says why the 12-agent runs go slower
+//! than the 4-agent ones). The runs
 //! converge and end where the simulator's matching radio model ends
 //! (`[comm]` with sampled sensing and extrapolated messages at the
 //! beacon rate); killing an AA elects one new AA over the network, and the
@@ -26,6 +28,20 @@ fn scenario(name: &str) -> PathBuf {
 
 /// One launched run at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The speed of the 12-agent runs. `scripts/realtime-load` measured on
+/// the 2-core host (2026-12-25, 11:00): their 14 processes use 0.72 of its
+/// cores at speed 2 and 1.25 at speed 5 (start-up included). On a busy
+/// host the nodes compute and hear late in wall time, and each wall
+/// millisecond is `speed` simulated ones: with two busy loops beside the
+/// run, speed 5 missed up to 109 of 2001 ticks per node and ended at
+/// velocity errors of 1.6e-9, 5.9e-9 and 6.2e-2 (not converged), where
+/// speed 2 missed at most 7 and ended at 1.2e-11 to 2.6e-11 (the
+/// simulator: 3.7e-12). A converging run's final error falls
+/// exponentially, so a slower convergence shows at t = 40 as orders of
+/// magnitude. The 4-agent paper-fig4 ended within 0.2 % of its quiet run
+/// at speed 5 under the same load.
+const HIERARCHY_12_SPEED: f64 = 2.0;
 
 /// `name` with `t_end` replaced, written into `dir`.
 fn cut(name: &str, t_end: f64, dir: &Path) -> PathBuf {
@@ -67,6 +83,14 @@ fn real_time_and_simulator(path: &Path, dir: &Path, speed: f64) -> (serde_json::
         let (ticks, missed) = (field_before(line, " ticks,"), field_before(line, " missed"));
         eprintln!("{}", &line[line.find("agent-").unwrap_or(0)..]);
         assert!(missed <= 0.5 * ticks, "a node missed most of its deadlines: {line}");
+        // The oldest state used: ordered quantiles, below the staleness
+        // (1 s: older states are dropped), and one tick (0.02 s) old or
+        // more at some tick: a neighbour sends at most once a tick, and
+        // its newest state is a tick old whenever this node computes first.
+        let age = |q: &str| field_before(&line[line.find("oldest state used").expect(line)..], &format!(" s{q}"));
+        let (p50, p99, max) = (age(" p99"), age(" max"), age(","));
+        assert!(0.0 <= p50 && p50 <= p99 && p99 <= max && max < 1.0, "{line}");
+        assert!(max >= 0.02 - 1e-9, "{line}");
     }
     (summary(&net), summary(&sim))
 }
@@ -140,7 +164,7 @@ fn paper_fig4_in_real_time_over_a_udp_mesh_placed_by_the_scenario() {
 fn hierarchy_12_in_real_time_ends_where_the_simulator_does() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let (net, sim) = real_time_and_simulator(&scenario("hierarchy-12-realtime"), dir.path(), 5.0);
+    let (net, sim) = real_time_and_simulator(&scenario("hierarchy-12-realtime"), dir.path(), HIERARCHY_12_SPEED);
     converge_alike(&net, &sim);
 }
 
@@ -162,7 +186,7 @@ fn hierarchy_12_in_real_time_through_a_hub_router_placed_by_the_scenario() {
     let text = std::fs::read_to_string(scenario("hierarchy-12-realtime")).unwrap();
     let path = dir.path().join("hierarchy-12-hub.toml");
     std::fs::write(&path, format!("{text}\n{network}")).unwrap();
-    let (net, sim) = real_time_and_simulator(&path, dir.path(), 5.0);
+    let (net, sim) = real_time_and_simulator(&path, dir.path(), HIERARCHY_12_SPEED);
     converge_alike(&net, &sim);
 }
 
@@ -216,7 +240,7 @@ fn killing_an_aa_elects_one_new_aa_and_its_alliance_recovers() {
     let path = cut("hierarchy-12-realtime", 40.0, dir.path());
     let out = dir.path().join("net");
     // Agent 1, alliance 1's AA, is killed about 8 s (simulated) into the run.
-    let lines = launch_and_signal(&path, &out, 4.0, 1, "-KILL", Duration::from_secs(3));
+    let lines = launch_and_signal(&path, &out, HIERARCHY_12_SPEED, 1, "-KILL", Duration::from_millis(5500));
     let log = lines.join("\n");
     // Every survivor of alliance 1 (agents 2, 3, 4) follows the same new AA.
     let (aa, elected) = common::new_aa_of_alliance_1(&lines);
@@ -269,7 +293,7 @@ fn a_scheduled_failure_is_acted_out_by_its_node() {
     let dir = tempfile::tempdir().unwrap();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skein-scenario/presets/failover.toml");
     let out = Command::new(EXE)
-        .args(["launch", "--quiet", "--speed", "5", "--out"])
+        .args(["launch", "--quiet", "--speed", &HIERARCHY_12_SPEED.to_string(), "--out"])
         .arg(dir.path().join("net"))
         .arg(&path)
         .output()

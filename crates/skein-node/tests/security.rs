@@ -361,14 +361,10 @@ fn launch_with_keys_over_processes() {
     assert!(stderr.contains("agent-2.key") && stderr.contains("mode 0644"), "{stderr}");
 }
 
-/// `n` consecutive free loopback ports, the first returned.
+/// `n` consecutive free loopback ports outside the ephemeral range, the
+/// first returned.
 fn free_ports(n: u16) -> u16 {
-    loop {
-        let first = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        if first < u16::MAX - n && (0..n).all(|k| std::net::TcpListener::bind(("127.0.0.1", first + k)).is_ok()) {
-            return first;
-        }
-    }
+    skein_node::ports::free_ports(n).unwrap()
 }
 
 /// A rogue *process* (this test's own, outside the launched run and

@@ -33,14 +33,10 @@ fn keys_gen(dir: &Path, extra: &[&str]) -> PathBuf {
     dir.join("tls")
 }
 
-/// A port free for both TCP and UDP on loopback.
+/// A port free for both TCP and UDP on loopback, outside the ephemeral
+/// range.
 fn free_port() -> u16 {
-    loop {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        if std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() {
-            return port;
-        }
-    }
+    skein_node::ports::free_ports(1).unwrap()
 }
 
 /// A node `name` of swarm `s` connecting to `connect` with `tls`.

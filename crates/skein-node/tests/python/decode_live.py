@@ -25,9 +25,16 @@ END, SAMPLE = 4, 5
 
 
 def free_base(count: int) -> int:
-    """The first of `count` consecutive loopback TCP ports that are free now."""
+    """The first of `count` consecutive loopback TCP ports that are free now,
+    below the kernel's ephemeral range (where the nodes' own outgoing
+    connections take their source ports)."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            low = int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
     for _ in range(200):
-        base = random.randrange(20000, 60000 - count)
+        base = random.randrange(20000, max(low, 20000 + count + 1) - count)
         socks = []
         try:
             for p in range(base, base + count):
