@@ -268,17 +268,17 @@ pub fn launch(scenario_path: &Path, opts: &LaunchOptions) -> Result<(Summary, Pl
     let alliance_of = alliances_of(&built);
     let router_count = if opts.routers { alliance_of.iter().max().map_or(0, |a| a + 1) } else { 0 };
     let (ports, router_ports): (Vec<u16>, Vec<u16>) = match opts.base_port {
-        Some(p) if p as usize + count + router_count > u16::MAX as usize => {
+        Some(p) if p as usize + count + router_count - 1 > u16::MAX as usize => {
             let what = if router_count > 0 {
-                format!("{count} nodes and {router_count} routers")
+                format!("{count} nodes and {router_count} router{}", if router_count == 1 { "" } else { "s" })
             } else {
                 format!("{count} nodes")
             };
-            bail!("--base-port {p}: {what} need ports up to {}", p as usize + count + router_count)
+            bail!("--base-port {p}: {what} need ports up to {}", p as usize + count + router_count - 1)
         }
         Some(p) => block(p, count, router_count),
         None => {
-            let first = crate::ports::free_ports((count + router_count) as u16).context("choosing the nodes' ports")?;
+            let first = crate::ports::free_ports(count + router_count).context("choosing the nodes' ports")?;
             block(first, count, router_count)
         }
     };

@@ -44,10 +44,12 @@ pub fn ephemeral_range() -> RangeInclusive<u16> {
 /// for UDP, from [`LOWEST`] up and outside the ephemeral range (module
 /// docs); inside it only where no block outside is free. Every port of the
 /// block is held until the whole block is found, then released.
-pub fn free_ports(count: u16) -> Result<u16> {
-    if count == 0 {
-        bail!("free_ports: asked for no port");
+pub fn free_ports(count: usize) -> Result<u16> {
+    let most = (u16::MAX - LOWEST) as usize + 1;
+    if count == 0 || count > most {
+        bail!("{count} ports asked for on 127.0.0.1: from {LOWEST} up there are 1 to {most}");
     }
+    let count = count as u16;
     let ephemeral = ephemeral_range();
     let last_start = u16::MAX - (count - 1);
     let outside = |p: &u16| {
@@ -110,7 +112,8 @@ mod tests {
     }
 
     #[test]
-    fn no_port_is_refused() {
-        assert!(free_ports(0).is_err());
+    fn no_port_and_more_ports_than_there_are_are_refused() {
+        assert!(free_ports(0).unwrap_err().to_string().contains("0 ports"));
+        assert!(free_ports(70_000).unwrap_err().to_string().contains("70000 ports"));
     }
 }

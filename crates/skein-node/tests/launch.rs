@@ -196,3 +196,23 @@ fn an_adaptive_integrator_is_refused() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("topology.mode"));
 }
+
+/// A `--base-port` whose block passes port 65535 is refused, naming the
+/// last port it would need: the recorder and 4 agents from 65533 up, or
+/// with `--routers` one router more (paper-fig4's one alliance).
+#[test]
+fn a_base_port_too_high_for_the_swarm_is_refused() {
+    for (extra, want) in
+        [(None, "5 nodes need ports up to 65537"), (Some("--routers"), "5 nodes and 1 router need ports up to 65538")]
+    {
+        let out = Command::new(env!("CARGO_BIN_EXE_skein-node"))
+            .args(["launch", "--lockstep", "--quiet", "--base-port", "65533"])
+            .args(extra)
+            .arg(scenario("paper-fig4-rk4"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("--base-port 65533") && stderr.contains(want), "{stderr}");
+    }
+}

@@ -363,7 +363,7 @@ fn launch_with_keys_over_processes() {
 
 /// `n` consecutive free loopback ports outside the ephemeral range, the
 /// first returned.
-fn free_ports(n: u16) -> u16 {
+fn free_ports(n: usize) -> u16 {
     skein_node::ports::free_ports(n).unwrap()
 }
 
