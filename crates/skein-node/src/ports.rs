@@ -61,12 +61,17 @@ pub fn free_ports(count: usize) -> Result<u16> {
     let offset =
         if starts.is_empty() { 0 } else { (RandomState::new().hash_one(std::process::id()) as usize) % starts.len() };
     let rotated = starts[offset..].iter().chain(&starts[..offset]);
-    for &first in rotated.chain(&inside) {
-        if block_is_free(first, count) {
-            return Ok(first);
-        }
+    match first_free_block(rotated.chain(&inside).copied(), count) {
+        Some(first) => Ok(first),
+        None => bail!(
+            "no {count} consecutive free ports on 127.0.0.1 from {LOWEST} up: give the nodes' ports (--base-port)"
+        ),
     }
-    bail!("no {count} consecutive free ports on 127.0.0.1 from {LOWEST} up: give the nodes' ports (--base-port)")
+}
+
+/// The first of `starts` whose block of `count` ports is free.
+fn first_free_block(starts: impl IntoIterator<Item = u16>, count: u16) -> Option<u16> {
+    starts.into_iter().find(|&first| block_is_free(first, count))
 }
 
 /// Whether ports `first..first + count` can all be bound, TCP and UDP.
@@ -99,16 +104,16 @@ mod tests {
     }
 
     #[test]
-    fn a_port_in_use_is_not_picked() {
-        // Hold the first block, then ask again while it is held.
-        let first = free_ports(4).unwrap();
-        let held: Vec<TcpListener> =
-            (first..first + 4).map(|p| TcpListener::bind((Ipv4Addr::LOCALHOST, p)).unwrap()).collect();
-        for _ in 0..20 {
-            let other = free_ports(4).unwrap();
-            assert!(other + 3 < first || other > first + 3, "{other} overlaps the held {first}..{}", first + 3);
-        }
-        drop(held);
+    fn a_block_with_a_port_in_use_for_tcp_or_udp_is_passed_over() {
+        // A free block of 8: its first port held for TCP, its fifth for UDP.
+        let f = free_ports(8).unwrap();
+        let _tcp = TcpListener::bind((Ipv4Addr::LOCALHOST, f)).unwrap();
+        let _udp = UdpSocket::bind((Ipv4Addr::LOCALHOST, f + 4)).unwrap();
+        // Blocks of 2 tried from f on: f (TCP held), f + 3 (UDP held at
+        // f + 4), then f + 5, free.
+        assert_eq!(first_free_block([f, f + 3, f + 5], 2), Some(f + 5));
+        assert_eq!(first_free_block([f, f + 4], 1), None);
+        assert_eq!(first_free_block([f + 1], 3), Some(f + 1));
     }
 
     #[test]
