@@ -99,10 +99,15 @@ fn parse_threads(s: &str) -> Result<usize, String> {
 }
 
 /// Sizes rayon's global pool to `threads` (default: all cores). Called only
-/// by the commands that run simulations, so the others start no pool.
+/// by the commands that run simulations, first, before anything of theirs
+/// can start the pool: building a swarm of [`PARALLEL_MIN_AGENTS`] or more
+/// (validation included) runs on it, and a pool once started keeps its
+/// size.
+///
+/// [`PARALLEL_MIN_AGENTS`]: skein_core::parallel::PARALLEL_MIN_AGENTS
 fn start_pool(threads: Option<usize>) {
     if let Some(threads) = threads {
-        // Only fails if a pool exists already, which nothing here creates first.
+        // Only fails if a pool exists already, which nothing before this call creates.
         let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
     }
 }
@@ -351,18 +356,18 @@ fn main() -> ExitCode {
             view,
             quiet,
         } => (|| {
+            start_pool(threads.threads.or(cli.threads));
             let (text, origin) = load(scenario, preset)?;
             let Validated { scenario: s, built, .. } =
                 match checked(&text, &origin, &ValidateOptions { strict, allow_large, seed }) {
                     Ok(v) => v,
                     Err(code) => return Ok(code),
                 };
-            start_pool(threads.threads.or(cli.threads));
             let target = Target::new(out, force, PathBuf::from("out").join(&s.name));
             stop_on_signals().context("installing the SIGINT/SIGTERM handlers")?;
             let (summary, placed) = run_to(&s, built, &target, quiet)?;
             let out = placed.path();
-            out!("{}", describe(&summary, out));
+            out!("{}", describe(&summary, out, Some(rayon::current_num_threads())));
             if let Some(code) = placed.report_kept("run") {
                 return Ok(code);
             }
@@ -378,14 +383,14 @@ fn main() -> ExitCode {
             Ok(if summary.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
         })(),
         Command::Sweep { scenario, preset, param, values, seeds, out, force, json, threads } => (|| {
-            let (text, origin) = load(scenario, preset)?;
             start_pool(threads.threads.or(cli.threads));
+            let (text, origin) = load(scenario, preset)?;
             let opts = skein_cli::sweep::SweepOptions { param, values, seeds, out, force, json };
             skein_cli::sweep::sweep(&text, &origin, &opts)
         })(),
         Command::Tune { scenario, preset, opts, threads } => (|| {
-            let (text, origin) = load(scenario, preset)?;
             start_pool(threads.threads.or(cli.threads));
+            let (text, origin) = load(scenario, preset)?;
             skein_cli::tune::tune(&text, &origin, &opts)
         })(),
         Command::Bench { max_n, agent_steps, all_pairs_max, json, threads } => (|| {

@@ -460,8 +460,9 @@ const SIGNALS: &str = "SIGINT or SIGTERM";
 /// The short human summary printed after a run: the verdict and what it
 /// measured (the velocity error against [`CONVERGED_VELOCITY_ERROR`], its
 /// settling time, the AA position error against its tolerance), or in
-/// words why the run did not converge.
-pub fn describe(s: &Summary, out: &Path) -> String {
+/// words why the run did not converge. `threads`: the worker threads the
+/// run had, named after its wall time where given.
+pub fn describe(s: &Summary, out: &Path, threads: Option<usize>) -> String {
     let verdict = if s.status != "ok" {
         format!("{}: {}", s.status.to_uppercase(), s.reason.as_deref().unwrap_or(""))
     } else if s.converged {
@@ -488,7 +489,7 @@ pub fn describe(s: &Summary, out: &Path) -> String {
     };
     let roles = if s.agents == 1 { "agent" } else { "agents" };
     format!(
-        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e} ({aa})\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} ({rise}){obs}\n  output: {out}",
+        "{name}: {verdict}\n  {n} {roles}, t = {t}, {integ}: {acc} steps ({rej} rejected), {rhs} RHS evaluations, {wall:.3} s{on}\n  final max velocity error {ve:.3e}, final AA position error {ae:.3e} ({aa})\n  min pair distance {md:.4}, collisions {c}, J {j0:.4} -> {j1:.4} ({rise}){obs}\n  output: {out}",
         name = s.name,
         n = s.agents,
         t = format_time(s.t_reached),
@@ -497,6 +498,7 @@ pub fn describe(s: &Summary, out: &Path) -> String {
         rej = s.steps_rejected,
         rhs = s.rhs_evaluations,
         wall = s.wall_time_s,
+        on = threads.map_or(String::new(), |n| format!(" on {n} thread{}", if n == 1 { "" } else { "s" })),
         ve = s.final_max_velocity_error,
         ae = s.final_aa_position_error,
         md = s.min_pair_distance,

@@ -522,7 +522,7 @@ fn run(cli: Cli) -> Result<()> {
                 routers,
             };
             let (summary, placed) = launch(&scenario, &opts)?;
-            println!("{}", skein_cli::run::describe(&summary, placed.path()));
+            println!("{}", skein_cli::run::describe(&summary, placed.path(), None));
             Ok(())
         }
     }

@@ -285,6 +285,28 @@ fn threads_is_bounded_and_only_on_the_commands_that_use_it() {
     assert_eq!(rows.iter().map(|r| r["threads"].as_u64().unwrap()).collect::<Vec<_>>(), [1]);
 }
 
+/// `run --threads N` sizes the pool before the scenario is built: building
+/// a swarm of 512 agents or more runs on the pool (validation included),
+/// which would otherwise start it on every core, and a started pool keeps
+/// its size.
+#[test]
+fn run_threads_holds_for_a_swarm_built_in_parallel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let o = skein(&["preset", "swarm-10k"], dir);
+    assert!(o.status.success(), "{}", text(&o));
+    let toml = String::from_utf8(o.stdout).unwrap();
+    let (long, short) = ("\nt_end = 10.0\noutput_dt = 1.0\n", "\nt_end = 0.02\noutput_dt = 0.01\n");
+    assert!(toml.contains(long), "{toml}");
+    fs::write(dir.join("s.toml"), toml.replace(long, short)).unwrap();
+    for (threads, said) in [("1", "s on 1 thread\n"), ("2", "s on 2 threads\n")] {
+        let out = format!("o{threads}");
+        let o = skein(&["run", "--threads", threads, "s.toml", "--out", &out], dir);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains(said), "--threads {threads}: {}", text(&o));
+    }
+}
+
 #[test]
 fn bare_skein_prints_help_and_writes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
