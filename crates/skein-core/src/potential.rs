@@ -376,9 +376,21 @@ impl PairPotential {
         let (one, half) = (all(1.0), all(0.5));
         let [c0, c1, c2, c3, c4, c5, c6, c7] = BUMP_POLY.map(all);
         let (z2s, clips, ws) = (z2.as_chunks::<4>().0, clip.as_chunks::<4>().0, w.as_chunks_mut::<4>().0);
-        for ((z2, clip), w) in z2s.iter().zip(clips).zip(ws) {
+        let root = |z2: __m256d| avx._mm256_sqrt_pd(fma._mm256_fmadd_pd(all(self.sigma), z2, one));
+        let Some(first) = z2s.first() else { return };
+        // Each group's square root is issued one group ahead, before the
+        // operations that wait on the current one, so that the divider
+        // works while they run: otherwise they fill the scheduler and the
+        // next group's root waits behind them (docs/performance.md, the
+        // eleventh round). The same operations on the same lanes: the same
+        // bits.
+        let mut s_next = root(cast(*first));
+        for (g, ((z2, clip), w)) in z2s.iter().zip(clips).zip(ws).enumerate() {
             let z2: __m256d = cast(*z2);
-            let s = avx._mm256_sqrt_pd(fma._mm256_fmadd_pd(all(self.sigma), z2, one));
+            let s = s_next;
+            if let Some(z2_next) = z2s.get(g + 1) {
+                s_next = root(cast(*z2_next));
+            }
             let q = avx._mm256_add_pd(s, one);
             let p = avx._mm256_mul_pd(s, q);
             let m =
